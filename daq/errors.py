@@ -1,0 +1,36 @@
+"""Exceptions of the daq package.
+
+::
+
+    DaqError
+     ├── ConfigError(ValueError)   a bad bench configuration, option or parameter file
+     ├── FrameError(ValueError)    a CAN frame that the bench DBC cannot decode
+     └── BusError(OSError)         the CAN bus could not be opened or failed
+
+The wire codec's :class:`daq.wire.CodecError` is a plain ``ValueError`` (the wire contract
+depends on nothing of ours).
+"""
+
+from __future__ import annotations
+
+from .wire.messages import BadFrame
+
+
+class DaqError(Exception):
+    """Base of every error raised by the daq package."""
+
+
+class ConfigError(DaqError, ValueError):
+    """A bench configuration, CLI option or parameter file is wrong; the message names it."""
+
+
+class FrameError(DaqError, ValueError):
+    """A received CAN frame was rejected; ``code`` says why."""
+
+    def __init__(self, code: BadFrame, message: str):
+        super().__init__(message)
+        self.code = code
+
+
+class BusError(DaqError, OSError):
+    """The CAN bus could not be opened, or failed while running."""

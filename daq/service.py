@@ -1,0 +1,254 @@
+"""The acquisition service: CAN bus ⇄ zenoh, with command validation and the watchdog.
+
+Threads: the acquisition thread (bus → samples → zenoh, and the sample-count watchdog), zenoh's
+callback thread (commands → gate → bus), and a timer thread at the bench period (the wall-clock
+watchdog, and the safe command while disarmed). One lock guards the gate and the bus sends.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+import time
+from dataclasses import asdict
+
+import can
+import zenoh
+
+from . import frames
+from .acquisition import Acquisition
+from .actuation import CommandGate, Output
+from .buses import open_input_bus, open_sim_bus
+from .config import BenchConfig
+from .errors import FrameError
+from .events import EventSink
+from .wire import COMMAND, EVENT, SAMPLE, TRUTH, BenchKeys, CodecError
+from .wire.messages import BenchSample, EventKind, RejectReason
+
+log = logging.getLogger(__name__)
+
+
+class DaqService:
+    """One bench's acquisition service on an open zenoh ``session`` (context manager)."""
+
+    def __init__(self, cfg: BenchConfig, session: zenoh.Session):
+        self.cfg, self.session = cfg, session
+        self.keys = BenchKeys(cfg.bench_id)
+        self.gate = CommandGate(cfg.command, cfg.watchdog, cfg.period_s)
+        self._lock = threading.Lock()  # the gate and bus sends
+        self._log_lock = threading.Lock()  # python-can log writers are not thread-safe
+        self._stop = threading.Event()
+        self._counter = 0  # AmplifierCommand.CommandCounter
+        self._last_safe_sample = -1
+        self._declared: list = []
+        self._event_pub = None
+        self.events = EventSink(self._publish_event)
+        self.sim = None
+        self.can_log = None
+        self._timer = threading.Thread(target=self._tick, name="daq-watchdog", daemon=True)
+        self.bus = open_input_bus(cfg)
+        self.acquisition = Acquisition(self.bus, self._on_sample, self._on_bad_frame,
+                                       self._log_frame if cfg.can_log else None)
+
+    # -- lifecycle ----------------------------------------------------------------------------
+    def start(self) -> "DaqService":
+        if self.cfg.can_log:
+            self.can_log = can.Logger(self.cfg.can_log)
+        s, k = self.session, self.keys
+        # BLOCK, not DROP: the real-time queue holds one express batch, and DROP loses samples
+        # whenever a subscriber's thread waits for the GIL for a millisecond (measured).
+        self._samples = s.declare_publisher(k.sample, express=True,
+                                            priority=zenoh.Priority.REAL_TIME,
+                                            congestion_control=zenoh.CongestionControl.BLOCK)
+        self._events = s.declare_publisher(k.event)
+        self.events = EventSink(lambda e: self._events.put(EVENT.encode(e)))
+        self._declared += [self._samples, self._events,
+                           s.declare_subscriber(k.command, self._on_command_sample),
+                           s.declare_queryable(k.status, self._on_status),
+                           s.declare_queryable(k.arm, self._on_arm),
+                           s.liveliness().declare_token(k.alive("daq"))]
+        if self.cfg.sim.enabled and not self.cfg.replay.file:
+            self._start_sim()
+        self.acquisition.start()
+        self._timer.start()
+        self.events.emit(EventKind.SERVICE_START, detail=f"daq on {self.bus.channel_info}")
+        if self.cfg.watchdog.arm_on_start:
+            self.arm("arm_on_start")
+
+    def _publish_event(self, event) -> None:
+        if self._event_pub is not None:
+            self._event_pub.put(EVENT.encode(event))
+
+    def _start_sim(self) -> None:
+        from .sim.params import load_params
+        from .sim.plant import make_plant
+        from .sim.node import SimBenchNode
+
+        params = load_params(self.cfg.sim.params or None)
+        make_plant(params).step(0.0, False, self.cfg.period_s)  # load the JIT code first
+        plant = make_plant(params, seed=self.cfg.sim.seed)
+        truth = self.session.declare_publisher(self.keys.truth)
+        self._declared.append(truth)
+        self.sim = SimBenchNode(open_sim_bus(self.cfg), plant, self.cfg.period_s,
+                                lockstep=self.cfg.sim.mode == "lockstep",
+                                on_truth=lambda t: truth.put(TRUTH.encode(t)))
+        self.sim.start()
+
+    def close(self) -> None:
+        """Stop threads, send the safe command, close buses and log; idempotent."""
+        if self._stop.is_set():
+            return
+        self._stop.set()
+        self.acquisition.stop()
+        if self._timer.is_alive():
+            self._timer.join(2.0)
+        with self._lock:
+            self.gate.armed, self.gate.trip_reason = False, "service stopped"
+            self._send(self.gate.safe_output())
+        if self.sim is not None:
+            self.sim.stop()
+            self.sim.bus.shutdown()
+        self.events.emit(EventKind.SERVICE_STOP, sample_seq=self.gate.latest_sample)
+        for entity in reversed(self._declared):
+            entity.undeclare()
+        self._event_pub = None
+        self.bus.shutdown()
+        if self.can_log is not None:
+            with self._log_lock:
+                self.can_log.stop()
+
+    def __enter__(self) -> "DaqService":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def wait(self, timeout: float | None = None) -> bool:
+        """Block until the input ends (replay finished, bus failed) or ``timeout``; True if ended."""
+        end = None if timeout is None else time.monotonic() + timeout
+        while self.acquisition.running and not self._stop.is_set():
+            if end is not None and time.monotonic() >= end:
+                return False
+            time.sleep(0.05)
+        return True
+
+    # -- the bench side -----------------------------------------------------------------------
+    def _on_sample(self, sample: BenchSample) -> None:
+        self._samples.put(SAMPLE.encode(sample))
+        with self._lock:
+            out = self.gate.on_sample(sample.seq, time.monotonic())
+            if out is not None:
+                self._send(out)
+        if out is not None:
+            self._tripped(sample.seq)
+
+    def _on_bad_frame(self, err: FrameError) -> None:
+        self.events.emit(EventKind.BAD_FRAME, int(err.code), str(err),
+                         sample_seq=self.gate.latest_sample)
+
+    def _log_frame(self, msg: can.Message) -> None:
+        with self._log_lock:
+            self.can_log.on_message_received(msg)
+
+    def _send(self, out: Output) -> None:
+        """Encode and send one command frame; caller holds the lock."""
+        frame = frames.command_frame(out.current_a, out.enable, self._counter, out.sample_seq)
+        self._counter = (self._counter + 1) & 0xFF
+        if not out.enable:
+            self._last_safe_sample = out.sample_seq
+        try:
+            self.bus.send(frame)
+        except can.CanError as err:
+            log.error("command frame not sent", extra={"error": str(err)})
+            return
+        if self.can_log is not None:
+            self._log_frame(frame)
+
+    def _tick(self) -> None:
+        """Wall-clock watchdog; while disarmed, the safe command at most once per sample."""
+        while not self._stop.wait(self.cfg.period_s):
+            with self._lock:
+                tripped = self.gate.check_wall(time.monotonic())
+                latest = self.gate.latest_sample
+                if tripped is not None or (not self.gate.armed and latest > self._last_safe_sample):
+                    self._send(self.gate.safe_output())
+            if tripped is not None:
+                self._tripped(latest)
+
+    def _tripped(self, seq: int) -> None:
+        self.events.emit(EventKind.WATCHDOG_TRIP, detail=self.gate.trip_reason, sample_seq=seq)
+
+    # -- the controller side ------------------------------------------------------------------
+    def _on_command_sample(self, sample: zenoh.Sample) -> None:
+        try:
+            cmd = COMMAND.decode(sample.payload.to_bytes())
+        except CodecError as err:
+            with self._lock:
+                self.gate.rejected[RejectReason.MALFORMED] += 1
+            self._rejected(RejectReason.MALFORMED, str(err))
+            return
+        with self._lock:
+            result = self.gate.on_command(cmd, time.monotonic())
+            if isinstance(result, Output):
+                self._send(result)
+        if not isinstance(result, Output):
+            self._rejected(result, f"command seq {cmd.seq} for sample {cmd.sample_seq}",
+                           cmd.current_a)
+
+    def _rejected(self, reason: RejectReason, detail: str, value: float = 0.0) -> None:
+        self.events.emit(EventKind.COMMAND_REJECTED, int(reason), f"{reason.name}: {detail}",
+                         sample_seq=self.gate.latest_sample, value=value)
+
+    # -- run control --------------------------------------------------------------------------
+    def arm(self, by: str) -> None:
+        with self._lock:
+            self.gate.arm(time.monotonic())
+        self.events.emit(EventKind.ARMED, detail=f"armed by {by}", sample_seq=self.gate.latest_sample)
+
+    def disarm(self, by: str) -> None:
+        with self._lock:
+            self.gate.armed, self.gate.trip_reason = False, f"disarmed by {by}"
+            self._send(self.gate.safe_output())
+
+    def _on_arm(self, query: zenoh.Query) -> None:
+        """``{"action": "arm"|"disarm", "by": NAME}`` (empty payload = arm)."""
+        try:
+            request = _query_json(query)
+            action = request.get("action", "arm")
+            if action not in ("arm", "disarm"):
+                raise ValueError(f"unknown action {action!r}")
+        except ValueError as err:
+            query.reply_err(json.dumps({"error": f"arm request: {err}"}))
+            return
+        by = str(request.get("by", "remote operator"))
+        self.disarm(by) if action == "disarm" else self.arm(by)
+        query.reply(query.key_expr, json.dumps(self.status()))
+
+    def _on_status(self, query: zenoh.Query) -> None:
+        query.reply(query.key_expr, json.dumps(self.status()))
+
+    def status(self) -> dict:
+        """Counters and state, JSON-friendly (the ``daq/status`` queryable's answer)."""
+        g, a = self.gate, self.acquisition
+        return {
+            "bench_id": self.cfg.bench_id, "bus": str(self.bus.channel_info),
+            "armed": g.armed, "trip_reason": g.trip_reason, "watchdog_trips": g.trips,
+            "latest_sample": g.latest_sample, "frames_received": a.frames_received,
+            "samples": a.samples,
+            "bad_frames": {code.name: n for code, n in a.bad_frames.items()},
+            "rejected_commands": {r.name: n for r, n in g.rejected.items()},
+            "sim": None if self.sim is None else {"mode": self.cfg.sim.mode,
+                                                  "overruns": self.sim.overruns},
+            "config": {"source": self.cfg.source, "command": asdict(self.cfg.command),
+                       "watchdog": asdict(self.cfg.watchdog), "rate_hz": self.cfg.rate_hz},
+        }
+
+
+def _query_json(query: zenoh.Query) -> dict:
+    """The query's JSON object payload ({} when empty); ValueError when it is not one."""
+    raw = query.payload.to_bytes() if query.payload is not None else b""
+    value = json.loads(raw) if raw.strip() else {}
+    if not isinstance(value, dict):
+        raise ValueError("payload must be a JSON object")
+    return value

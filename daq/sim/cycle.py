@@ -1,0 +1,73 @@
+"""One bench cycle of the simulated bench, as the CAN node and the offline bench share it.
+
+The simulated amplifier latches the newest command at the cycle boundary: the command that
+answers sample k drives the plant during period k+1 (one period of transport delay, the same in
+real-time, lock-step and offline runs, so that all three give the same numbers).
+"""
+
+from __future__ import annotations
+
+import can
+
+from .. import frames
+from ..wire.messages import BenchStatus, SimTruth
+from .api import Plant
+
+_POSITION_RANGE_M = 0.1  # DBC SpoolPosition range
+_PRESSURE_RANGE_PA = (0.0, 32_767_500.0)  # DBC PressureA/B range
+_CURRENT_RANGE_A = 3.2767  # DBC PilotCurrent range
+
+
+class BenchCycle:
+    """Plant + latched amplifier command + the bench's CAN frames, cycle by cycle."""
+
+    def __init__(self, plant: Plant, period_s: float):
+        self.plant, self.period_s = plant, period_s
+        self.k = 0  # cycle number; the alive counter is k mod 256
+        self._held = (0.0, False)  # (current A, enable) driving the plant this period
+        self._latched = (0.0, False)  # newest command, applied from the next boundary
+        self.answered = -1  # alive counter answered by the newest command
+
+    def take_command(self, signals: dict[str, float]) -> None:
+        """Latch a decoded ``AmplifierCommand`` frame."""
+        self._latched = (float(signals["CurrentDemand"]), bool(signals["Enable"]))
+        self.answered = int(signals["AnswersAlive"])
+
+    def answered_current(self) -> bool:
+        """Whether the newest command answers this cycle's sample (lock-step condition)."""
+        return self.answered == self.k & 0xFF
+
+    def advance(self) -> None:
+        """Run the plant over one period with the held command, then latch the newest."""
+        current, enable = self._held
+        self.plant.step(current, enable, self.period_s)
+        self._held = self._latched
+        self.k += 1
+
+    def frames(self) -> list[can.Message]:
+        """The cycle's two frames (``BenchSpool`` first), sensor values clipped to DBC ranges."""
+        m = self.plant.measure()
+        status = BenchStatus.ENABLED if self._held[1] else BenchStatus(0)
+        position = _clip(m.position_m, -_POSITION_RANGE_M, _POSITION_RANGE_M)
+        p_a = _clip(m.p_a_pa, *_PRESSURE_RANGE_PA)
+        p_b = _clip(m.p_b_pa, *_PRESSURE_RANGE_PA)
+        current = _clip(m.pilot_current_a, -_CURRENT_RANGE_A, _CURRENT_RANGE_A)
+        if (position, p_a, p_b, current) != (m.position_m, m.p_a_pa, m.p_b_pa,
+                                             m.pilot_current_a):
+            status |= BenchStatus.OVERRANGE
+        return [frames.spool_frame(position, self.stamp_ns * 1e-9),
+                frames.hydraulics_frame(p_a, p_b, current, self.k, status)]
+
+    @property
+    def stamp_ns(self) -> int:
+        """Bench time of this cycle in ns, on the µs grid of the ``BenchTime`` signal."""
+        return round(self.k * self.period_s * 1e6) * 1000
+
+    def truth(self) -> SimTruth:
+        """Ground truth now, as the wire message (fields matched by name with :class:`Truth`)."""
+        t = self.plant.truth()
+        return SimTruth(self.stamp_ns, **{name: getattr(t, name) for name in SimTruth._fields[1:]})
+
+
+def _clip(value: float, lo: float, hi: float) -> float:
+    return min(max(value, lo), hi)

@@ -1,0 +1,34 @@
+"""The wire contract: key expressions, messages and their codecs, the bench DBC.
+
+This package depends on nothing else of valvebench; every service imports it.
+"""
+
+from .cdr import MESSAGE_ENCODING, SCHEMA_ENCODING, Codec, CodecError
+from .keys import DEFAULT_BENCH_ID, BenchKeys
+from .messages import (
+    COMMAND,
+    EVENT,
+    SAMPLE,
+    TRUTH,
+    AmplifierCommand,
+    BadFrame,
+    BenchEvent,
+    BenchSample,
+    BenchStatus,
+    EventKind,
+    RejectReason,
+    SimTruth,
+)
+
+__all__ = [
+    "MESSAGE_ENCODING", "SCHEMA_ENCODING", "Codec", "CodecError", "DEFAULT_BENCH_ID",
+    "BenchKeys", "COMMAND", "EVENT", "SAMPLE", "TRUTH", "AmplifierCommand", "BadFrame",
+    "BenchEvent", "BenchSample", "BenchStatus", "EventKind", "RejectReason", "SimTruth",
+    "codec_for_key",
+]
+
+
+def codec_for_key(keys: BenchKeys, key: str) -> Codec | None:
+    """The codec of the messages published on ``key``, or None for keys without one."""
+    return {keys.sample: SAMPLE, keys.command: COMMAND, keys.event: EVENT,
+            keys.truth: TRUTH}.get(key)

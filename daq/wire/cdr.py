@@ -1,0 +1,137 @@
+"""A codec for flat messages in ROS 2 CDR (little endian, XCDR1), derived from the message class.
+
+Each message is a :class:`typing.NamedTuple` whose fields are annotated with one of the
+primitive aliases below. From that single definition this module derives
+
+* the ``ros2msg`` schema text that is registered in MCAP files (Foxglove and the official
+  ``mcap-ros2-support`` decoder read it), and
+* a precompiled :class:`struct.Struct` in CDR layout: the 4-byte encapsulation header, then
+  each primitive aligned to its own size relative to the end of the header.
+
+The wire format starts every message with a ``uint8 version`` field that the Python tuple does
+not carry: the codec writes its own version and refuses payloads of another one.
+
+Only flat messages are supported: primitives, plus at most one ``string`` as the last field.
+That keeps encode + decode of a sample to one ``struct`` call each.
+"""
+
+from __future__ import annotations
+
+import struct
+import typing
+from typing import Annotated, Any, Generic, NamedTuple, TypeVar
+
+Bool = Annotated[bool, "bool"]
+U8 = Annotated[int, "uint8"]
+U16 = Annotated[int, "uint16"]
+U32 = Annotated[int, "uint32"]
+U64 = Annotated[int, "uint64"]
+I64 = Annotated[int, "int64"]
+F64 = Annotated[float, "float64"]
+Str = Annotated[str, "string"]
+
+#: ROS 2 primitive -> (struct code, size in bytes)
+_PRIMITIVES = {
+    "bool": ("?", 1),
+    "uint8": ("B", 1),
+    "uint16": ("H", 2),
+    "uint32": ("I", 4),
+    "uint64": ("Q", 8),
+    "int64": ("q", 8),
+    "float64": ("d", 8),
+}
+CDR_LE_HEADER = b"\x00\x01\x00\x00"
+MESSAGE_ENCODING = "cdr"
+SCHEMA_ENCODING = "ros2msg"
+
+M = TypeVar("M", bound=NamedTuple)
+
+
+class CodecError(ValueError):
+    """A payload that does not decode as the expected message."""
+
+
+def field_types(cls: type) -> list[tuple[str, str]]:
+    """``[(field name, ros2 primitive), …]`` of a message class, in order."""
+    hints = typing.get_type_hints(cls, include_extras=True)
+    out = []
+    for name in cls._fields:
+        meta = getattr(hints[name], "__metadata__", None)
+        if not meta or (meta[0] not in _PRIMITIVES and meta[0] != "string"):
+            raise TypeError(f"{cls.__name__}.{name}: annotate with a daq.wire.cdr alias")
+        out.append((name, meta[0]))
+    return out
+
+
+def _struct_format(fields: list[tuple[str, str]]) -> str:
+    fmt, offset = "<4sB", 1
+    for _, kind in fields:
+        code, size = _PRIMITIVES[kind]
+        pad = -offset % size
+        fmt += "x" * pad + code
+        offset += pad + size
+    return fmt
+
+
+class Codec(Generic[M]):
+    """Encode/decode one message class to CDR bytes; ``schema`` is its ``ros2msg`` text."""
+
+    def __init__(self, cls: type[M], schema_name: str, version: int,
+                 doc: dict[str, str] | None = None):
+        fields = field_types(cls)
+        self.cls = cls
+        self.schema_name = schema_name
+        self.version = version
+        self.has_string = fields[-1][1] == "string"
+        if any(kind == "string" for _, kind in fields[:-1]):
+            raise TypeError(f"{cls.__name__}: a string may only be the last field")
+        fixed = fields[:-1] if self.has_string else fields
+        self._struct = struct.Struct(_struct_format(fixed))
+        self._n_fixed = len(fixed)
+        doc = {"version": "wire format version of this message", **(doc or {})}
+        self.schema = "".join(
+            f"{kind} {name}" + (f"  # {doc[name]}" if name in doc else "") + "\n"
+            for name, kind in [("version", "uint8"), *fields]
+        ).encode()
+        self._make = cls._make
+
+    def encode(self, msg: M) -> bytes:
+        """CDR bytes of ``msg`` (encapsulation header included)."""
+        if not self.has_string:
+            return self._struct.pack(CDR_LE_HEADER, self.version, *msg)
+        head = self._struct.pack(CDR_LE_HEADER, self.version, *msg[:-1])
+        text = msg[-1].encode() + b"\x00"
+        pad = -(len(head) - 4) % 4
+        return head + b"\x00" * pad + struct.pack("<I", len(text)) + text
+
+    def decode(self, data: bytes | bytearray | memoryview) -> M:
+        """The message in ``data``; :class:`CodecError` names what is wrong."""
+        try:
+            values = self._struct.unpack_from(data)
+        except struct.error as err:
+            raise CodecError(f"{self.cls.__name__}: {len(data)} bytes is too short") from err
+        if values[0] != CDR_LE_HEADER:
+            raise CodecError(f"{self.cls.__name__}: not little-endian CDR ({values[0]!r})")
+        if values[1] != self.version:
+            raise CodecError(
+                f"{self.cls.__name__}: wire version {values[1]}, this software reads {self.version}")
+        if not self.has_string:
+            if len(data) != self._struct.size:
+                raise CodecError(
+                    f"{self.cls.__name__}: {len(data)} bytes, expected {self._struct.size}")
+            return self._make(values[2:])
+        return self._make(values[2:] + (self._decode_text(data),))
+
+    def _decode_text(self, data: Any) -> str:
+        start = self._struct.size + (-(self._struct.size - 4) % 4)
+        try:
+            (length,) = struct.unpack_from("<I", data, start)
+            raw = bytes(data[start + 4: start + 4 + length])
+        except struct.error as err:
+            raise CodecError(f"{self.cls.__name__}: string header missing") from err
+        if length == 0 or len(raw) != length or raw[-1] != 0:
+            raise CodecError(f"{self.cls.__name__}: malformed string field")
+        try:
+            return raw[:-1].decode()
+        except UnicodeDecodeError as err:
+            raise CodecError(f"{self.cls.__name__}: string field is not UTF-8") from err

@@ -1,0 +1,84 @@
+"""Zenoh key expressions of valvebench: the one place they are spelled.
+
+Every key lives under ``valvebench/<bench-id>/``. The second level names the service that
+publishes on it, so that an access-control list can grant keys per role (DESIGN section 6):
+
+==============================  ==========  =============================================
+key                              publisher   payload
+==============================  ==========  =============================================
+``<root>/daq/sample``           daq         :class:`~daq.wire.messages.BenchSample`
+``<root>/daq/event``            daq         :class:`~daq.wire.messages.BenchEvent`
+``<root>/daq/status``           daq         queryable: JSON status and counters
+``<root>/daq/arm``              daq         queryable: arm / re-arm the command watchdog
+``<root>/controller/command``   controller  :class:`~daq.wire.messages.AmplifierCommand`
+``<root>/sim/truth``            sim bench   :class:`~daq.wire.messages.SimTruth`
+``<root>/alive/<service>``      any         liveliness token
+==============================  ==========  =============================================
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+PREFIX = "valvebench"
+DEFAULT_BENCH_ID = "bench0"
+_BENCH_ID = re.compile(r"^[A-Za-z0-9_.-]+$")
+
+
+def check_bench_id(bench_id: str) -> str:
+    """Return ``bench_id`` if it is one key chunk (no ``/``, ``*``, ``$``, ``?``, ``#``)."""
+    if not _BENCH_ID.match(bench_id):
+        raise ValueError(f"bench id {bench_id!r} must match {_BENCH_ID.pattern}")
+    return bench_id
+
+
+@dataclass(frozen=True)
+class BenchKeys:
+    """The key expressions of one bench."""
+
+    bench_id: str = DEFAULT_BENCH_ID
+
+    def __post_init__(self) -> None:
+        check_bench_id(self.bench_id)
+
+    @property
+    def root(self) -> str:
+        return f"{PREFIX}/{self.bench_id}"
+
+    @property
+    def all(self) -> str:
+        """Everything of this bench (what the recorder subscribes to)."""
+        return f"{self.root}/**"
+
+    @property
+    def sample(self) -> str:
+        return f"{self.root}/daq/sample"
+
+    @property
+    def event(self) -> str:
+        return f"{self.root}/daq/event"
+
+    @property
+    def status(self) -> str:
+        return f"{self.root}/daq/status"
+
+    @property
+    def arm(self) -> str:
+        return f"{self.root}/daq/arm"
+
+    @property
+    def command(self) -> str:
+        return f"{self.root}/controller/command"
+
+    @property
+    def truth(self) -> str:
+        return f"{self.root}/sim/truth"
+
+    def alive(self, service: str) -> str:
+        """Liveliness token key of ``service`` (``daq``, ``controller``, …)."""
+        return f"{self.root}/alive/{check_bench_id(service)}"
+
+    @property
+    def alive_all(self) -> str:
+        return f"{self.root}/alive/*"

@@ -1,0 +1,131 @@
+"""The messages valvebench puts on zenoh, one :class:`~daq.wire.cdr.Codec` each.
+
+All quantities are SI (m, m/s, Pa, A, N, s); times are integer nanoseconds. ``stamp_ns`` of a
+sample is the *bench* clock (from the bench's own time signal); ``host_ns`` fields are the
+publishing host's ``time.time_ns()``, used for latency only.
+"""
+
+from __future__ import annotations
+
+import enum
+from typing import NamedTuple
+
+from .cdr import F64, U8, U16, U64, Bool, Codec, Str
+
+SCHEMA_PACKAGE = "valvebench_msgs/msg"
+
+
+class BenchStatus(enum.IntFlag):
+    """Status bits of the bench, as sent in the ``BenchHydraulics`` frame."""
+
+    ENABLED = 1  # amplifier output enabled
+    FAULT = 2  # bench reports a fault (supply, sensor)
+    OVERRANGE = 4  # a sensor is at the end of its range
+
+
+class BenchSample(NamedTuple):
+    """One bench period: LVDT position, pressures and pilot current."""
+
+    seq: U64
+    stamp_ns: U64
+    host_ns: U64
+    position_m: F64
+    p_a_pa: F64
+    p_b_pa: F64
+    pilot_current_a: F64
+    alive: U8
+    status: U8
+
+    @property
+    def p_l_pa(self) -> float:
+        """Load pressure p_L = p_A − p_B (Pa)."""
+        return self.p_a_pa - self.p_b_pa
+
+
+class AmplifierCommand(NamedTuple):
+    """A pilot-current demand that answers the sample ``sample_seq``."""
+
+    seq: U64
+    sample_seq: U64
+    host_ns: U64
+    current_a: F64
+    enable: Bool
+
+
+class EventKind(enum.IntEnum):
+    SERVICE_START = 1
+    SERVICE_STOP = 2
+    RUN_START = 3
+    RUN_STOP = 4
+    ARMED = 5
+    WATCHDOG_TRIP = 6
+    COMMAND_REJECTED = 7
+    BAD_FRAME = 8
+    BENCH_FAULT = 9
+    SAMPLE_GAP = 10
+    DEADLINE_MISS = 11
+
+
+class RejectReason(enum.IntEnum):
+    """Why the daq refused a command (``BenchEvent.code`` of ``COMMAND_REJECTED``)."""
+
+    MALFORMED = 1
+    NON_FINITE = 2
+    OUT_OF_RANGE = 3
+    STALE = 4
+    OUT_OF_SEQUENCE = 5
+    FUTURE_SAMPLE = 6
+    DISARMED = 7
+
+
+class BadFrame(enum.IntEnum):
+    """What was wrong with a CAN frame (``BenchEvent.code`` of ``BAD_FRAME``)."""
+
+    UNKNOWN_ID = 1
+    WRONG_LENGTH = 2
+    UNDECODABLE = 3
+    INCOMPLETE_CYCLE = 4
+    ALIVE_STUCK = 5
+
+
+class BenchEvent(NamedTuple):
+    """Something that happened: watchdog trip, rejected command, bad frame, run start/stop…
+
+    ``count`` is the running total of events of this kind and code since the service started,
+    so that a rate-limited event stream still tells how many happened.
+    """
+
+    host_ns: U64
+    sample_seq: U64
+    count: U64
+    value: F64
+    kind: U8
+    code: U16
+    detail: Str
+
+
+class SimTruth(NamedTuple):
+    """Ground truth of the simulated bench at bench time ``stamp_ns`` (no controller reads it)."""
+
+    stamp_ns: U64
+    position_m: F64
+    velocity_m_s: F64
+    bristle_z_m: F64
+    friction_n: F64
+    drive_force_n: F64
+    fs_pos_n: F64
+    fc_pos_n: F64
+    fs_neg_n: F64
+    fc_neg_n: F64
+    vs_pos_m_s: F64
+    vs_neg_m_s: F64
+    sigma0_n_m: F64
+    sigma1_n_s_m: F64
+    sigma2_n_s_m: F64
+
+
+SAMPLE = Codec(BenchSample, f"{SCHEMA_PACKAGE}/BenchSample", version=1)
+COMMAND = Codec(AmplifierCommand, f"{SCHEMA_PACKAGE}/AmplifierCommand", version=1)
+EVENT = Codec(BenchEvent, f"{SCHEMA_PACKAGE}/BenchEvent", version=1,
+              doc={"kind": "EventKind", "code": "RejectReason or BadFrame for those kinds"})
+TRUTH = Codec(SimTruth, f"{SCHEMA_PACKAGE}/SimTruth", version=1)

@@ -1,0 +1,96 @@
+"""Test helpers: a scripted bench on a virtual CAN channel, and zenoh collectors."""
+
+from __future__ import annotations
+
+import json
+import queue
+import time
+
+import can
+import zenoh
+
+from daq import frames
+from daq.wire import dbc
+from daq.wire.messages import BenchStatus
+
+
+class ScriptedBench:
+    """Plays the bench's side of the CAN link cycle by cycle, under the test's control."""
+
+    def __init__(self, channel: str):
+        self.bus = can.Bus(interface="virtual", channel=channel)
+        self.k = -1
+
+    def send_cycle(self, position_m: float = 0.0) -> int:
+        """Send the next cycle's two frames; returns its sample seq."""
+        self.k += 1
+        self.bus.send(frames.spool_frame(position_m, self.k * 1e-3))
+        self.bus.send(frames.hydraulics_frame(1e6, 1e6, 0.0, self.k, BenchStatus(0)))
+        return self.k
+
+    def commands(self, timeout: float = 0.2) -> list[dict]:
+        """Decoded command frames received within ``timeout`` (stops early when quiet)."""
+        out, end = [], time.monotonic() + timeout
+        while (left := end - time.monotonic()) > 0:
+            msg = self.bus.recv(timeout=min(left, 0.05))
+            if msg is None:
+                continue
+            name, signals = frames.decode(msg)
+            assert name == dbc.COMMAND
+            out.append(signals)
+        return out
+
+    def close(self) -> None:
+        self.bus.shutdown()
+
+
+class Collector:
+    """Subscribes to a key and decodes every payload with ``codec``."""
+
+    def __init__(self, session: zenoh.Session, key: str, codec):
+        self.items: "queue.Queue" = queue.Queue()
+        self._sub = session.declare_subscriber(
+            key, lambda s: self.items.put(codec.decode(s.payload.to_bytes())))
+
+    def get(self, timeout: float = 2.0):
+        return self.items.get(timeout=timeout)
+
+    def drain(self, settle_s: float = 0.1) -> list:
+        time.sleep(settle_s)
+        out = []
+        while not self.items.empty():
+            out.append(self.items.get_nowait())
+        return out
+
+    def close(self) -> None:
+        self._sub.undeclare()
+
+
+def query_json(session: zenoh.Session, key: str, payload: dict | None = None) -> dict:
+    """One JSON reply of a queryable (raises if none or an error reply)."""
+    kwargs = {"timeout": 2.0}
+    if payload is not None:
+        kwargs["payload"] = json.dumps(payload)
+    for reply in session.get(key, **kwargs):
+        if reply.ok is None:
+            raise AssertionError(f"error reply: {reply.err.payload.to_bytes()!r}")
+        return json.loads(reply.ok.payload.to_bytes())
+    raise AssertionError(f"no reply on {key}")
+
+
+def wait_for(predicate, timeout: float = 3.0, step: float = 0.01) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(step)
+    return predicate()
+
+
+def wait_subscribed(publisher_session: zenoh.Session, key: str, timeout: float = 3.0) -> None:
+    """Wait until a subscriber matching ``key`` is visible from ``publisher_session``."""
+    pub = publisher_session.declare_publisher(key)
+    try:
+        assert wait_for(lambda: pub.matching_status.matching, timeout), f"no subscriber on {key}"
+    finally:
+        pub.undeclare()

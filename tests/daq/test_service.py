@@ -1,0 +1,168 @@
+"""The daq service end to end: real zenoh sessions on 127.0.0.1, python-can's virtual bus."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import pytest
+
+from daq.config import load_bench_config
+from daq.service import DaqService
+from daq.wire import COMMAND, EVENT, SAMPLE, AmplifierCommand, BenchKeys
+from daq.wire.messages import EventKind
+
+from .benchsim import Collector, ScriptedBench, query_json, wait_for, wait_subscribed
+
+KEYS = BenchKeys("bench0")
+
+
+def scripted_config(channel: str, **extra):
+    """A daq on ``channel`` with no simulated bench (the test plays the bench)."""
+    return load_bench_config(None, **{"bus.channel": channel, "sim.enabled": False, **extra})
+
+
+@pytest.fixture
+def scripted(zenoh_pair, channel):
+    """(daq service armed on a scripted bench, bench, client session, sample collector)."""
+    service_session, client = zenoh_pair
+    cfg = scripted_config(channel, **{"watchdog.arm_on_start": True, "watchdog.periods": 1000,
+                                      "watchdog.wall_timeout_s": 30.0})
+    bench = ScriptedBench(channel)
+    samples = Collector(client, KEYS.sample, SAMPLE)
+    with DaqService(cfg, service_session) as daq:
+        wait_subscribed(service_session, KEYS.sample)
+        wait_subscribed(client, KEYS.command)
+        yield daq, bench, client, samples
+    samples.close()
+    bench.close()
+
+
+def command(seq, sample_seq, current=0.1, enable=True):
+    return COMMAND.encode(AmplifierCommand(seq, sample_seq, time.time_ns(), current, enable))
+
+
+def test_samples_arrive_in_order_without_gaps_for_5_s(zenoh_pair, channel):
+    service_session, client = zenoh_pair
+    cfg = load_bench_config(None, **{"bus.channel": channel})  # simulated bench, real time
+    seqs = Collector(client, KEYS.sample, SAMPLE)
+    with DaqService(cfg, service_session):
+        wait_subscribed(service_session, KEYS.sample)
+        first = seqs.get(timeout=10).seq
+        time.sleep(5.0)
+        got = [s.seq for s in seqs.drain(0)]
+    seqs.close()
+    assert got == list(range(first + 1, first + 1 + len(got)))
+    # 1 kHz bench; the simulated bench skips cycles rather than bursting after a stall of the
+    # machine (daq.sim.node), so a loaded CI machine may see fewer, but never a gap.
+    assert 4000 <= len(got) <= 5100
+
+
+def test_command_reaches_the_bus_as_the_right_frame(scripted):
+    daq, bench, client, samples = scripted
+    seq = bench.send_cycle(1e-3)
+    assert samples.get().position_m == pytest.approx(1e-3, abs=5e-8)
+    client.put(KEYS.command, command(1, seq, current=0.5))
+    (frame,) = bench.commands()
+    assert frame["CurrentDemand"] == pytest.approx(0.5, abs=1e-4)
+    assert frame["Enable"] == 1 and frame["AnswersAlive"] == seq
+
+
+def test_command_is_clamped_in_magnitude_and_slew(scripted):
+    daq, bench, client, samples = scripted
+    seq = bench.send_cycle()
+    samples.get()
+    client.put(KEYS.command, command(1, seq, current=3.0))  # beyond the 2 A limit, slew 2 A/ms
+    (frame,) = bench.commands()
+    assert frame["CurrentDemand"] == pytest.approx(2.0, abs=1e-4)
+    seq = bench.send_cycle()
+    samples.get()
+    client.put(KEYS.command, command(2, seq, current=-2.0))  # −4 A in one period: slew-limited
+    (frame,) = bench.commands()
+    assert frame["CurrentDemand"] == pytest.approx(0.0, abs=1e-4)
+
+
+def test_watchdog_trips_within_n_plus_one_periods_and_stays_tripped(zenoh_pair, channel):
+    service_session, client = zenoh_pair
+    n = 3
+    cfg = scripted_config(channel, **{"watchdog.arm_on_start": True, "watchdog.periods": n,
+                                      "watchdog.wall_timeout_s": 30.0})
+    bench = ScriptedBench(channel)
+    samples = Collector(client, KEYS.sample, SAMPLE)
+    events = Collector(client, KEYS.event, EVENT)
+    with DaqService(cfg, service_session) as daq:
+        wait_subscribed(service_session, KEYS.sample)
+        wait_subscribed(client, KEYS.command)
+        for k in range(5):  # a healthy loop
+            seq = bench.send_cycle()
+            samples.get()
+            client.put(KEYS.command, command(k + 1, seq))
+            assert bench.commands(0.5)[0]["Enable"] == 1
+        last_answered = seq
+        frames_after_stop = []
+        for _ in range(n + 1):  # the controller goes silent
+            bench.send_cycle()
+            samples.get()
+            frames_after_stop += bench.commands(0.05)
+        assert [f["Enable"] for f in frames_after_stop] == [0], frames_after_stop
+        assert frames_after_stop[0]["AnswersAlive"] == last_answered + n + 1
+        assert frames_after_stop[0]["CurrentDemand"] == 0.0
+        assert wait_for(lambda: any(e.kind == EventKind.WATCHDOG_TRIP for e in events.drain(0)))
+        for k in range(3):  # fresh valid commands do not resume it
+            seq = bench.send_cycle()
+            samples.get()
+            client.put(KEYS.command, command(100 + k, seq))
+            assert all(f["Enable"] == 0 for f in bench.commands(0.05))
+        assert query_json(client, KEYS.status)["rejected_commands"]["DISARMED"] == 3
+        assert query_json(client, KEYS.arm, {"by": "test"})["armed"] is True
+        seq = bench.send_cycle()
+        samples.get()
+        client.put(KEYS.command, command(1, seq, current=0.2))  # a restarted controller
+        frames = bench.commands(0.3)
+        assert frames[-1]["Enable"] == 1 and frames[-1]["CurrentDemand"] == pytest.approx(0.2)
+        assert daq.gate.trips == 1
+    for c in (samples, events):
+        c.close()
+    bench.close()
+
+
+def test_wall_clock_watchdog_trips_when_the_bench_stalls(zenoh_pair, channel):
+    service_session, client = zenoh_pair
+    cfg = scripted_config(channel, **{"watchdog.arm_on_start": True,
+                                      "watchdog.wall_timeout_s": 0.05})
+    bench = ScriptedBench(channel)
+    with DaqService(cfg, service_session) as daq:
+        seq = bench.send_cycle()
+        frames = bench.commands(0.3)  # no sample follows, no command comes
+        assert frames and frames[0]["Enable"] == 0 and frames[0]["AnswersAlive"] == seq
+        assert not daq.gate.armed and "s" in daq.gate.trip_reason
+    bench.close()
+
+
+def test_invalid_commands_never_reach_the_bus(scripted):
+    daq, bench, client, samples = scripted
+    for k in range(4):
+        bench.send_cycle()
+        samples.get()
+    latest = bench.k
+    client.put(KEYS.command, command(10, latest, current=0.25))  # valid
+    assert len(bench.commands()) == 1
+    bad = [command(11, latest, current=math.nan), command(12, latest, current=math.inf),
+           command(13, latest, current=-math.inf), command(14, latest, current=5.0),
+           command(15, latest, current=-3.3),
+           command(10, latest, current=0.3),  # replayed sequence number
+           command(9, latest, current=0.3),  # older sequence number
+           command(16, latest - 1, current=0.3),  # answers an older sample than accepted
+           command(17, latest + 1, current=0.3),  # a sample that does not exist yet
+           b"\x00\x01\x00\x00garbage"]  # malformed payload
+    for payload in bad:
+        client.put(KEYS.command, payload)
+    assert bench.commands(0.5) == []
+    for k in range(3):
+        bench.send_cycle()
+        samples.get()
+    client.put(KEYS.command, command(18, latest, current=0.3))  # 3 periods old: stale
+    assert bench.commands(0.3) == []
+    rejected = query_json(client, KEYS.status)["rejected_commands"]
+    assert rejected == {"NON_FINITE": 3, "OUT_OF_RANGE": 2, "OUT_OF_SEQUENCE": 3,
+                        "FUTURE_SAMPLE": 1, "MALFORMED": 1, "STALE": 1}
