@@ -53,6 +53,15 @@ class DaqService:
 
     # -- lifecycle ----------------------------------------------------------------------------
     def start(self) -> "DaqService":
+        """Declare on zenoh, start the bench (if simulated) and the threads."""
+        try:
+            self._start()
+        except BaseException:
+            self.close()
+            raise
+        return self
+
+    def _start(self) -> None:
         if self.cfg.can_log:
             self.can_log = can.Logger(self.cfg.can_log)
         s, k = self.session, self.keys
@@ -61,9 +70,8 @@ class DaqService:
         self._samples = s.declare_publisher(k.sample, express=True,
                                             priority=zenoh.Priority.REAL_TIME,
                                             congestion_control=zenoh.CongestionControl.BLOCK)
-        self._events = s.declare_publisher(k.event)
-        self.events = EventSink(lambda e: self._events.put(EVENT.encode(e)))
-        self._declared += [self._samples, self._events,
+        self._event_pub = s.declare_publisher(k.event)
+        self._declared += [self._samples, self._event_pub,
                            s.declare_subscriber(k.command, self._on_command_sample),
                            s.declare_queryable(k.status, self._on_status),
                            s.declare_queryable(k.arm, self._on_arm),

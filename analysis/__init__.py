@@ -1,0 +1,1 @@
+"""Analysis of valvebench runs: archive reading, metrics, identification and reports."""

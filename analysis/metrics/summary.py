@@ -1,0 +1,71 @@
+"""Flat, JSON-friendly summaries of a run's metrics (SI: m, s; NaN becomes None)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict
+from typing import Any
+
+import pandas as pd
+
+from .band import DEFAULT_SETTLE_S, error_band
+from .dead_zone import dead_zone_lag
+from .health import event_counts, sample_gaps
+from .reversal import DEFAULT_MIN_SPACING_S, reversal_dwell
+from .velocity import DEFAULT_SMOOTHING_S
+
+
+def summarise(x_ref: pd.Series, x_m: pd.Series, *, dead_band_m: float,
+              dwell_threshold_m_s: float, v_hat: pd.Series | None = None,
+              v_ref: pd.Series | None = None, settle_s: float = DEFAULT_SETTLE_S,
+              window_s: tuple[float, float] | None = None,
+              min_spacing_s: float = DEFAULT_MIN_SPACING_S,
+              smoothing_s: float = DEFAULT_SMOOTHING_S) -> dict[str, Any]:
+    """Error band, dead-zone lag and reversal dwell of ``x_m`` against ``x_ref`` as a flat dict.
+
+    Arguments as for :func:`error_band`, :func:`dead_zone_lag` and :func:`reversal_dwell`.
+    ``dead_zone_lag_s`` and ``reversal_dwell_s`` list the completed passages/reversals only
+    (their times in ``*_t_s``); incomplete ones are counted and their times listed.
+    """
+    band = error_band(x_m, x_ref, settle_s=settle_s, window_s=window_s)
+    dz = dead_zone_lag(x_ref, x_m, dead_band_m=dead_band_m)
+    rd = reversal_dwell(x_ref, threshold_m_s=dwell_threshold_m_s, v_hat=v_hat, x_m=x_m,
+                        v_ref=v_ref, min_spacing_s=min_spacing_s, smoothing_s=smoothing_s)
+    return {
+        "error_band_m": list(band.band), "error_rms_m": band.rms, "error_mean_m": band.mean,
+        "error_max_abs_m": band.max_abs, "error_p1_m": band.p1, "error_p99_m": band.p99,
+        "error_n_samples": band.n_samples, "error_window_s": list(band.window),
+        "dead_zone_band_m": dead_band_m,
+        "dead_zone_lag_s": [p.lag_s for p in dz.passages if p.completed],
+        "dead_zone_t_s": [p.t_ref_exit_s for p in dz.passages if p.completed],
+        "dead_zone_lag_max_s": _json(dz.max_lag_s), "dead_zone_passages": len(dz.passages),
+        "dead_zone_incomplete": dz.n_incomplete,
+        "dead_zone_incomplete_t_s": [p.t_ref_exit_s for p in dz.passages if not p.completed],
+        "reversal_threshold_m_s": dwell_threshold_m_s,
+        "reversal_dwell_s": [r.dwell_s for r in rd.reversals if r.completed],
+        "reversal_t_s": [r.t_reversal_s for r in rd.reversals if r.completed],
+        "reversal_dwell_max_s": _json(rd.max_dwell_s), "reversals": len(rd.reversals),
+        "reversal_incomplete": rd.n_incomplete,
+        "reversal_incomplete_t_s": [r.t_reversal_s for r in rd.reversals if not r.completed],
+    }
+
+
+def summarise_health(samples: pd.DataFrame | None = None, events: pd.DataFrame | None = None,
+                     *, period_s: float | None = None) -> dict[str, Any]:
+    """Sample gaps and event counts as a flat dict (``events_<kind>`` per kind, lower case)."""
+    out: dict[str, Any] = {}
+    if samples is not None:
+        gaps = sample_gaps(samples, period_s=period_s)
+        out.update({f"samples_{k}" if k == "n_samples" else k: _json(v)
+                    for k, v in asdict(gaps).items()})
+    if events is not None:
+        counts = event_counts(events)
+        out["deadline_misses"] = counts.occurrences["DEADLINE_MISS"]
+        out["watchdog_trips"] = counts.occurrences["WATCHDOG_TRIP"]
+        out["sample_gap_events"] = counts.occurrences["SAMPLE_GAP"]
+        out.update({f"events_{k.lower()}": v for k, v in counts.occurrences.items()})
+    return out
+
+
+def _json(value: float | int) -> float | int | None:
+    return None if isinstance(value, float) and not math.isfinite(value) else value
