@@ -77,7 +77,9 @@ class DaqService:
                            s.declare_queryable(k.arm, self._on_arm),
                            s.liveliness().declare_token(k.alive("daq"))]
         if self.cfg.sim.enabled and not self.cfg.replay.file:
-            self._start_sim()
+            self._create_sim()
+            if not self._lockstep:
+                self.sim.start()
         self.acquisition.start()
         self._timer.start()
         self.events.emit(EventKind.SERVICE_START, detail=f"daq on {self.bus.channel_info}")
@@ -88,7 +90,11 @@ class DaqService:
         if self._event_pub is not None:
             self._event_pub.put(EVENT.encode(event))
 
-    def _start_sim(self) -> None:
+    @property
+    def _lockstep(self) -> bool:
+        return self.sim is not None and self.cfg.sim.mode == "lockstep"
+
+    def _create_sim(self) -> None:
         from .sim.params import load_params
         from .sim.plant import make_plant
         from .sim.node import SimBenchNode
@@ -101,7 +107,6 @@ class DaqService:
         self.sim = SimBenchNode(open_sim_bus(self.cfg), plant, self.cfg.period_s,
                                 lockstep=self.cfg.sim.mode == "lockstep",
                                 on_truth=lambda t: truth.put(TRUTH.encode(t)))
-        self.sim.start()
 
     def close(self) -> None:
         """Stop threads, send the safe command, close buses and log; idempotent."""
@@ -174,12 +179,14 @@ class DaqService:
             self._log_frame(frame)
 
     def _tick(self) -> None:
-        """Wall-clock watchdog; while disarmed, the safe command at most once per sample."""
+        """Wall-clock watchdog; while disarmed, the safe command at most once per sample (a
+        real amplifier wants a steady command stream; a lock-step bench just waits instead)."""
         while not self._stop.wait(self.cfg.period_s):
             with self._lock:
                 tripped = self.gate.check_wall(time.monotonic())
                 latest = self.gate.latest_sample
-                if tripped is not None or (not self.gate.armed and latest > self._last_safe_sample):
+                keepalive = not self._lockstep and not self.gate.armed
+                if tripped is not None or (keepalive and latest > self._last_safe_sample):
                     self._send(self.gate.safe_output())
             if tripped is not None:
                 self._tripped(latest)
@@ -210,8 +217,15 @@ class DaqService:
 
     # -- run control --------------------------------------------------------------------------
     def arm(self, by: str) -> None:
+        """(Re-)arm the watchdog. A lock-step bench starts on its first arm (so that the
+        controller sees sample 0) and is moved on by one safe command on a re-arm (so that the
+        controller gets a fresh sample to answer)."""
         with self._lock:
             self.gate.arm(time.monotonic())
+            if self._lockstep and self.gate.latest_sample >= 0:
+                self._send(self.gate.safe_output())
+            if self._lockstep and not self.sim.started:
+                self.sim.start()
         self.events.emit(EventKind.ARMED, detail=f"armed by {by}", sample_seq=self.gate.latest_sample)
 
     def disarm(self, by: str) -> None:

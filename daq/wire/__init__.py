@@ -8,10 +8,13 @@ from .keys import DEFAULT_BENCH_ID, BenchKeys
 from .messages import (
     COMMAND,
     EVENT,
+    STATE,
     SAMPLE,
     TRUTH,
     AmplifierCommand,
     BadFrame,
+    ControlLaw,
+    ControllerState,
     BenchEvent,
     BenchSample,
     BenchStatus,
@@ -22,7 +25,8 @@ from .messages import (
 
 __all__ = [
     "MESSAGE_ENCODING", "SCHEMA_ENCODING", "Codec", "CodecError", "DEFAULT_BENCH_ID",
-    "BenchKeys", "COMMAND", "EVENT", "SAMPLE", "TRUTH", "AmplifierCommand", "BadFrame",
+    "BenchKeys", "COMMAND", "EVENT", "SAMPLE", "STATE", "TRUTH", "AmplifierCommand",
+    "BadFrame", "ControlLaw", "ControllerState",
     "BenchEvent", "BenchSample", "BenchStatus", "EventKind", "RejectReason", "SimTruth",
     "codec_for_key",
 ]
@@ -31,4 +35,4 @@ __all__ = [
 def codec_for_key(keys: BenchKeys, key: str) -> Codec | None:
     """The codec of the messages published on ``key``, or None for keys without one."""
     return {keys.sample: SAMPLE, keys.command: COMMAND, keys.event: EVENT,
-            keys.truth: TRUTH}.get(key)
+            keys.truth: TRUTH, keys.state: STATE}.get(key)

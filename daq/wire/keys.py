@@ -11,6 +11,7 @@ key                              publisher   payload
 ``<root>/daq/status``           daq         queryable: JSON status and counters
 ``<root>/daq/arm``              daq         queryable: arm / re-arm the command watchdog
 ``<root>/controller/command``   controller  :class:`~daq.wire.messages.AmplifierCommand`
+``<root>/controller/state``     controller  :class:`~daq.wire.messages.ControllerState`
 ``<root>/sim/truth``            sim bench   :class:`~daq.wire.messages.SimTruth`
 ``<root>/alive/<service>``      any         liveliness token
 ==============================  ==========  =============================================
@@ -70,6 +71,10 @@ class BenchKeys:
     @property
     def command(self) -> str:
         return f"{self.root}/controller/command"
+
+    @property
+    def state(self) -> str:
+        return f"{self.root}/controller/state"
 
     @property
     def truth(self) -> str:

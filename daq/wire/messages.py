@@ -124,8 +124,42 @@ class SimTruth(NamedTuple):
     sigma2_n_s_m: F64
 
 
+class ControlLaw(enum.IntEnum):
+    PID = 1
+    FEEDFORWARD = 2
+    ADAPTIVE = 3
+
+
+class ControllerState(NamedTuple):
+    """The controller's view after answering sample ``sample_seq`` (bench time ``stamp_ns``).
+
+    Estimator and observer states follow DESIGN section 3; fields a law does not have are NaN.
+    """
+
+    sample_seq: U64
+    stamp_ns: U64
+    x_ref_m: F64  # reference x_d
+    v_ref_m_s: F64
+    x_hat_m: F64  # Kalman estimates
+    v_hat_m_s: F64
+    v_hat_var: F64  # variance of v̂ ((m/s)²)
+    error_m: F64  # measured e = x_m − x_d
+    eps_m_s: F64  # ε = ė + λ·e
+    z0_hat_m: F64
+    z1_hat_m: F64
+    sigma0_hat_n_m: F64
+    sigma1_hat_n_s_m: F64
+    sigma_hat_n_s_m: F64
+    force_n: F64  # force demand u
+    current_a: F64  # pilot-current command sent
+    compute_us: F64  # wall time of this step (µs)
+    law: U8  # ControlLaw
+
+
 SAMPLE = Codec(BenchSample, f"{SCHEMA_PACKAGE}/BenchSample", version=1)
 COMMAND = Codec(AmplifierCommand, f"{SCHEMA_PACKAGE}/AmplifierCommand", version=1)
 EVENT = Codec(BenchEvent, f"{SCHEMA_PACKAGE}/BenchEvent", version=1,
               doc={"kind": "EventKind", "code": "RejectReason or BadFrame for those kinds"})
 TRUTH = Codec(SimTruth, f"{SCHEMA_PACKAGE}/SimTruth", version=1)
+STATE = Codec(ControllerState, f"{SCHEMA_PACKAGE}/ControllerState", version=1,
+              doc={"law": "ControlLaw: 1 PID, 2 PID + LuGre feed-forward, 3 adaptive LuGre"})

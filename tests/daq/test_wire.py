@@ -10,7 +10,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from daq import frames
-from daq.wire import COMMAND, EVENT, SAMPLE, TRUTH, BenchKeys, CodecError, codec_for_key
+from daq.wire import COMMAND, EVENT, SAMPLE, STATE, TRUTH, BenchKeys, CodecError, codec_for_key
 from daq.wire.cdr import field_types
 from daq.wire.dbc import bench_database
 
@@ -26,7 +26,7 @@ def messages(codec):
     return st.builds(codec.cls, *[PRIMITIVE[kind] for _, kind in field_types(codec.cls)])
 
 
-@pytest.mark.parametrize("codec", [SAMPLE, COMMAND, EVENT, TRUTH], ids=lambda c: c.schema_name)
+@pytest.mark.parametrize("codec", [SAMPLE, COMMAND, EVENT, TRUTH, STATE], ids=lambda c: c.schema_name)
 @given(data=st.data())
 def test_every_wire_message_round_trips(codec, data):
     msg = data.draw(messages(codec))
@@ -68,6 +68,7 @@ def test_every_published_key_has_its_codec():
     assert codec_for_key(keys, keys.sample) is SAMPLE
     assert codec_for_key(keys, keys.command) is COMMAND
     assert codec_for_key(keys, keys.truth) is TRUTH
+    assert codec_for_key(keys, keys.state) is STATE
     assert codec_for_key(keys, keys.status) is None
     with pytest.raises(ValueError):
         BenchKeys("a/b")

@@ -1,0 +1,51 @@
+"""The simulated bench and the daq's command path in one process: no CAN bus, no zenoh.
+
+The controller's offline mode steps this. It runs the very code of a lock-step run, the same
+frames through the same DBC, the same sample assembly and the same :class:`CommandGate`
+(validation, clamping, watchdog), so offline and lock-step runs give the same numbers.
+"""
+
+from __future__ import annotations
+
+from .. import frames
+from ..actuation import CommandGate, Output
+from ..config import BenchConfig
+from ..wire.messages import AmplifierCommand, BenchSample, RejectReason, SimTruth
+from .api import Plant
+from .cycle import BenchCycle
+
+
+class OfflineBench:
+    """A lock-step bench stepped by the caller: read :attr:`sample`, answer with
+    :meth:`command`, repeat. The gate is armed from the start."""
+
+    def __init__(self, plant: Plant, cfg: BenchConfig):
+        self.cycle = BenchCycle(plant, cfg.period_s)
+        self.gate = CommandGate(cfg.command, cfg.watchdog, cfg.period_s)
+        self._assembler = frames.SampleAssembler()
+        self._counter = 0
+        self.sample = self._read()
+        self.gate.arm(0.0)
+
+    def truth(self) -> SimTruth:
+        """Ground truth at the current sample."""
+        return self.cycle.truth()
+
+    def command(self, cmd: AmplifierCommand) -> Output | RejectReason:
+        """Answer the current sample and advance one period; returns what the gate made of it."""
+        result = self.gate.on_command(cmd, 0.0)
+        out = result if isinstance(result, Output) else self.gate.safe_output()
+        frame = frames.command_frame(out.current_a, out.enable, self._counter, out.sample_seq)
+        self._counter = (self._counter + 1) & 0xFF
+        self.cycle.take_command(frames.decode(frame)[1])
+        self.cycle.advance()
+        self.sample = self._read()
+        self.gate.on_sample(self.sample.seq, 0.0)  # the watchdog, as in the daq
+        return result
+
+    def _read(self) -> BenchSample:
+        sample = None
+        for frame in self.cycle.frames():
+            sample = self._assembler.feed(*frames.decode(frame))
+        assert sample is not None
+        return sample
