@@ -148,11 +148,11 @@ class DaqService:
 
     # -- the bench side -----------------------------------------------------------------------
     def _on_sample(self, sample: BenchSample) -> None:
-        self._samples.put(SAMPLE.encode(sample))
-        with self._lock:
+        with self._lock:  # the gate learns of the sample before anyone can answer it
             out = self.gate.on_sample(sample.seq, time.monotonic())
             if out is not None:
                 self._send(out)
+        self._samples.put(SAMPLE.encode(sample))
         if out is not None:
             self._tripped(sample.seq)
 

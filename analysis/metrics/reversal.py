@@ -19,13 +19,16 @@ class Reversal:
     """One reversal of the reference velocity, ``direction`` the new sign (±1).
 
     The spool is stuck from ``t_stop_s`` (|v̂| fell below the threshold) to ``t_move_s`` (v̂
-    reached the threshold in the new direction); ``dwell_s = t_move_s − max(t_stop_s,
-    t_reversal_s)``, ≥ 0. NaN (``completed`` False) if the spool did not move in the new
-    direction before the next reversal or the end of the data.
+    reached the threshold in the new direction). The reference itself needs until
+    ``t_ref_move_s`` to reach the threshold speed again, so only the time beyond it counts:
+    ``dwell_s = t_move_s − max(t_stop_s, t_ref_move_s)``, ≥ 0 (a spool that follows the
+    reference exactly has no dwell, whatever the threshold). NaN (``completed`` False) if the
+    spool did not move in the new direction before the next reversal or the end of the data.
     """
 
     t_reversal_s: float
     direction: int
+    t_ref_move_s: float
     t_stop_s: float
     t_move_s: float
     dwell_s: float
@@ -68,26 +71,36 @@ def reversal_dwell(x_ref: pd.Series, *, threshold_m_s: float, v_hat: pd.Series |
     vr = s["v_ref"] if v_ref is not None else np.gradient(s["x_ref"], t)
     vh = s["v_hat"] if v_hat is not None else smoothed_slope(t, s["x_m"], smoothing_s)
     t_rev, direction = reversals(t, vr, min_spacing_s)
-    return _dwells(t, vh, threshold_m_s, t_rev, direction)
+    return _dwells(t, vh, vr, threshold_m_s, t_rev, direction)
 
 
-def _dwells(t: np.ndarray, vh: np.ndarray, thr: float, t_rev: np.ndarray,
-            direction: np.ndarray) -> ReversalDwell:
+def _move_times(t: np.ndarray, v: np.ndarray, thr: float, t_rev: np.ndarray,
+                direction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(sample index, time) at which ``v`` first reaches ±thr in the new direction after
+    each reversal, before the next one; −1 / NaN where it does not."""
     i_rev = np.searchsorted(t, t_rev, side="left")
     i_move = np.full(t_rev.size, -1)
     for d in (1, -1):
         sel = direction == d
-        i_move[sel] = _first_moving(vh, d * thr, i_rev[sel])
+        i_move[sel] = _first_moving(v, d * thr, i_rev[sel])
     ok = i_move >= 0
     t_move = np.full(t_rev.size, np.nan)
-    t_move[ok] = _onset_time(t, vh, direction[ok] * thr, i_move[ok])
+    t_move[ok] = _onset_time(t, v, direction[ok] * thr, i_move[ok])
     t_move[~(t_move < np.r_[t_rev[1:], np.inf])] = np.nan
+    return i_move, t_move
+
+
+def _dwells(t: np.ndarray, vh: np.ndarray, vr: np.ndarray, thr: float, t_rev: np.ndarray,
+            direction: np.ndarray) -> ReversalDwell:
+    i_move, t_move = _move_times(t, vh, thr, t_rev, direction)
+    t_ref_move = np.fmax(_move_times(t, vr, thr, t_rev, direction)[1], t_rev)
     ok = np.isfinite(t_move)
     t_stop = np.full(t_rev.size, np.nan)
     t_stop[ok] = _stop_time(t, vh, thr, i_move[ok], t_move[ok], direction[ok])
-    dwell = np.maximum(t_move - np.maximum(t_stop, t_rev), 0.0)
-    out = tuple(Reversal(float(a), int(b), float(c), float(m), float(w), bool(np.isfinite(w)))
-                for a, b, c, m, w in zip(t_rev, direction, t_stop, t_move, dwell))
+    dwell = np.maximum(t_move - np.maximum(t_stop, t_ref_move), 0.0)
+    out = tuple(Reversal(float(a), int(b), float(r), float(c), float(m), float(w),
+                         bool(np.isfinite(w)))
+                for a, b, r, c, m, w in zip(t_rev, direction, t_ref_move, t_stop, t_move, dwell))
     done = dwell[np.isfinite(dwell)]
     return ReversalDwell(out, float(done.max()) if done.size else float("nan"))
 

@@ -24,8 +24,9 @@ class OfflineBench:
         self.gate = CommandGate(cfg.command, cfg.watchdog, cfg.period_s)
         self._assembler = frames.SampleAssembler()
         self._counter = 0
+        self.gate.arm(0.0)  # as a lock-step daq: armed first, then the bench starts
         self.sample = self._read()
-        self.gate.arm(0.0)
+        self.gate.on_sample(self.sample.seq, 0.0)
 
     def truth(self) -> SimTruth:
         """Ground truth at the current sample."""

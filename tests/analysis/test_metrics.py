@@ -227,15 +227,16 @@ def test_reversal_dwell_known_holds_with_v_hat() -> None:
     r = reversal_dwell(ref, threshold_m_s=SPEED / 2, v_hat=series(t, v))
     assert [x.t_reversal_s for x in r.reversals] == pytest.approx(range(1, 8), abs=1e-9)
     assert [x.direction for x in r.reversals] == [-1, 1] * 3 + [-1]
-    assert [x.dwell_s for x in r.reversals] == pytest.approx(HOLDS, abs=1e-9)
-    assert r.max_dwell_s == pytest.approx(0.40, abs=1e-9)
+    # the differenced triangle reaches the threshold half a sample after the corner
+    assert [x.dwell_s for x in r.reversals] == pytest.approx(HOLDS, abs=0.5 / FS + 1e-9)
+    assert r.max_dwell_s == pytest.approx(0.40, abs=0.5 / FS + 1e-9)
 
 
 def test_reversal_dwell_from_differentiated_position() -> None:
     t, ref, v = triangle_case()
     pos = np.concatenate([[0.0], np.cumsum((v[1:] + v[:-1]) / 2 * np.diff(t))]) - A_TRI
     r = reversal_dwell(ref, threshold_m_s=SPEED / 2, x_m=series(t, pos))
-    assert [x.dwell_s for x in r.reversals] == pytest.approx(HOLDS, abs=1e-5)
+    assert [x.dwell_s for x in r.reversals] == pytest.approx(HOLDS, abs=0.5 / FS + 1e-5)
 
 
 def test_reversal_dwell_of_perfect_follower_on_sine() -> None:
@@ -246,8 +247,23 @@ def test_reversal_dwell_of_perfect_follower_on_sine() -> None:
     r = reversal_dwell(ref, threshold_m_s=thr, v_hat=v, v_ref=v)
     expected = math.asin(thr / (amp * w)) / w  # time to reach thr after the reversal
     assert [x.t_reversal_s for x in r.reversals] == pytest.approx([5, 15, 25, 35], abs=1e-6)
-    assert [x.dwell_s for x in r.reversals] == pytest.approx([expected] * 4, abs=1e-6)
+    assert [x.t_ref_move_s for x in r.reversals] == pytest.approx(
+        [5 + expected, 15 + expected, 25 + expected, 35 + expected], abs=1e-6)
+    assert [x.dwell_s for x in r.reversals] == [0.0] * 4  # it does what the reference does
     assert r.reversals[0].t_stop_s == pytest.approx(5 - expected, abs=1e-6)
+
+
+def test_reversal_dwell_counts_only_the_time_beyond_the_reference() -> None:
+    amp, w, thr, lag = 7.5e-3, 0.1 * np.pi, 0.5e-3, 0.25
+    t = time(40.0) + 0.0003
+    ref = series(t, amp * np.sin(w * t))
+    v_ref = amp * w * np.cos(w * t)
+    v = v_ref.copy()
+    for t_r in (5.0, 15.0, 25.0, 35.0):  # the spool sticks for 0.25 s beyond the reference
+        t_mv = t_r + math.asin(thr / (amp * w)) / w
+        v[(t > t_r) & (t < t_mv + lag)] = 0.0
+    r = reversal_dwell(ref, threshold_m_s=thr, v_hat=series(t, v), v_ref=series(t, v_ref))
+    assert [x.dwell_s for x in r.reversals] == pytest.approx([lag] * 4, abs=2e-3)
 
 
 def test_reversal_dwell_never_moves_again() -> None:
@@ -256,7 +272,7 @@ def test_reversal_dwell_never_moves_again() -> None:
     r = reversal_dwell(ref, threshold_m_s=SPEED / 2, v_hat=series(t, v))
     assert r.n_incomplete == 1 and not r.reversals[-1].completed
     assert math.isnan(r.reversals[-1].dwell_s)
-    assert r.max_dwell_s == pytest.approx(0.35, abs=1e-9)
+    assert r.max_dwell_s == pytest.approx(0.35, abs=0.5 / FS + 1e-9)
 
 
 def test_reversal_dwell_leading_spool_has_zero_dwell() -> None:

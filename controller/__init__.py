@@ -1,0 +1,1 @@
+"""Spool-position controller: reference profiles, Kalman velocity estimator, control laws, actuator map."""

@@ -1,0 +1,90 @@
+"""``valvebench controller`` (the zenoh service) and ``valvebench simulate`` (offline)."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import time
+
+import zenoh
+
+from daq.config import load_bench_config
+from daq.service_cli import add_bench_arguments
+from daq.shutdown import stop_on_signals
+from daq.zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, zenoh_config
+
+from controller.service import ControllerService
+from controller.setup import DEFAULT_PROFILE, FIDELITIES, load_named_profile, make_loop
+from controller.tuning import LAWS, load_tuning
+
+log = logging.getLogger("controller")
+
+
+def add_law_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--tuning", metavar="FILE.toml", help="controller tuning (default: packaged)")
+    p.add_argument("--friction", metavar="FILE.toml",
+                   help="friction parameters (identification output) for feed-forward and as "
+                        "the adaptive law's start")
+    p.add_argument("--profile", default=DEFAULT_PROFILE,
+                   help=f"test profile: packaged name or FILE.toml (default {DEFAULT_PROFILE})")
+    p.add_argument("--duration", type=float, metavar="S", help="override the profile duration")
+    p.add_argument("--fidelity", choices=FIDELITIES, default="main_stage",
+                   help="bench fidelity, selects the actuator map")
+
+
+def tuning_from(args: argparse.Namespace):
+    from controller.laws.friction import load_friction
+
+    return load_tuning(args.tuning, load_friction(args.friction) if args.friction else None)
+
+
+def add_subparser(subparsers) -> None:
+    p = subparsers.add_parser("controller", help="controller service (answers bench samples)",
+                              description=__doc__)
+    add_bench_arguments(p)
+    add_zenoh_arguments(p)
+    add_law_arguments(p)
+    p.add_argument("--law", choices=LAWS, default="adaptive")
+    p.add_argument("--seed", type=int, default=0, help="seed of a random-phase profile")
+    p.add_argument("--with-daq", action="store_true",
+                   help="run the daq in this process too (co-located, same zenoh session)")
+    p.add_argument("--arm", action="store_true", help="with --with-daq: arm the daq at start")
+    p.set_defaults(func=run_controller)
+
+
+def run_controller(args: argparse.Namespace) -> int:
+    bench = load_bench_config(args.bench_config, **({"bench_id": args.bench_id}
+                                                    if args.bench_id else {}))
+    tuning = tuning_from(args)
+    loop = make_loop(args.law, load_named_profile(args.profile, args.seed, args.duration),
+                     tuning, args.fidelity)
+    listen = [EMBEDDED_ENDPOINT] if args.with_daq else []
+    connect = [] if args.with_daq else [EMBEDDED_ENDPOINT]
+    stop = stop_on_signals()
+    with zenoh.open(zenoh_config(args, listen, connect)) as session, \
+            ControllerService(loop, session, bench.bench_id, tuning.period_s) as ctl:
+        daq = _colocated_daq(bench, session, args.arm) if args.with_daq else None
+        try:
+            log.info("controller running", extra={"law": args.law, "profile": args.profile,
+                                                   "bench_id": bench.bench_id,
+                                                   "colocated": daq is not None})
+            while not stop.wait(1.0) and not ctl.done.is_set():
+                log.info("controller", extra=ctl.counters())
+        finally:
+            if daq is not None:
+                daq.close()
+        counters = ctl.counters()
+    log.info("controller stopped", extra=counters)
+    return 0
+
+
+def _colocated_daq(bench, session, arm: bool):
+    """The daq on the controller's own session: samples reach the controller in-process."""
+    import dataclasses
+
+    from daq.service import DaqService
+
+    if arm:
+        bench = dataclasses.replace(bench, watchdog=dataclasses.replace(bench.watchdog,
+                                                                        arm_on_start=True))
+    return DaqService(bench, session).start()

@@ -1,0 +1,167 @@
+"""``valvebench simulate``: the controller comparison, offline (laws × seeds, same bench).
+
+Every run steps the simulated bench through the daq's own frame and command path
+(:mod:`daq.sim.offline`) and is judged by :func:`analysis.run.run_metrics`, on the true
+position from the bench's ground truth and on the measured one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from typing import Any
+
+from analysis.run import MetricOptions, run_metrics, run_tables_to_signals
+from daq.config import load_bench_config
+from daq.sim.params import load_params, scaled_friction, with_drift
+from daq.sim.plant import make_plant
+
+from controller.cli import add_law_arguments, tuning_from
+from controller.laws.adaptive import scaled_start
+from controller.setup import load_named_profile, make_loop
+from controller.simulate import run_offline
+from controller.tuning import LAWS
+
+#: the paper's steady-state error bands (m), DESIGN section 4
+PAPER_BANDS = {"adaptive": (-4.23e-5, 5.91e-5), "feedforward": (-1.51e-4, 0.76e-4)}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """What the comparison runs: laws × seeds on one bench configuration."""
+
+    laws: tuple[str, ...] = LAWS
+    seeds: tuple[int, ...] = (0,)
+    profile: str = "paper_sine_random_phase"
+    duration_s: float | None = None
+    bench_params: str | None = None  # plant parameter file (None = packaged)
+    bench_config: str | None = None
+    fidelity: str = "main_stage"
+    friction_scale: float = 1.0  # bench friction F_s, F_c × this
+    drift: tuple[float, float, float] | None = None  # (scale, t_start_s, t_end_s)
+    start_scale: float = 1.0  # adaptive estimates start at × this
+    tuning: str | None = None
+    friction: str | None = None
+    options: MetricOptions = field(default_factory=MetricOptions)
+
+
+def run_one(sc: Scenario, law: str, seed: int) -> dict[str, Any]:
+    """One offline run; its metrics, with law and seed."""
+    params = load_params(sc.bench_params)
+    if sc.friction_scale != 1.0:
+        params = scaled_friction(params, fs=sc.friction_scale, fc=sc.friction_scale)
+    if sc.drift is not None:
+        scale, t0, t1 = sc.drift
+        params = with_drift(params, fs_scale=scale, fc_scale=scale, t_start_s=t0, t_end_s=t1)
+    tuning = tuning_from(argparse.Namespace(tuning=sc.tuning, friction=sc.friction))
+    if sc.start_scale != 1.0:
+        tuning = tuning._replace(adaptive=scaled_start(tuning.adaptive, sc.start_scale))
+    loop = make_loop(law, load_named_profile(sc.profile, seed, sc.duration_s), tuning,
+                     sc.fidelity)
+    bench_cfg = load_bench_config(sc.bench_config)
+    tables = run_offline(loop, make_plant(params, seed=seed, fidelity=sc.fidelity), bench_cfg)
+    metrics = run_metrics(run_tables_to_signals(tables.state, tables.sample, tables.truth),
+                          sc.options)
+    return {"law": law, "seed": seed, **metrics}
+
+
+def compare(sc: Scenario, workers: int | None = None) -> dict[str, Any]:
+    """All runs of the scenario (in parallel processes) and the per-law aggregate."""
+    jobs = [(law, seed) for law in sc.laws for seed in sc.seeds]
+    workers = workers or min(len(jobs), os.cpu_count() or 1)
+    if workers > 1:
+        with ProcessPoolExecutor(workers) as pool:
+            runs = list(pool.map(run_one, [sc] * len(jobs), *zip(*jobs)))
+    else:
+        runs = [run_one(sc, law, seed) for law, seed in jobs]
+    return {law: aggregate([r for r in runs if r["law"] == law]) for law in sc.laws}
+
+
+def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """Figures over seeds: envelope of the bands, worst max |e|, RMS of RMS, all lags."""
+    def band(key: str) -> list[float]:
+        return [min(r[key][0] for r in runs), max(r[key][1] for r in runs)]
+
+    def every(key: str) -> list[float]:
+        return [x for r in runs for x in r[key]]
+
+    return {
+        "seeds": [r["seed"] for r in runs], "ground_truth": all(r["ground_truth"] for r in runs),
+        "error_band_m": band("error_band_m"),
+        "error_rms_m": math.sqrt(sum(r["error_rms_m"] ** 2 for r in runs) / len(runs)),
+        "error_max_abs_m": max(r["error_max_abs_m"] for r in runs),
+        "error_p1_m": min(r["error_p1_m"] for r in runs),
+        "error_p99_m": max(r["error_p99_m"] for r in runs),
+        "measured_error_band_m": band("measured_error_band_m"),
+        "measured_error_rms_m": math.sqrt(sum(r["measured_error_rms_m"] ** 2 for r in runs)
+                                          / len(runs)),
+        "dead_zone_lag_s": every("dead_zone_lag_s"),
+        "reversal_dwell_s": every("reversal_dwell_s"),
+        "runs": runs,
+    }
+
+
+def format_table(result: dict[str, Any]) -> str:
+    """A human-readable comparison (µm, ms), the paper's simulated bands beside."""
+    head = (f"{'law':<12} {'true band [µm]':>18} {'max|e| µm':>9} {'rms µm':>7} "
+            f"{'measured band [µm]':>20} {'dz lag max ms':>13} {'dwell max ms':>12} "
+            f"{'paper band [µm]':>17}")
+    lines = [head, "-" * len(head)]
+    for law, r in result.items():
+        paper = PAPER_BANDS.get(law)
+        lines.append(
+            f"{law:<12} {_band(r['error_band_m']):>18} {r['error_max_abs_m'] * 1e6:>9.1f} "
+            f"{r['error_rms_m'] * 1e6:>7.2f} {_band(r['measured_error_band_m']):>20} "
+            f"{_max_ms(r['dead_zone_lag_s']):>13} {_max_ms(r['reversal_dwell_s']):>12} "
+            f"{_band(paper) if paper else '—':>17}")
+    seeds = next(iter(result.values()))["seeds"]
+    lines.append(f"seeds {seeds[0]}..{seeds[-1]} ({len(seeds)}); true error from the bench's "
+                 "ground truth after the settling window")
+    return "\n".join(lines)
+
+
+def _band(b) -> str:
+    return f"[{b[0] * 1e6:+.1f}, {b[1] * 1e6:+.1f}]"
+
+
+def _max_ms(values: list[float]) -> str:
+    return f"{max(values) * 1e3:.1f}" if values else "—"
+
+
+def add_subparser(subparsers) -> None:
+    p = subparsers.add_parser("simulate", help="offline controller comparison (no zenoh)",
+                              description=__doc__)
+    add_law_arguments(p)
+    p.add_argument("--laws", default=",".join(LAWS), help="comma-separated (default: all)")
+    p.add_argument("--seeds", type=int, default=1, help="run seeds 0..N-1 (default 1)")
+    p.add_argument("--first-seed", type=int, default=0)
+    p.add_argument("--bench-params", metavar="FILE.toml", help="plant parameters")
+    p.add_argument("--bench-config", metavar="FILE.toml", help="bench configuration")
+    p.add_argument("--friction-scale", type=float, default=1.0,
+                   help="scale the bench's F_s and F_c (e.g. 0.7, 1.3)")
+    p.add_argument("--drift", type=float, nargs=3, metavar=("SCALE", "T0", "T1"),
+                   help="bench F_s, F_c ramp to SCALE between T0 and T1 s")
+    p.add_argument("--start-scale", type=float, default=1.0,
+                   help="adaptive estimates start at this multiple of the friction file")
+    p.add_argument("--workers", type=int, help="processes (default: cores)")
+    p.add_argument("--json", action="store_true", help="print the results as JSON")
+    p.set_defaults(func=run_simulate)
+
+
+def run_simulate(args: argparse.Namespace) -> int:
+    laws = tuple(x.strip() for x in args.laws.split(",") if x.strip())
+    for law in laws:
+        if law not in LAWS:
+            raise ValueError(f"--laws: unknown law {law!r}; expected {', '.join(LAWS)}")
+    sc = Scenario(laws, tuple(range(args.first_seed, args.first_seed + args.seeds)),
+                  args.profile, args.duration, args.bench_params, args.bench_config,
+                  args.fidelity, args.friction_scale,
+                  tuple(args.drift) if args.drift else None, args.start_scale, args.tuning,
+                  args.friction)
+    result = compare(sc, args.workers)
+    print(json.dumps(result, indent=1) if args.json else format_table(result))
+    return 0

@@ -1,0 +1,111 @@
+"""Adaptive LuGre friction compensation (DESIGN section 3, the paper's law corrected).
+
+e = x̂ − x_d, ε = ė + λ·e, v_r = desired velocity at t_k + lead, h = |v_r|/g(v_r):
+
+- u = −k·ε + m_m·(ẍ_d − λ·ė) + k_mk·x̂ + F_mk0·sign(x_d) + σ̂0·ẑ0 − σ̂1·h·ẑ1 + σ̂·v_r
+- ẑ0' = v_r − h·ẑ0 − γ0·ε,  ẑ1' = v_r − h·ẑ1 + γ1·h·ε   (exact exponential update)
+- σ̂0' = −r0·ε·ẑ0,  σ̂1' = r1·ε·h·ẑ1,  σ̂' = −r2·ε·v_r       (projected onto bounds)
+
+Discrete-loop measures: small γ (γ = 1 diverges at 1 kHz), v_r instead of v̂ in the observers,
+h and the σ̂ regressor, a dead band on ε and leakage towards the start values in the
+adaptation, adaptation and observer injection frozen while |x_d| < freeze_band_m, F_mk0·sign
+flipped preload_delay_s after the reference's zero crossing.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from controller.laws.common import Meas, ModelParams, observer_step, preload_sign, smooth_abs
+from controller.laws.friction import Friction, g
+
+
+class AdaptiveParams(NamedTuple):
+    """Gains (SI). Bounds are absolute values of the estimates."""
+
+    k: float  # ε gain (N·s/m)
+    lam: float  # λ (1/s)
+    gamma0: float  # observer injection of ẑ0 (-)
+    gamma1: float  # observer injection of ẑ1 (-)
+    r0: float  # adaptation gain of σ̂0 (N/m³)
+    r1: float  # adaptation gain of σ̂1 (N·s/m³)
+    r2: float  # adaptation gain of σ̂ (N·s/m³)
+    s0_bounds: tuple[float, float]  # projection of σ̂0 (N/m)
+    s1_bounds: tuple[float, float]  # projection of σ̂1 (N·s/m)
+    s_bounds: tuple[float, float]  # projection of σ̂ (N·s/m)
+    start: tuple[float, float, float]  # σ̂0, σ̂1, σ̂ at start (and leakage target)
+    model: ModelParams
+    friction: Friction  # shape of g(v) per direction
+    eps_deadband: float = 0.0  # dead band on ε for adaptation (m/s)
+    leakage: float = 0.0  # leakage rate towards ``start`` (1/s)
+    freeze_band_m: float = 10e-6  # adaptation/injection frozen while |x_d| < this (m)
+    lead_s: float = 1.5e-3  # ahead reference offset after t_k (s)
+    preload_delay_s: float = 0.3e-3  # F_mk0 flip delay after the zero crossing (s)
+    v_eps: float = 0.0  # smoothing of |v| in h (m/s)
+    preload_margin_m: float = math.inf  # flip only once s·x̂ >= −margin (m)
+
+
+class AdaptiveState(NamedTuple):
+    """Everything the controller publishes; units SI."""
+
+    x_hat: float = 0.0  # m
+    v_hat: float = 0.0  # m/s
+    eps: float = 0.0  # ε (m/s)
+    z0: float = 0.0  # ẑ0 (m)
+    z1: float = 0.0  # ẑ1 (m)
+    s0: float = 0.0  # σ̂0 (N/m)
+    s1: float = 0.0  # σ̂1 (N·s/m)
+    s: float = 0.0  # σ̂ (N·s/m)
+    u: float = 0.0  # force demand (N)
+    preload: float = 1.0  # sign applied to F_mk0
+
+
+def initial_state(p: AdaptiveParams) -> AdaptiveState:
+    """State at start: observers at zero, estimates at ``p.start``."""
+    s0, s1, s = p.start
+    return AdaptiveState(s0=s0, s1=s1, s=s)
+
+
+def _clip(x: float, b: tuple[float, float]) -> float:
+    return min(max(x, b[0]), b[1])
+
+
+def _adapt(st: AdaptiveState, eps: float, h: float, vr: float, dt: float,
+           p: AdaptiveParams) -> tuple[float, float, float]:
+    """Projected, dead-banded, leaky gradient step of (σ̂0, σ̂1, σ̂)."""
+    e = eps - min(max(eps, -p.eps_deadband), p.eps_deadband)
+    lk = p.leakage * dt
+    s0 = st.s0 - p.r0 * e * st.z0 * dt - lk * (st.s0 - p.start[0])
+    s1 = st.s1 + p.r1 * e * h * st.z1 * dt - lk * (st.s1 - p.start[1])
+    s = st.s - p.r2 * e * vr * dt - lk * (st.s - p.start[2])
+    return _clip(s0, p.s0_bounds), _clip(s1, p.s1_bounds), _clip(s, p.s_bounds)
+
+
+def step(t_s: float, period_s: float, m: Meas, st: AdaptiveState,
+         p: AdaptiveParams) -> tuple[float, AdaptiveState]:
+    """One step: (force demand u (N), new state)."""
+    e = m.x_hat - m.x_d
+    de = m.v_hat - m.v_d
+    eps = de + p.lam * e
+    vr = m.v_ahead
+    h = smooth_abs(vr, p.v_eps) / g(p.friction, vr)
+    active = abs(m.x_d) >= p.freeze_band_m
+    inj = eps if active else 0.0
+    z0 = observer_step(st.z0, vr - p.gamma0 * inj, h, period_s)
+    z1 = observer_step(st.z1, vr + p.gamma1 * h * inj, h, period_s)
+    s0, s1, s = _adapt(st, eps, h, vr, period_s, p) if active else (st.s0, st.s1, st.s)
+    pre, held = preload_sign(m, st.preload, p.lead_s, p.preload_delay_s, period_s,
+                             p.preload_margin_m)
+    mod = p.model
+    u = (-p.k * eps + mod.m_m * (m.a_ahead - p.lam * de) + mod.k_mk * m.x_hat
+         + mod.F_mk0 * pre + s0 * z0 - s1 * h * z1 + s * vr)
+    return u, AdaptiveState(m.x_hat, m.v_hat, eps, z0, z1, s0, s1, s, u, held)
+
+
+def scaled_start(p: AdaptiveParams, scale: float) -> AdaptiveParams:
+    """``p`` with the start values and the projection bounds multiplied by ``scale``."""
+    def sc(b: tuple[float, float]) -> tuple[float, float]:
+        return (b[0] * scale, b[1] * scale)
+    return p._replace(start=tuple(x * scale for x in p.start), s0_bounds=sc(p.s0_bounds),
+                      s1_bounds=sc(p.s1_bounds), s_bounds=sc(p.s_bounds))

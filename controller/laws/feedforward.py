@@ -1,0 +1,57 @@
+"""PID + fixed LuGre feed-forward (the paper's comparison law).
+
+u = PID(e) + m_m·ẍ_d + k_mk·x_d + F_mk0·sign(x_d) + F̂_f, where F̂_f = σ0·z + σ1·ż + σ2·v_d is
+the LuGre model with the given (identified, fixed) parameters driven by the desired velocity
+v_d at t_k + lead, ż = v_d − h·z, h = |v_d|/g(v_d) (per direction, exact update). All
+feed-forward terms use the reference ahead (the command acts one period later).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from controller.laws import pid
+from controller.laws.common import Meas, ModelParams, observer_step, preload_sign, smooth_abs
+from controller.laws.friction import Friction, g
+
+
+class FFParams(NamedTuple):
+    """PID gains, model and fixed friction parameters."""
+
+    pid: pid.PIDParams
+    model: ModelParams
+    friction: Friction
+    lead_s: float = 1.5e-3  # where the ahead reference is taken, after t_k (s)
+    preload_delay_s: float = 0.3e-3  # F_mk0 flips this long after x_d crosses zero (s)
+    v_eps: float = 0.0  # smoothing of |v| in h (m/s)
+    preload_margin_m: float = math.inf  # flip only once s·x̂ >= −margin (m)
+
+
+class FFState(NamedTuple):
+    """PID integral, model bristle state z (m), held preload sign, last output u (N)."""
+
+    integral: float = 0.0
+    z: float = 0.0
+    preload: float = 1.0
+    u: float = 0.0
+
+
+def lugre_ff(z: float, v: float, fr: Friction, v_eps: float, dt_s: float) -> tuple[float, float]:
+    """(F_f (N), new z (m)) of the fixed LuGre model driven by velocity v (m/s)."""
+    d = fr.positive if v >= 0.0 else fr.negative
+    h = smooth_abs(v, v_eps) / g(fr, v)
+    z = observer_step(z, v, h, dt_s)
+    return d.sigma0 * z + d.sigma1 * (v - h * z) + d.sigma2 * v, z
+
+
+def step(t_s: float, period_s: float, m: Meas, s: FFState,
+         p: FFParams) -> tuple[float, FFState]:
+    """One step: (force demand u (N), new state)."""
+    u_pid, integral = pid.pid_force(t_s, period_s, m, s.integral, p.pid)
+    f_f, z = lugre_ff(s.z, m.v_ahead, p.friction, p.v_eps, period_s)
+    pre, held = preload_sign(m, s.preload, p.lead_s, p.preload_delay_s, period_s,
+                             p.preload_margin_m)
+    mod = p.model
+    u = u_pid + mod.m_m * m.a_ahead + mod.k_mk * m.x_ahead + mod.F_mk0 * pre + f_f
+    return u, FFState(integral, z, held, u)

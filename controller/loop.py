@@ -1,0 +1,91 @@
+"""One controller answering bench samples: estimator → reference → law → actuator map.
+
+The same object runs in the zenoh service and in the offline mode, so the numbers of the two
+cannot differ. Time is the bench's (``BenchSample.stamp_ns``) counted from the first sample the
+loop answers; the Kalman filter predicts over the actual interval between bench stamps.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any, NamedTuple
+
+from daq.wire import AmplifierCommand, BenchSample, ControlLaw, ControllerState
+
+from controller import estimator as kf
+from controller.laws import Law
+from controller.laws.common import Meas
+from controller.offline import Actuator
+from controller.profiles import Profile
+
+LAW_IDS = {"pid": ControlLaw.PID, "feedforward": ControlLaw.FEEDFORWARD,
+           "adaptive": ControlLaw.ADAPTIVE}
+_NAN = math.nan
+
+
+class LoopConfig(NamedTuple):
+    law: Law
+    profile: Profile
+    actuator: Actuator
+    estimator: kf.EstimatorParams
+    period_s: float  # nominal control period (s)
+    lead_s: float  # reference look-ahead for the feed-forward terms (s)
+
+
+class ControlLoop:
+    """Answers each sample with an :class:`AmplifierCommand` and a :class:`ControllerState`."""
+
+    def __init__(self, cfg: LoopConfig):
+        self.cfg = cfg
+        self._law_state: Any = cfg.law.initial
+        self._map_state: Any = cfg.actuator.initial
+        self._kf: kf.KFState | None = None
+        self._t0_ns: int | None = None
+        self._seq = 0
+        self.last_sample = -1
+        self.missing = 0  # samples never seen (gaps in seq)
+        self.repeated = 0  # samples seen twice or out of order (not answered)
+
+    def t_s(self, sample: BenchSample) -> float:
+        """Run time of ``sample`` (s): bench time since the first answered sample."""
+        return 0.0 if self._t0_ns is None else (sample.stamp_ns - self._t0_ns) * 1e-9
+
+    @property
+    def finished(self) -> bool:
+        """Whether the profile's duration is over."""
+        return self._kf is not None and self._kf.t_s >= self.cfg.profile.duration_s
+
+    def answer(self, sample: BenchSample) -> tuple[AmplifierCommand, ControllerState] | None:
+        """The command and state for ``sample``; None for a repeated or older sample."""
+        if sample.seq <= self.last_sample:
+            self.repeated += 1
+            return None
+        if self.last_sample >= 0:
+            self.missing += sample.seq - self.last_sample - 1
+        self.last_sample = sample.seq
+        started = time.perf_counter()
+        if self._t0_ns is None:
+            self._t0_ns = sample.stamp_ns
+        t = self.t_s(sample)
+        c = self.cfg
+        x = sample.position_m
+        self._kf = (kf.initial_state(t, x, c.estimator.r_m2) if self._kf is None
+                    else kf.step(self._kf, t, x, c.estimator.q, c.estimator.r_m2))
+        xd, vd, ad = c.profile.sample(t)
+        meas = Meas(x, self._kf.x, self._kf.v, xd, vd, ad, *c.profile.sample(t + c.lead_s))
+        u, self._law_state = c.law.step(t, c.period_s, meas, self._law_state, c.law.params)
+        current, self._map_state = c.actuator.step(u, sample.p_l_pa, c.period_s,
+                                                   self._map_state, c.actuator.params)
+        self._seq += 1
+        command = AmplifierCommand(self._seq, sample.seq, time.time_ns(), current, True)
+        return command, self._state(sample, meas, u, current, time.perf_counter() - started)
+
+    def _state(self, sample: BenchSample, m: Meas, u: float, current: float,
+               cost_s: float) -> ControllerState:
+        s, k = self._law_state, self._kf
+        get = lambda name: float(getattr(s, name, _NAN))  # noqa: E731
+        return ControllerState(
+            sample.seq, sample.stamp_ns, m.x_d, m.v_d, k.x, k.v, k.p22, m.x_m - m.x_d,
+            get("eps"), get("z0"), get("z1"), get("s0"), get("s1"), get("s"), u, current,
+            cost_s * 1e6, int(LAW_IDS[self.cfg.law.name]))

@@ -1,0 +1,191 @@
+"""Reference profiles from a TOML test profile: each gives (x_d (m), v_d (m/s), a_d (m/s²)) at t (s).
+
+File format (SI)::
+
+    [profile]
+    kind = "sine"          # sine | triangle | steps | multisine | ramps
+    duration_s = 40.0      # after it the reference holds its last position at rest
+    ramp_in_s = 1.0        # smooth start: the shape is multiplied by a quintic 0→1 window
+    # kind-specific keys, see the ``_build_*`` functions
+
+Errors are :class:`ProfileError` (a ValueError) naming the file and the key.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from pathlib import Path
+from typing import Callable, NamedTuple
+
+from controller.laws.common import ConfigError, number, read_toml, table
+
+Shape = Callable[[float], tuple[float, float, float]]
+
+
+class ProfileError(ConfigError):
+    """Invalid test profile; the message names the file and the key."""
+
+
+def smoothstep(s: float) -> tuple[float, float, float]:
+    """Quintic 0→1 on s ∈ [0, 1] and its first two derivatives in s."""
+    if s <= 0.0:
+        return 0.0, 0.0, 0.0
+    if s >= 1.0:
+        return 1.0, 0.0, 0.0
+    return (s**3 * (10 - 15 * s + 6 * s * s), 30 * s * s * (1 - s) ** 2,
+            60 * s * (1 - s) * (1 - 2 * s))
+
+
+class Profile(NamedTuple):
+    """A reference: shape(t), ramp-in window and duration (s)."""
+
+    shape: Shape
+    duration_s: float
+    ramp_in_s: float
+    name: str = ""
+
+    def sample(self, t_s: float) -> tuple[float, float, float]:
+        """(x_d, v_d, a_d) at t (s); at rest at the final position after the duration."""
+        if t_s >= self.duration_s:
+            return self.sample_raw(self.duration_s)[0], 0.0, 0.0
+        return self.sample_raw(t_s)
+
+    def sample_raw(self, t_s: float) -> tuple[float, float, float]:
+        x, v, a = self.shape(max(t_s, 0.0))
+        if self.ramp_in_s <= 0.0 or t_s >= self.ramp_in_s:
+            return x, v, a
+        T = self.ramp_in_s
+        w, dw, ddw = smoothstep(t_s / T)
+        return w * x, w * v + dw / T * x, w * a + 2 * dw / T * v + ddw / T**2 * x
+
+
+def sine(amplitude_m: float, period_s: float, phase_rad: float = 0.0) -> Shape:
+    """x = A·sin(ωt + φ); the paper's reference is A = 7.5 mm, period 20 s."""
+    w = 2 * math.pi / period_s
+
+    def f(t: float) -> tuple[float, float, float]:
+        s, c = math.sin(w * t + phase_rad), math.cos(w * t + phase_rad)
+        return amplitude_m * s, amplitude_m * w * c, -amplitude_m * w * w * s
+    return f
+
+
+def multisine(components: list[tuple[float, float, float]]) -> Shape:
+    """Sum of (amplitude (m), frequency (Hz), phase (rad)) sines."""
+    parts = [sine(a, 1.0 / f, ph) for a, f, ph in components]
+
+    def f(t: float) -> tuple[float, float, float]:
+        xs = [p(t) for p in parts]
+        return sum(x[0] for x in xs), sum(x[1] for x in xs), sum(x[2] for x in xs)
+    return f
+
+
+def back_and_forth(amplitude_m: float, speed_m_s: float, accel_m_s2: float) -> Shape:
+    """Between ±A at constant speed, reversing with constant acceleration; starts at 0 upwards."""
+    t_acc = speed_m_s / accel_m_s2
+    t_cruise = (2 * amplitude_m - speed_m_s * t_acc) / speed_m_s
+    if t_cruise < 0:
+        raise ValueError("accel too low for the amplitude and speed")
+    half = 2 * t_acc + t_cruise
+
+    def up(tau: float) -> tuple[float, float, float]:
+        """Half cycle from −A (at rest) to +A (at rest)."""
+        if tau < t_acc:
+            return -amplitude_m + 0.5 * accel_m_s2 * tau**2, accel_m_s2 * tau, accel_m_s2
+        if tau < t_acc + t_cruise:
+            x0 = -amplitude_m + 0.5 * speed_m_s * t_acc
+            return x0 + speed_m_s * (tau - t_acc), speed_m_s, 0.0
+        r = half - tau
+        return amplitude_m - 0.5 * accel_m_s2 * r**2, accel_m_s2 * r, -accel_m_s2
+
+    def f(t: float) -> tuple[float, float, float]:
+        tau = (t + half / 2) % (2 * half)
+        if tau < half:
+            return up(tau)
+        x, v, a = up(tau - half)
+        return -x, -v, -a
+    return f
+
+
+def steps(levels: list[tuple[float, float]], rise_s: float) -> Shape:
+    """Steps to level (m) at time (s), each a quintic transition lasting rise_s (s)."""
+    pts = sorted(levels)
+
+    def f(t: float) -> tuple[float, float, float]:
+        x, v, a, prev = 0.0, 0.0, 0.0, 0.0
+        for t0, lvl in pts:
+            if t < t0:
+                break
+            w, dw, ddw = smoothstep((t - t0) / rise_s) if rise_s > 0 else (1.0, 0.0, 0.0)
+            d = lvl - prev
+            x, v, a = prev + d * w, d * dw / max(rise_s, 1e-12), d * ddw / max(rise_s, 1e-12) ** 2
+            prev = lvl
+        return x, v, a
+    return f
+
+
+def _pairs(tab: dict, key: str, src: str, width: int) -> list[tuple[float, ...]]:
+    rows = tab.get(key)
+    if not isinstance(rows, list) or not rows:
+        raise ProfileError(f"{src}: key profile.{key} must be a non-empty list")
+    out = []
+    for i, row in enumerate(rows):
+        if (not isinstance(row, list) or len(row) != width
+                or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                           and math.isfinite(v) for v in row)):
+            raise ProfileError(f"{src}: key profile.{key}[{i}] must be {width} finite numbers")
+        out.append(tuple(float(v) for v in row))
+    return out
+
+
+def _phase(tab: dict, src: str, seed: int | None) -> float:
+    rnd = tab.get("random_phase", False)
+    if not isinstance(rnd, bool):
+        raise ProfileError(f"{src}: key profile.random_phase must be true or false")
+    if rnd:
+        return random.Random(seed).uniform(0.0, 2 * math.pi)
+    return number(tab, "phase_rad", src, default=0.0)
+
+
+def _shape(kind: str, tab: dict, src: str, seed: int | None) -> Shape:
+    n = lambda k, **kw: number(tab, f"{k}", src, **kw)  # noqa: E731
+    if kind == "sine":
+        return sine(n("amplitude_m", lo=0), n("period_s", lo=1e-6), _phase(tab, src, seed))
+    if kind == "multisine":
+        comps = _pairs(tab, "components", src, 3)
+        if any(c[1] <= 0 for c in comps):
+            raise ProfileError(f"{src}: key profile.components: frequencies must be > 0")
+        return multisine(comps)
+    if kind in ("triangle", "ramps"):
+        amp = n("amplitude_m", lo=1e-9)
+        speed = 4 * amp / n("period_s", lo=1e-6) if kind == "triangle" else n("speed_m_s", lo=1e-12)
+        acc = n("accel_m_s2", lo=1e-12, default=speed**2 / (0.05 * amp))
+        if speed * speed / acc > 2 * amp:
+            raise ProfileError(f"{src}: key profile.accel_m_s2 too low for amplitude and speed")
+        return back_and_forth(amp, speed, acc)
+    if kind == "steps":
+        return steps(_pairs(tab, "levels", src, 2), n("rise_s", lo=0, default=0.0))
+    raise ProfileError(f"{src}: key profile.kind = {kind!r} unknown")
+
+
+def load_profile(path: str | Path, seed: int | None = None) -> Profile:
+    """Read a test profile; ``seed`` draws the phase when ``random_phase = true``."""
+    src = str(path)
+    tab = table(read_toml(path, ProfileError), "profile", src)
+    kind = tab.get("kind")
+    if not isinstance(kind, str):
+        raise ProfileError(f"{src}: key profile.kind missing or not a string")
+    try:
+        shape = _shape(kind, tab, src, seed)
+        dur = number(tab, "duration_s", src, lo=0.0)
+        ramp = number(tab, "ramp_in_s", src, lo=0.0, default=0.0)
+    except ProfileError:
+        raise
+    except ConfigError as err:
+        raise ProfileError(str(err).replace("key '", "key 'profile.")) from err
+    return Profile(shape, dur, ramp, tab.get("name", Path(src).stem))
+
+
+def paper_sine(duration_s: float = 40.0, phase_rad: float = 0.0, ramp_in_s: float = 1.0) -> Profile:
+    """The paper's y = 7.5e-3·sin(0.1π·t) m (with an optional phase and ramp-in)."""
+    return Profile(sine(7.5e-3, 20.0, phase_rad), duration_s, ramp_in_s, "paper_sine")

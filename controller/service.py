@@ -1,0 +1,82 @@
+"""The controller service: samples from zenoh → :class:`ControlLoop` → commands and state.
+
+Samples are answered in zenoh's callback thread as they arrive (no queue: a queued sample is
+a late sample). A sample whose command would reach the daq after the next sample is counted
+late (``late``); gaps in the sample sequence are counted missing. The loop stops answering when
+the profile's duration is over (the daq's watchdog then drops enable).
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+
+import zenoh
+
+from daq.wire import COMMAND, SAMPLE, STATE, BenchKeys, CodecError
+
+from controller.loop import ControlLoop
+
+log = logging.getLogger(__name__)
+
+
+class ControllerService:
+    """Runs ``loop`` on ``session`` for bench ``bench_id`` (context manager)."""
+
+    def __init__(self, loop: ControlLoop, session: zenoh.Session, bench_id: str,
+                 period_s: float):
+        self.loop, self.session, self.keys = loop, session, BenchKeys(bench_id)
+        self.period_s = period_s
+        self.answered = 0
+        self.late = 0  # answered more than one period after the sample was stamped by the daq
+        self.malformed = 0
+        self.done = threading.Event()
+        self._lock = threading.Lock()
+        self._declared: list = []
+
+    def start(self) -> "ControllerService":
+        s, k = self.session, self.keys
+        self._command = s.declare_publisher(k.command, express=True,
+                                            priority=zenoh.Priority.REAL_TIME,
+                                            congestion_control=zenoh.CongestionControl.BLOCK)
+        self._state = s.declare_publisher(k.state, congestion_control=zenoh.CongestionControl.BLOCK)
+        self._declared = [self._command, self._state,
+                          s.declare_subscriber(k.sample, self._on_sample),
+                          s.liveliness().declare_token(k.alive("controller"))]
+        return self
+
+    def close(self) -> None:
+        for entity in reversed(self._declared):
+            entity.undeclare()
+        self._declared = []
+
+    def __enter__(self) -> "ControllerService":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _on_sample(self, zsample: zenoh.Sample) -> None:
+        try:
+            sample = SAMPLE.decode(zsample.payload.to_bytes())
+        except CodecError as err:
+            self.malformed += 1
+            log.warning("malformed sample", extra={"error": str(err)})
+            return
+        with self._lock:  # zenoh may call back from several threads
+            if self.loop.finished:
+                self.done.set()
+                return
+            answer = self.loop.answer(sample)
+            if answer is None:
+                return
+            command, state = answer
+            self._command.put(COMMAND.encode(command))
+            self._state.put(STATE.encode(state))
+            self.answered += 1
+            if (command.host_ns - sample.host_ns) * 1e-9 > self.period_s:
+                self.late += 1
+
+    def counters(self) -> dict[str, int]:
+        return {"answered": self.answered, "late": self.late, "missing": self.loop.missing,
+                "repeated": self.loop.repeated, "malformed": self.malformed}

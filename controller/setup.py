@@ -1,0 +1,54 @@
+"""Build a :class:`ControlLoop` from names: law, tuning file, profile, bench fidelity."""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+
+from controller import actuator
+from controller.loop import ControlLoop, LoopConfig
+from controller.offline import Actuator
+from controller.profiles import Profile, ProfileError, load_profile
+from controller.tuning import LAWS, Tuning, load_tuning, make_law
+
+FIDELITIES = ("main_stage", "two_stage")
+DEFAULT_PROFILE = "paper_sine_random_phase"
+
+
+def profile_path(name_or_path: str) -> Path:
+    """A packaged profile by name (``controller/profiles/NAME.toml``) or a file path."""
+    path = Path(name_or_path)
+    if path.suffix == ".toml" or path.exists():
+        return path
+    packaged = resources.files("controller").joinpath("profiles", f"{name_or_path}.toml")
+    if not packaged.is_file():
+        names = sorted(p.name[:-5] for p in resources.files("controller").joinpath(
+            "profiles").iterdir() if p.name.endswith(".toml"))
+        raise ProfileError(f"profile {name_or_path!r}: no such file or packaged profile "
+                           f"(packaged: {', '.join(names)})")
+    return Path(str(packaged))
+
+
+def make_actuator(tuning: Tuning, fidelity: str) -> Actuator:
+    """The actuator map for a bench fidelity (``main_stage`` or ``two_stage``)."""
+    if fidelity == "main_stage":
+        return Actuator(actuator.main_stage_current, tuning.main_stage_map, actuator.MapState())
+    if fidelity == "two_stage":
+        return Actuator(actuator.two_stage_current, tuning.two_stage_map, actuator.MapState())
+    raise ValueError(f"unknown bench fidelity {fidelity!r}; expected one of {FIDELITIES}")
+
+
+def make_loop(law: str, profile: Profile, tuning: Tuning | None = None,
+              fidelity: str = "main_stage") -> ControlLoop:
+    """A fresh loop for ``law`` (one of ``pid``, ``feedforward``, ``adaptive``)."""
+    tuning = tuning or load_tuning()
+    if law not in LAWS:
+        raise ValueError(f"unknown law {law!r}; expected one of {', '.join(LAWS)}")
+    return ControlLoop(LoopConfig(make_law(law, tuning), profile, make_actuator(tuning, fidelity),
+                                  tuning.estimator, tuning.period_s, tuning.lead_s))
+
+
+def load_named_profile(name_or_path: str, seed: int | None = None,
+                       duration_s: float | None = None) -> Profile:
+    profile = load_profile(profile_path(name_or_path), seed=seed)
+    return profile if duration_s is None else profile._replace(duration_s=duration_s)

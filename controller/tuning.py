@@ -1,0 +1,128 @@
+"""Controller tuning file (``tuning.toml``) → frozen parameter tuples and ready-made laws.
+
+Every value in the packaged ``tuning.toml`` states its source in a comment; the derivation is
+in ``docs/controller-tuning.md``. Errors are :class:`TuningError` (a ValueError) naming the
+file and the key. Relative friction-file paths are resolved against the tuning file's folder.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, NamedTuple
+
+from controller import actuator as act
+from controller.estimator import EstimatorParams, measurement_variance
+from controller.laws import Law, adaptive, adaptive_law, feedforward, feedforward_law, pid, pid_law
+from controller.laws.common import ConfigError, ModelParams, number, read_toml, table
+from controller.laws.friction import Friction, FrictionFileError, load_friction
+
+DEFAULT = Path(__file__).with_name("tuning.toml")
+LAWS = ("pid", "feedforward", "adaptive")
+
+
+class TuningError(ConfigError):
+    """Invalid tuning file; the message names the file and the key."""
+
+
+class Tuning(NamedTuple):
+    """Everything the loop needs, SI units."""
+
+    period_s: float
+    lead_s: float
+    estimator: EstimatorParams
+    pid: pid.PIDParams
+    feedforward: feedforward.FFParams
+    adaptive: adaptive.AdaptiveParams
+    main_stage_map: act.MainStageMap
+    two_stage_map: act.TwoStageMap
+    source: str
+
+
+def _pid(tab: dict, src: str, freeze: float) -> pid.PIDParams:
+    n = lambda k, **kw: number(tab, k, src, **kw)  # noqa: E731
+    return pid.PIDParams(n("k_p", lo=0), n("T_i", lo=1e-9), n("T_d", lo=0), n("u_i", default=0),
+                         n("u_d", lo=0, default=0), n("f_d", lo=0, default=0),
+                         n("i_max_n", lo=0, default=500.0),
+                         n("freeze_band_m", lo=0, default=freeze))
+
+
+def _friction(tab: dict, key: str, base: Path, src: str) -> Friction:
+    name = tab.get(key)
+    if not isinstance(name, str):
+        raise TuningError(f"{src}: key {key!r} must be a path string")
+    return load_friction(base / name)
+
+
+def _adaptive(tab: dict, src: str, common: dict, fr: Friction) -> adaptive.AdaptiveParams:
+    n = lambda k, **kw: number(tab, k, src, **kw)  # noqa: E731
+    scale = n("start_scale", lo=1e-3, default=1.0)
+    d = fr.positive
+    start = (d.sigma0 * scale, d.sigma1 * scale, (d.sigma1 + d.sigma2) * scale)
+    b0 = (n("s0_lo", lo=0) * start[0], n("s0_hi", lo=0) * start[0])
+    b1 = (n("s1_lo", lo=0) * start[1], n("s1_hi", lo=0) * start[1])
+    b2 = (n("s_lo", lo=0) * start[2], n("s_hi", lo=0) * start[2])
+    return adaptive.AdaptiveParams(
+        n("k", lo=0), n("lam", lo=0), n("gamma0", lo=0), n("gamma1", lo=0), n("r0", lo=0),
+        n("r1", lo=0), n("r2", lo=0), b0, b1, b2, start, common["model"], fr,
+        n("eps_deadband", lo=0, default=0), n("leakage", lo=0, default=0),
+        common["freeze"], common["lead"], common["delay"], n("v_eps", lo=0, default=0),
+        common["margin"])
+
+
+def _common(doc: dict, src: str) -> dict[str, Any]:
+    loop, model, pre = (table(doc, k, src) for k in ("loop", "model", "preload"))
+    return dict(
+        period=number(loop, "period_s", src, lo=1e-6), lead=number(loop, "lead_s", src, lo=0),
+        model=ModelParams(number(model, "m_m", src, lo=1e-6), number(model, "k_mk", src, lo=0),
+                          number(model, "F_mk0", src, lo=0)),
+        delay=number(pre, "delay_s", src, lo=0), freeze=number(pre, "freeze_band_m", src, lo=0),
+        margin=number(pre, "margin_m", src, lo=0, default=math.inf))
+
+
+def _maps(doc: dict, src: str) -> tuple[act.MainStageMap, act.TwoStageMap]:
+    a = table(doc, "actuator", src)
+    ms, ts = table(a, "main_stage", src), table(a, "two_stage", src)
+    n = lambda t, k, **kw: number(t, k, src, **kw)  # noqa: E731
+    return (act.MainStageMap(n(ms, "k_f", lo=1e-9), n(ms, "dead_zone_a", lo=0),
+                             n(ms, "current_limit_a", lo=0)),
+            act.TwoStageMap(n(ts, "area_m2", lo=1e-12), n(ts, "k_p", lo=0), n(ts, "T_i", lo=1e-9),
+                            n(ts, "dead_zone_a", lo=0), n(ts, "current_limit_a", lo=0)))
+
+
+def load_tuning(path: str | Path | None = None, friction: Friction | None = None) -> Tuning:
+    """Read a tuning file (None = the packaged one); ``friction`` overrides the friction files."""
+    path = Path(path) if path is not None else DEFAULT
+    src, base = str(path), path.parent
+    doc = read_toml(path, TuningError)
+    try:
+        c = _common(doc, src)
+        e = table(doc, "estimator", src)
+        est = EstimatorParams(number(e, "q", src, lo=0), measurement_variance(
+            number(e, "noise_rms_m", src, lo=0), number(e, "lsb_m", src, lo=0)))
+        p_pid = _pid(table(doc, "pid", src), src, c["freeze"])
+        ff = table(doc, "feedforward", src)
+        fr_ff = friction or _friction(ff, "friction_file", base, src)
+        p_ff = feedforward.FFParams(_pid(table(ff, "pid", src), src, c["freeze"]), c["model"],
+                                    fr_ff, c["lead"], c["delay"], number(ff, "v_eps", src, lo=0),
+                                    c["margin"])
+        ad = table(doc, "adaptive", src)
+        fr_ad = friction or _friction(ad, "friction_file", base, src)
+        p_ad = _adaptive(ad, src, c, fr_ad)
+        ms, ts = _maps(doc, src)
+    except (TuningError, FrictionFileError):
+        raise
+    except ConfigError as err:
+        raise TuningError(str(err)) from err
+    return Tuning(c["period"], c["lead"], est, p_pid, p_ff, p_ad, ms, ts, src)
+
+
+def make_law(name: str, tuning: Tuning) -> Law:
+    """The named law ("pid", "feedforward", "adaptive") with the tuning's parameters."""
+    if name == "pid":
+        return pid_law(tuning.pid)
+    if name == "feedforward":
+        return feedforward_law(tuning.feedforward)
+    if name == "adaptive":
+        return adaptive_law(tuning.adaptive)
+    raise ValueError(f"unknown law {name!r}; expected one of {LAWS}")

@@ -1,0 +1,48 @@
+"""``valvebench bench status|arm|disarm``: the operator's queries to a running daq."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import zenoh
+
+from .wire import BenchKeys
+from .zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, zenoh_config
+
+
+class NoReply(ConnectionError):
+    """The daq did not answer (not running, not reachable, or access denied)."""
+
+
+def query(session: zenoh.Session, key: str, payload: dict | None = None,
+          timeout_s: float = 3.0) -> dict:
+    """The JSON answer of the daq's queryable ``key``; :class:`NoReply` or ValueError if none."""
+    kwargs = {"timeout": timeout_s}
+    if payload is not None:
+        kwargs["payload"] = json.dumps(payload)
+    for reply in session.get(key, **kwargs):
+        if reply.ok is None:
+            raise ValueError(f"{key}: {reply.err.payload.to_bytes().decode(errors='replace')}")
+        return json.loads(reply.ok.payload.to_bytes())
+    raise NoReply(f"no answer on {key} within {timeout_s} s: is the daq running and reachable?")
+
+
+def add_subparser(subparsers) -> None:
+    p = subparsers.add_parser("bench", help="query or arm a running daq", description=__doc__)
+    p.add_argument("action", choices=["status", "arm", "disarm"])
+    p.add_argument("--bench-id", default="bench0")
+    p.add_argument("--by", default="operator", help="who arms (recorded in the event)")
+    add_zenoh_arguments(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    keys = BenchKeys(args.bench_id)
+    with zenoh.open(zenoh_config(args, default_connect=[EMBEDDED_ENDPOINT])) as session:
+        if args.action == "status":
+            answer = query(session, keys.status)
+        else:
+            answer = query(session, keys.arm, {"action": args.action, "by": args.by})
+    print(json.dumps(answer, indent=1))
+    return 0

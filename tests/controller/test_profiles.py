@@ -1,0 +1,55 @@
+"""Reference profiles: the paper's sine, derivative consistency, ramp-in, errors."""
+
+from pathlib import Path
+
+import pytest
+
+from controller.profiles import ProfileError, load_profile, paper_sine
+
+PROFILES = sorted((Path(__file__).parents[2] / "controller" / "profiles").glob("*.toml"))
+
+
+def test_paper_sine_values() -> None:
+    p = load_profile(PROFILES[0].with_name("paper_sine.toml"))
+    x, v, a = p.sample(5.0)
+    assert x == pytest.approx(7.5e-3) and abs(v) < 1e-12
+    assert p.sample(22.5)[1] == pytest.approx(7.5e-3 * 0.1 * 3.141592653589793 * 0.70710678, rel=1e-6)
+
+
+@pytest.mark.parametrize("path", PROFILES, ids=lambda p: p.stem)
+def test_derivatives_are_consistent(path: Path) -> None:
+    p, h = load_profile(path, seed=4), 1e-5
+    for t in [0.3, 0.77, 1.3, 2.9, 4.1, 7.7, 10.1, 11.9]:
+        (x0, v0, a0), (x1, v1, a1) = p.sample(t - h), p.sample(t + h)
+        if abs(a1 - a0) > 1e-3:  # a jump (steps, ramps' reversal start): skip this point
+            continue
+        assert (x1 - x0) / (2 * h) == pytest.approx(p.sample(t)[1], abs=1e-8)
+        assert (v1 - v0) / (2 * h) == pytest.approx(p.sample(t)[2], abs=1e-5)
+    assert p.sample(0.0) == pytest.approx((0.0, 0.0, 0.0), abs=1e-12)  # smooth start at rest
+
+
+def test_random_phase_depends_on_seed_only() -> None:
+    path = PROFILES[0].with_name("paper_sine_random_phase.toml")
+    a, b, c = (load_profile(path, seed=s).sample(3.0) for s in (1, 1, 2))
+    assert a == b and a != c
+
+
+def test_after_duration_holds_at_rest() -> None:
+    p = paper_sine(duration_s=5.0)
+    assert p.sample(6.0) == (p.sample(5.0)[0], 0.0, 0.0)
+
+
+@pytest.mark.parametrize("body, key", [
+    ("kind = 'sine'\nduration_s = 1.0\nperiod_s = 20.0\n", "amplitude_m"),
+    ("kind = 'sine'\nduration_s = 1.0\namplitude_m = 1e-3\nperiod_s = -1.0\n", "period_s"),
+    ("kind = 'wobble'\nduration_s = 1.0\n", "kind"),
+    ("kind = 'steps'\nduration_s = 1.0\nlevels = [[1.0]]\n", "levels"),
+    ("kind = 'ramps'\nduration_s = 1.0\namplitude_m = 1e-3\nspeed_m_s = 1e-2\n"
+     "accel_m_s2 = 1e-3\n", "accel_m_s2"),
+    ("kind = 'sine'\namplitude_m = 1e-3\nperiod_s = 2.0\n", "duration_s"),
+])
+def test_errors_name_file_and_key(tmp_path: Path, body: str, key: str) -> None:
+    f = tmp_path / "bad.toml"
+    f.write_text("[profile]\n" + body)
+    with pytest.raises(ProfileError, match=rf"bad\.toml.*profile\.{key}"):
+        load_profile(f)

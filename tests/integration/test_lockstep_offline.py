@@ -1,0 +1,70 @@
+"""A lock-step run across processes over zenoh gives the numbers of the offline run."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+import zenoh
+
+from analysis.run import run_metrics, run_tables_to_signals
+from controller.setup import load_named_profile, make_loop
+from controller.simulate import run_offline
+from daq.config import load_bench_config
+from daq.sim.plant import make_plant
+from daq.wire import SAMPLE, STATE, TRUTH, BenchKeys
+from daq.bench_cli import query
+
+from ..conftest import free_port, loopback_config
+from ..daq.benchsim import Collector, wait_for
+
+DURATION_S = 3.0
+SEED = 4
+
+
+def collect_lockstep(law: str, channel: str) -> tuple:
+    """daq (lock-step sim) and controller as two processes; this test records and arms."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    keys = BenchKeys("lockstep-test")
+    common = ["--bench-id", keys.bench_id]
+    daq = subprocess.Popen([sys.executable, "-m", "daq.cli", "daq", *common, "--listen",
+                            endpoint, "--channel", channel, "--sim-mode", "lockstep",
+                            "--seed", str(SEED)], stderr=subprocess.PIPE, text=True)
+    ctl = subprocess.Popen([sys.executable, "-m", "daq.cli", "controller", *common,
+                            "--connect", endpoint, "--law", law, "--seed", str(SEED),
+                            "--duration", str(DURATION_S)], stderr=subprocess.PIPE, text=True)
+    try:
+        with zenoh.open(loopback_config(connect=endpoint)) as client:
+            got = {name: Collector(client, key, codec) for name, key, codec in
+                   (("sample", keys.sample, SAMPLE), ("state", keys.state, STATE),
+                    ("truth", keys.truth, TRUTH))}
+            alive = lambda: len(list(client.liveliness().get(keys.alive_all))) == 2  # noqa
+            assert wait_for(alive, timeout=30), "daq and controller did not come up"
+            query(client, keys.arm, {"by": "test"})
+            assert ctl.wait(timeout=60) == 0, ctl.stderr.read()
+            return tuple(got[n].drain(0.5) for n in ("sample", "state", "truth"))
+    finally:
+        for p in (ctl, daq):
+            if p.poll() is None:
+                p.terminate()
+            p.wait(timeout=10)
+
+
+@pytest.mark.parametrize("law", ["pid", "adaptive"])
+def test_lockstep_over_zenoh_equals_offline(law, channel):
+    import pandas as pd
+
+    samples, states, truths = collect_lockstep(law, channel)
+    frame = lambda rows, codec: pd.DataFrame.from_records(rows, columns=list(codec.cls._fields))  # noqa
+    live = run_tables_to_signals(frame(states, STATE), frame(samples, SAMPLE),
+                                 frame(truths, TRUTH))
+
+    loop = make_loop(law, load_named_profile("paper_sine_random_phase", SEED, DURATION_S))
+    offline = run_offline(loop, make_plant(None, seed=SEED), load_bench_config())
+    off = run_tables_to_signals(offline.state, offline.sample, offline.truth)
+
+    n = min(len(live), len(off))
+    assert n >= DURATION_S * 1000 - 1
+    pd.testing.assert_frame_equal(live.iloc[:n], off.iloc[:n], check_exact=True)
+    assert run_metrics(live.iloc[:n]) == run_metrics(off.iloc[:n])
