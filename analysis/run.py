@@ -8,6 +8,7 @@ simulated bench, ``truth`` (:class:`~daq.wire.SimTruth`). They are joined on the
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -53,3 +54,14 @@ def run_metrics(signals: pd.DataFrame, opts: MetricOptions = MetricOptions()) ->
         if has_truth else measured
     return {**main, "ground_truth": bool(has_truth),
             **{f"measured_{k}": v for k, v in measured.items()}}
+
+
+def json_safe(value: Any) -> Any:
+    """``value`` with every non-finite float replaced by None (strict JSON)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    return value

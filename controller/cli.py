@@ -61,8 +61,10 @@ def run_controller(args: argparse.Namespace) -> int:
     listen = [EMBEDDED_ENDPOINT] if args.with_daq else []
     connect = [] if args.with_daq else [EMBEDDED_ENDPOINT]
     stop = stop_on_signals()
+    descriptor = run_descriptor(args, tuning, bench.bench_id)
     with zenoh.open(zenoh_config(args, listen, connect)) as session, \
-            ControllerService(loop, session, bench.bench_id, tuning.period_s) as ctl:
+            ControllerService(loop, session, bench.bench_id, tuning.period_s,
+                              descriptor) as ctl:
         daq = _colocated_daq(bench, session, args.arm) if args.with_daq else None
         try:
             log.info("controller running", extra={"law": args.law, "profile": args.profile,
@@ -76,6 +78,23 @@ def run_controller(args: argparse.Namespace) -> int:
         counters = ctl.counters()
     log.info("controller stopped", extra=counters)
     return 0
+
+
+def run_descriptor(args: argparse.Namespace, tuning, bench_id: str) -> dict:
+    """What the recorder stores as the run's metadata (DESIGN section 4, per-run summary)."""
+    import datetime
+    import platform
+
+    import daq
+
+    law_params = getattr(tuning, args.law)
+    return {"bench_id": bench_id, "law": args.law, "profile": args.profile, "seed": args.seed,
+            "duration_s": args.duration, "fidelity": args.fidelity,
+            "tuning_file": tuning.source, "friction_file": args.friction,
+            "law_params": law_params._asdict(), "estimator": tuning.estimator._asdict(),
+            "period_s": tuning.period_s, "software": f"valvebench {daq.__version__}",
+            "host": platform.node(),
+            "started": datetime.datetime.now(datetime.timezone.utc).isoformat()}
 
 
 def _colocated_daq(bench, session, arm: bool):

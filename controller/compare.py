@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
+from analysis.comparison import aggregate, format_table
 from analysis.run import MetricOptions, run_metrics, run_tables_to_signals
 from daq.config import load_bench_config
 from daq.sim.params import load_params, scaled_friction, with_drift
@@ -25,10 +25,6 @@ from controller.laws.adaptive import scaled_start
 from controller.setup import load_named_profile, make_loop
 from controller.simulate import run_offline
 from controller.tuning import LAWS
-
-#: the paper's steady-state error bands (m), DESIGN section 4
-PAPER_BANDS = {"adaptive": (-4.23e-5, 5.91e-5), "feedforward": (-1.51e-4, 0.76e-4)}
-
 
 @dataclass(frozen=True)
 class Scenario:
@@ -79,57 +75,6 @@ def compare(sc: Scenario, workers: int | None = None) -> dict[str, Any]:
     else:
         runs = [run_one(sc, law, seed) for law, seed in jobs]
     return {law: aggregate([r for r in runs if r["law"] == law]) for law in sc.laws}
-
-
-def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
-    """Figures over seeds: envelope of the bands, worst max |e|, RMS of RMS, all lags."""
-    def band(key: str) -> list[float]:
-        return [min(r[key][0] for r in runs), max(r[key][1] for r in runs)]
-
-    def every(key: str) -> list[float]:
-        return [x for r in runs for x in r[key]]
-
-    return {
-        "seeds": [r["seed"] for r in runs], "ground_truth": all(r["ground_truth"] for r in runs),
-        "error_band_m": band("error_band_m"),
-        "error_rms_m": math.sqrt(sum(r["error_rms_m"] ** 2 for r in runs) / len(runs)),
-        "error_max_abs_m": max(r["error_max_abs_m"] for r in runs),
-        "error_p1_m": min(r["error_p1_m"] for r in runs),
-        "error_p99_m": max(r["error_p99_m"] for r in runs),
-        "measured_error_band_m": band("measured_error_band_m"),
-        "measured_error_rms_m": math.sqrt(sum(r["measured_error_rms_m"] ** 2 for r in runs)
-                                          / len(runs)),
-        "dead_zone_lag_s": every("dead_zone_lag_s"),
-        "reversal_dwell_s": every("reversal_dwell_s"),
-        "runs": runs,
-    }
-
-
-def format_table(result: dict[str, Any]) -> str:
-    """A human-readable comparison (µm, ms), the paper's simulated bands beside."""
-    head = (f"{'law':<12} {'true band [µm]':>18} {'max|e| µm':>9} {'rms µm':>7} "
-            f"{'measured band [µm]':>20} {'dz lag max ms':>13} {'dwell max ms':>12} "
-            f"{'paper band [µm]':>17}")
-    lines = [head, "-" * len(head)]
-    for law, r in result.items():
-        paper = PAPER_BANDS.get(law)
-        lines.append(
-            f"{law:<12} {_band(r['error_band_m']):>18} {r['error_max_abs_m'] * 1e6:>9.1f} "
-            f"{r['error_rms_m'] * 1e6:>7.2f} {_band(r['measured_error_band_m']):>20} "
-            f"{_max_ms(r['dead_zone_lag_s']):>13} {_max_ms(r['reversal_dwell_s']):>12} "
-            f"{_band(paper) if paper else '—':>17}")
-    seeds = next(iter(result.values()))["seeds"]
-    lines.append(f"seeds {seeds[0]}..{seeds[-1]} ({len(seeds)}); true error from the bench's "
-                 "ground truth after the settling window")
-    return "\n".join(lines)
-
-
-def _band(b) -> str:
-    return f"[{b[0] * 1e6:+.1f}, {b[1] * 1e6:+.1f}]"
-
-
-def _max_ms(values: list[float]) -> str:
-    return f"{max(values) * 1e3:.1f}" if values else "—"
 
 
 def add_subparser(subparsers) -> None:

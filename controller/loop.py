@@ -1,8 +1,11 @@
 """One controller answering bench samples: estimator → reference → law → actuator map.
 
 The same object runs in the zenoh service and in the offline mode, so the numbers of the two
-cannot differ. Time is the bench's (``BenchSample.stamp_ns``) counted from the first sample the
-loop answers; the Kalman filter predicts over the actual interval between bench stamps.
+cannot differ. Time is the bench's (``BenchSample.stamp_ns``) counted from the first sample
+whose status shows the amplifier enabled; the Kalman filter predicts over the actual interval
+between bench stamps. Until then (the daq is not armed yet) the loop answers with a zero
+command and does not run its profile; if enable drops during the run (watchdog trip, operator
+disarm) the run is interrupted and starts again from t = 0 once the bench is enabled again.
 """
 
 from __future__ import annotations
@@ -11,7 +14,7 @@ import math
 import time
 from typing import Any, NamedTuple
 
-from daq.wire import AmplifierCommand, BenchSample, ControlLaw, ControllerState
+from daq.wire import AmplifierCommand, BenchSample, BenchStatus, ControlLaw, ControllerState
 
 from controller import estimator as kf
 from controller.laws import Law
@@ -38,14 +41,18 @@ class ControlLoop:
 
     def __init__(self, cfg: LoopConfig):
         self.cfg = cfg
-        self._law_state: Any = cfg.law.initial
-        self._map_state: Any = cfg.actuator.initial
-        self._kf: kf.KFState | None = None
-        self._t0_ns: int | None = None
         self._seq = 0
         self.last_sample = -1
         self.missing = 0  # samples never seen (gaps in seq)
         self.repeated = 0  # samples seen twice or out of order (not answered)
+        self.interruptions = 0  # runs cut short by enable dropping
+        self._restart()
+
+    def _restart(self) -> None:
+        self._law_state: Any = self.cfg.law.initial
+        self._map_state: Any = self.cfg.actuator.initial
+        self._kf: kf.KFState | None = None
+        self._t0_ns: int | None = None
 
     def t_s(self, sample: BenchSample) -> float:
         """Run time of ``sample`` (s): bench time since the first answered sample."""
@@ -56,14 +63,21 @@ class ControlLoop:
         """Whether the profile's duration is over."""
         return self._kf is not None and self._kf.t_s >= self.cfg.profile.duration_s
 
-    def answer(self, sample: BenchSample) -> tuple[AmplifierCommand, ControllerState] | None:
-        """The command and state for ``sample``; None for a repeated or older sample."""
+    def answer(self, sample: BenchSample) -> tuple[AmplifierCommand, ControllerState | None] | None:
+        """The command and state for ``sample`` (no state while waiting to be enabled); None
+        for a repeated or older sample."""
         if sample.seq <= self.last_sample:
             self.repeated += 1
             return None
         if self.last_sample >= 0:
             self.missing += sample.seq - self.last_sample - 1
         self.last_sample = sample.seq
+        if not sample.status & BenchStatus.ENABLED:
+            if self._t0_ns is not None:
+                self.interruptions += 1
+                self._restart()
+            self._seq += 1
+            return AmplifierCommand(self._seq, sample.seq, time.time_ns(), 0.0, True), None
         started = time.perf_counter()
         if self._t0_ns is None:
             self._t0_ns = sample.stamp_ns

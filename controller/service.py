@@ -8,8 +8,10 @@ the profile's duration is over (the daq's watchdog then drops enable).
 
 from __future__ import annotations
 
+import json
 import logging
 import threading
+from typing import Any
 
 import zenoh
 
@@ -24,9 +26,10 @@ class ControllerService:
     """Runs ``loop`` on ``session`` for bench ``bench_id`` (context manager)."""
 
     def __init__(self, loop: ControlLoop, session: zenoh.Session, bench_id: str,
-                 period_s: float):
+                 period_s: float, descriptor: dict[str, Any] | None = None):
         self.loop, self.session, self.keys = loop, session, BenchKeys(bench_id)
         self.period_s = period_s
+        self.descriptor = json.dumps(descriptor or {}, default=str)
         self.answered = 0
         self.late = 0  # answered more than one period after the sample was stamped by the daq
         self.malformed = 0
@@ -42,8 +45,13 @@ class ControllerService:
         self._state = s.declare_publisher(k.state, congestion_control=zenoh.CongestionControl.BLOCK)
         self._declared = [self._command, self._state,
                           s.declare_subscriber(k.sample, self._on_sample),
+                          s.declare_queryable(k.run, self._on_run_query),
                           s.liveliness().declare_token(k.alive("controller"))]
+        s.put(k.run, self.descriptor)
         return self
+
+    def _on_run_query(self, query: zenoh.Query) -> None:
+        query.reply(self.keys.run, self.descriptor)
 
     def close(self) -> None:
         for entity in reversed(self._declared):
@@ -72,6 +80,8 @@ class ControllerService:
                 return
             command, state = answer
             self._command.put(COMMAND.encode(command))
+            if state is None:  # waiting for the daq to be armed
+                return
             self._state.put(STATE.encode(state))
             self.answered += 1
             if (command.host_ns - sample.host_ns) * 1e-9 > self.period_s:
@@ -79,4 +89,5 @@ class ControllerService:
 
     def counters(self) -> dict[str, int]:
         return {"answered": self.answered, "late": self.late, "missing": self.loop.missing,
-                "repeated": self.loop.repeated, "malformed": self.malformed}
+                "repeated": self.loop.repeated, "malformed": self.malformed,
+                "interruptions": self.loop.interruptions}

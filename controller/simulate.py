@@ -35,7 +35,8 @@ def run_offline(loop: ControlLoop, plant: Plant, bench_cfg: BenchConfig) -> RunT
         truths.append(bench.truth())
         command, state = loop.answer(sample)
         commands.append(command)
-        states.append(state)
+        if state is not None:
+            states.append(state)
         bench.command(command)
     return RunTables(_frame(samples, BenchSample), _frame(states, ControllerState),
                      _frame(commands, AmplifierCommand), _frame(truths, SimTruth))

@@ -7,7 +7,9 @@ wall time), so that every rule of DESIGN section 6 is tested directly:
   reject limit, out of sequence (``seq`` not increasing, or answering an older sample than the
   last accepted one: a replay), answering a sample that does not exist yet, or stale (answering
   a sample ``stale_periods`` or more periods old), or when the gate is not armed;
-* an accepted command is clamped in magnitude and slew rate;
+* an accepted command is clamped in magnitude and slew rate; one that answers a sample older
+  than the latest (it came after the next sample: the amplifier held the previous command for
+  a period) is a deadline miss, counted in :attr:`CommandGate.deadline_misses`;
 * the watchdog trips when ``periods`` bench samples pass without a valid fresh command, or when
   no valid command came for ``wall_timeout_s`` of wall time (a stalled bench or lock-step run).
   Tripped, the gate only emits the safe command with enable dropped, until :meth:`arm`.
@@ -39,6 +41,7 @@ class CommandGate:
         self.limits, self.watchdog, self.period_s = limits, watchdog, period_s
         self.rejected: Counter[RejectReason] = Counter()
         self.trips = 0
+        self.deadline_misses = 0
         self.armed = False
         self.trip_reason = "not armed yet"
         self.latest_sample = -1  # newest sample published
@@ -85,6 +88,8 @@ class CommandGate:
         if reason is not None:
             self.rejected[reason] += 1
             return reason
+        if cmd.sample_seq < self.latest_sample:
+            self.deadline_misses += 1
         periods = max(cmd.sample_seq - self._last_answered, 1)
         self._last_seq, self._last_answered, self._last_valid_wall = cmd.seq, cmd.sample_seq, now_s
         target = cmd.current_a if cmd.enable else self.limits.safe_current_a

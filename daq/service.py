@@ -11,6 +11,7 @@ import json
 import logging
 import threading
 import time
+from collections import deque
 from dataclasses import asdict
 
 import can
@@ -41,6 +42,9 @@ class DaqService:
         self._stop = threading.Event()
         self._counter = 0  # AmplifierCommand.CommandCounter
         self._last_safe_sample = -1
+        self._sample_host_ns: deque[tuple[int, int]] = deque(maxlen=64)  # (seq, host_ns)
+        #: sample → accepted command latency at the daq (ns), the most recent ones
+        self.latencies_ns: deque[int] = deque(maxlen=200_000)
         self._declared: list = []
         self._event_pub = None
         self.events = EventSink(self._publish_event)
@@ -150,6 +154,7 @@ class DaqService:
     def _on_sample(self, sample: BenchSample) -> None:
         with self._lock:  # the gate learns of the sample before anyone can answer it
             out = self.gate.on_sample(sample.seq, time.monotonic())
+            self._sample_host_ns.append((sample.seq, sample.host_ns))
             if out is not None:
                 self._send(out)
         self._samples.put(SAMPLE.encode(sample))
@@ -204,12 +209,34 @@ class DaqService:
             self._rejected(RejectReason.MALFORMED, str(err))
             return
         with self._lock:
+            misses = self.gate.deadline_misses
             result = self.gate.on_command(cmd, time.monotonic())
             if isinstance(result, Output):
                 self._send(result)
+                self._note_latency(cmd.sample_seq)
+            late = self.gate.deadline_misses > misses
+        if late:
+            self.events.emit(EventKind.DEADLINE_MISS, detail=f"command for sample "
+                             f"{cmd.sample_seq} after sample {self.gate.latest_sample}",
+                             sample_seq=cmd.sample_seq)
         if not isinstance(result, Output):
             self._rejected(result, f"command seq {cmd.seq} for sample {cmd.sample_seq}",
                            cmd.current_a)
+
+    def _latency_summary(self) -> dict[str, float]:
+        """p50/p99/max of the sample → accepted command latency at the daq (µs)."""
+        values = sorted(self.latencies_ns)
+        if not values:
+            return {}
+        pick = lambda q: values[min(int(q * len(values)), len(values) - 1)] / 1e3  # noqa
+        return {"p50": pick(0.5), "p99": pick(0.99), "max": values[-1] / 1e3,
+                "n": len(values)}
+
+    def _note_latency(self, sample_seq: int) -> None:
+        for seq, host_ns in reversed(self._sample_host_ns):
+            if seq == sample_seq:
+                self.latencies_ns.append(time.time_ns() - host_ns)
+                return
 
     def _rejected(self, reason: RejectReason, detail: str, value: float = 0.0) -> None:
         self.events.emit(EventKind.COMMAND_REJECTED, int(reason), f"{reason.name}: {detail}",
@@ -256,6 +283,7 @@ class DaqService:
         return {
             "bench_id": self.cfg.bench_id, "bus": str(self.bus.channel_info),
             "armed": g.armed, "trip_reason": g.trip_reason, "watchdog_trips": g.trips,
+            "deadline_misses": g.deadline_misses, "latency_us": self._latency_summary(),
             "latest_sample": g.latest_sample, "frames_received": a.frames_received,
             "samples": a.samples,
             "bad_frames": {code.name: n for code, n in a.bad_frames.items()},

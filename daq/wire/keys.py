@@ -12,6 +12,8 @@ key                              publisher   payload
 ``<root>/daq/arm``              daq         queryable: arm / re-arm the command watchdog
 ``<root>/controller/command``   controller  :class:`~daq.wire.messages.AmplifierCommand`
 ``<root>/controller/state``     controller  :class:`~daq.wire.messages.ControllerState`
+``<root>/controller/run``       controller  JSON run descriptor (put at start; queryable)
+``<root>/analysis/metrics``     analysis    JSON live metrics (per reference period, per run)
 ``<root>/sim/truth``            sim bench   :class:`~daq.wire.messages.SimTruth`
 ``<root>/alive/<service>``      any         liveliness token
 ==============================  ==========  =============================================
@@ -75,6 +77,14 @@ class BenchKeys:
     @property
     def state(self) -> str:
         return f"{self.root}/controller/state"
+
+    @property
+    def run(self) -> str:
+        return f"{self.root}/controller/run"
+
+    @property
+    def metrics(self) -> str:
+        return f"{self.root}/analysis/metrics"
 
     @property
     def truth(self) -> str:

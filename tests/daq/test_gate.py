@@ -79,3 +79,13 @@ def test_wall_clock_watchdog():
     assert g.check_wall(0.04) is None
     assert g.check_wall(0.06) == Output(0.0, False, 0)
     assert "0.060 s" in g.trip_reason
+
+
+def test_a_command_after_the_next_sample_is_a_deadline_miss_but_accepted():
+    g = gate(periods=100)
+    g.on_sample(1, 0.0)
+    assert isinstance(g.on_command(cmd(1, 1), 0.0), Output) and g.deadline_misses == 0
+    g.on_sample(2, 0.0)
+    g.on_sample(3, 0.0)
+    assert isinstance(g.on_command(cmd(2, 2), 0.0), Output)  # one period late: held over
+    assert g.deadline_misses == 1

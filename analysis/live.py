@@ -1,0 +1,132 @@
+"""``valvebench analysis``: live metrics from zenoh, published back on zenoh.
+
+Subscribes to the controller state (reference, measured error, v̂) and the simulated bench's
+ground truth when there is one, and publishes JSON on ``<root>/analysis/metrics``: one message
+per reference window (``--window``, the paper sine's 20 s period by default) and one for the
+whole run when the run ends (no state for ``--idle`` seconds, or the service stops). The figures
+are :func:`analysis.run.run_metrics`, the same as the batch analysis computes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import threading
+import time
+from array import array
+
+import pandas as pd
+import zenoh
+
+from daq.service_cli import add_bench_arguments
+from daq.shutdown import stop_on_signals
+from daq.wire import STATE, TRUTH, BenchKeys, CodecError
+from daq.zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, zenoh_config
+
+from analysis.metrics import MetricsError
+from analysis.run import MetricOptions, json_safe, run_metrics
+
+log = logging.getLogger(__name__)
+COLUMNS = ("t", "x_ref", "v_ref", "x_meas", "v_hat", "x_true", "v_true")
+
+
+class LiveAnalysis:
+    """Accumulates one run's signals; publishes window and run metrics through ``publish``."""
+
+    def __init__(self, publish, window_s: float = 20.0, opts: MetricOptions = MetricOptions()):
+        self.publish, self.window_s, self.opts = publish, window_s, opts
+        self._lock = threading.Lock()
+        self._truth: dict[int, tuple[float, float]] = {}
+        self._reset()
+
+    def _reset(self) -> None:
+        self.cols = {c: array("d") for c in COLUMNS}
+        self._t0_ns: int | None = None
+        self._window_start = 0
+        self._windows = 0
+        self.last_state_wall = 0.0
+
+    def on_truth(self, t) -> None:
+        with self._lock:
+            self._truth[t.stamp_ns] = (t.position_m, t.velocity_m_s)
+            if len(self._truth) > 1000:  # truths never matched by a state
+                for k in sorted(self._truth)[:500]:
+                    del self._truth[k]
+
+    def on_state(self, s) -> None:
+        with self._lock:
+            if self._t0_ns is None:
+                self._t0_ns = s.stamp_ns
+            x_true, v_true = self._truth.pop(s.stamp_ns, (float("nan"), float("nan")))
+            row = ((s.stamp_ns - self._t0_ns) * 1e-9, s.x_ref_m, s.v_ref_m_s,
+                   s.x_ref_m + s.error_m, s.v_hat_m_s, x_true, v_true)
+            for c, v in zip(COLUMNS, row):
+                self.cols[c].append(v)
+            self.last_state_wall = time.monotonic()
+            if row[0] >= (self._windows + 1) * self.window_s:
+                self._emit("window", self._window_start, len(self.cols["t"]))
+                self._windows += 1
+                self._window_start = len(self.cols["t"])
+
+    def end_run(self) -> None:
+        """Publish the whole run's metrics (if any) and start afresh."""
+        with self._lock:
+            if self.cols["t"]:
+                self._emit("run", 0, len(self.cols["t"]))
+            self._reset()
+
+    def _emit(self, kind: str, i0: int, i1: int) -> None:
+        frame = pd.DataFrame({c: pd.Series(self.cols[c][i0:i1]) for c in COLUMNS[1:]})
+        frame.index = pd.Index(self.cols["t"][i0:i1], name="t_s")
+        if frame["x_true"].isna().any():
+            frame = frame.drop(columns=["x_true", "v_true"])
+        opts = self.opts if kind == "run" or self._windows == 0 else \
+            MetricOptions(self.opts.dead_band_m, self.opts.dwell_threshold_m_s, 0.0)
+        try:
+            metrics = run_metrics(frame, opts)
+        except MetricsError as err:
+            metrics = {"error": str(err)}
+        self.publish({"kind": kind, "window": self._windows if kind == "window" else None,
+                      "t_s": [frame.index[0], frame.index[-1]], **metrics})
+
+
+def add_subparser(subparsers) -> None:
+    p = subparsers.add_parser("analysis", help="live metrics service", description=__doc__)
+    add_bench_arguments(p)
+    add_zenoh_arguments(p)
+    p.add_argument("--window", type=float, default=20.0, help="metrics window (s)")
+    p.add_argument("--idle", type=float, default=1.0, help="run ends after S without state")
+    p.add_argument("--dead-band", type=float, default=MetricOptions.dead_band_m)
+    p.add_argument("--dwell-threshold", type=float, default=MetricOptions.dwell_threshold_m_s)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    keys = BenchKeys(args.bench_id or "bench0")
+    stop = stop_on_signals()
+    with zenoh.open(zenoh_config(args, default_connect=[EMBEDDED_ENDPOINT])) as session:
+        pub = session.declare_publisher(keys.metrics)
+        live = LiveAnalysis(lambda m: pub.put(json.dumps(json_safe(m))),
+                            args.window, MetricOptions(args.dead_band, args.dwell_threshold))
+        subs = [session.declare_subscriber(keys.state, _decoding(STATE, live.on_state)),
+                session.declare_subscriber(keys.truth, _decoding(TRUTH, live.on_truth)),
+                session.liveliness().declare_token(keys.alive("analysis"))]
+        log.info("analysis running", extra={"bench_id": keys.bench_id})
+        while not stop.wait(0.2):
+            if live.cols["t"] and time.monotonic() - live.last_state_wall > args.idle:
+                live.end_run()
+        live.end_run()
+        for s in subs:
+            s.undeclare()
+    return 0
+
+
+def _decoding(codec, handler):
+    def callback(sample: zenoh.Sample) -> None:
+        try:
+            handler(codec.decode(sample.payload.to_bytes()))
+        except CodecError as err:
+            log.warning("undecodable message", extra={"key": str(sample.key_expr),
+                                                      "error": str(err)})
+    return callback

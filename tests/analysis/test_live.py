@@ -1,0 +1,53 @@
+"""Live analysis: window and run metrics from a stream of controller states."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from analysis.live import LiveAnalysis
+from analysis.run import MetricOptions
+from daq.wire import ControllerState, SimTruth
+
+
+def state(k: int, x_ref: float, v_ref: float, err: float) -> ControllerState:
+    nan = math.nan
+    return ControllerState(k, k * 1_000_000, x_ref, v_ref, x_ref + err, v_ref, 0.0, err, nan,
+                           nan, nan, nan, nan, nan, 0.0, 0.0, 1.0, 3)
+
+
+def truth(k: int, x: float, v: float) -> SimTruth:
+    return SimTruth(k * 1_000_000, x, v, *([0.0] * 12))
+
+
+def test_windows_and_run_metrics_from_states_and_truth():
+    out = []
+    live = LiveAnalysis(out.append, window_s=10.0, opts=MetricOptions(settle_s=2.0))
+    w = 0.1 * math.pi
+    for k in range(25_000):  # 25 s at 1 kHz
+        t = k * 1e-3
+        x_ref, v_ref = 7.5e-3 * math.sin(w * t), 7.5e-3 * w * math.cos(w * t)
+        live.on_truth(truth(k, x_ref + 3e-6, v_ref))  # true error: a constant 3 µm
+        live.on_state(state(k, x_ref, v_ref, 5e-6 if k % 2 else -5e-6))  # measured: ±5 µm
+    live.end_run()
+    kinds = [m["kind"] for m in out]
+    assert kinds == ["window", "window", "run"]
+    run = out[-1]
+    assert run["ground_truth"] is True
+    assert run["error_band_m"] == pytest.approx([3e-6, 3e-6], abs=1e-12)
+    assert run["measured_error_band_m"] == pytest.approx([-5e-6, 5e-6], abs=1e-12)
+    assert out[0]["t_s"] == pytest.approx([0.0, 10.0], abs=2e-3)
+    assert np.isfinite(run["error_rms_m"])
+
+
+def test_without_ground_truth_the_measured_figures_lead():
+    out = []
+    live = LiveAnalysis(out.append, window_s=100.0, opts=MetricOptions(settle_s=0.5))
+    for k in range(3000):
+        live.on_state(state(k, 1e-3 * k * 1e-3, 1e-3, 2e-6))
+    live.end_run()
+    (run,) = out
+    assert run["ground_truth"] is False
+    assert run["error_band_m"] == pytest.approx([2e-6, 2e-6], abs=1e-12)
