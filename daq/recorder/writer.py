@@ -1,0 +1,241 @@
+"""ArchiveWriter: (zenoh key, payload bytes) → MCAP files laid out as :mod:`daq.wire.archive`.
+
+Crash safety: chunks are small and the open chunk is completed and handed to the OS at least
+every ``flush_interval_s`` of wall time (on a write, or on :meth:`ArchiveWriter.poll` when the
+stream is idle), so a SIGKILL loses at most that much data; :meth:`ArchiveWriter.close` writes
+the indexed summary. Files split by duration (log time) and size; each file gets the recorder
+metadata, the run metadata and the attachments again.
+
+Not thread-safe: one thread writes (the recorder's writer thread, or an offline run).
+"""
+
+from __future__ import annotations
+
+import datetime
+import json
+import os
+import platform
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any, Callable
+
+from mcap.writer import CompressionType, Writer
+
+from .. import __version__
+from ..wire import DEFAULT_BENCH_ID, MESSAGE_ENCODING, SCHEMA_ENCODING, BenchKeys, codec_for_key
+from ..wire import archive
+from .errors import ArchiveError
+
+_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
+                "none": CompressionType.NONE}
+_MEDIA_TYPES = {".toml": "application/toml", ".json": "application/json",
+                ".txt": "text/plain"}
+
+
+@dataclass(frozen=True)
+class WriterOptions:
+    """Chunking, flushing and splitting of the archive (see docs/recorder.md for the choice)."""
+
+    chunk_size: int = 128 * 1024  # bytes of uncompressed chunk data before a chunk completes
+    flush_interval_s: float = 0.25  # wall time between forced chunk completions + flushes
+    compression: str = "zstd"  # "zstd", "lz4" or "none"
+    split_duration_s: float = 600.0  # log time per file
+    split_size: int = 1 << 30  # bytes per file
+    fsync: bool = False  # also os.fsync on every flush (survives a power cut, costs I/O)
+
+    def __post_init__(self) -> None:
+        if self.compression not in _COMPRESSION:
+            raise ValueError(f"compression {self.compression!r}: one of {sorted(_COMPRESSION)}")
+        if self.chunk_size <= 0 or self.flush_interval_s <= 0:
+            raise ValueError("chunk_size and flush_interval_s must be positive")
+        if self.split_duration_s <= 0 or self.split_size <= 0:
+            raise ValueError("split_duration_s and split_size must be positive")
+
+
+def string_map(record: dict[str, Any]) -> dict[str, str]:
+    """An MCAP metadata map: strings as they are, everything else JSON-encoded."""
+    return {str(k): v if isinstance(v, str) else json.dumps(v, default=str)
+            for k, v in record.items()}
+
+
+def check_folder(folder: str | os.PathLike) -> Path:
+    """Create ``folder`` if needed and prove it writable; :class:`ArchiveError` names it."""
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        tempfile.TemporaryFile(dir=folder).close()
+    except OSError as err:
+        raise ArchiveError(f"cannot write archives to {folder}: {err.strerror or err}") from err
+    return folder
+
+
+def utc_stamp(ns: int) -> str:
+    """``20261213T014500Z`` for ``ns`` since the epoch."""
+    t = datetime.datetime.fromtimestamp(ns / 1e9, datetime.timezone.utc)
+    return t.strftime("%Y%m%dT%H%M%SZ")
+
+
+class ArchiveWriter:
+    """Writes one run as one or more MCAP files (context manager).
+
+    ``target`` is a folder (files ``<folder>/<bench-id>_<UTC start>_<index>.mcap``) or a path
+    ending in ``.mcap`` (that file, then ``<stem>_<index>.mcap`` for the splits).
+    """
+
+    def __init__(self, target: str | os.PathLike, bench_id: str = DEFAULT_BENCH_ID,
+                 options: WriterOptions = WriterOptions(),
+                 clock: Callable[[], float] = time.monotonic):
+        self.keys, self.options, self._clock = BenchKeys(bench_id), options, clock
+        self.started_ns = time.time_ns()
+        target = Path(target)
+        single = target.suffix == ".mcap"
+        self.folder = target.parent if single else target
+        self._base = target.stem if single else f"{bench_id}_{utc_stamp(self.started_ns)}"
+        self._single = single
+        self.files: list[Path] = []
+        self.messages = 0
+        self.payload_bytes = 0
+        self._run: list[dict[str, str]] = []
+        self._attachments: dict[str, bytes] = {}
+        self._file: IO[bytes] | None = None
+        self._writer: Writer | None = None
+        self._open()
+
+    # -- the public API -----------------------------------------------------------------------
+    def write(self, key: str, payload: bytes, log_time_ns: int, publish_time_ns: int) -> None:
+        """Store ``payload`` as it is on the channel of ``key`` (registered on first use)."""
+        if self._split_due(log_time_ns):
+            self._rotate()
+        if self._first_log_ns is None:
+            self._first_log_ns = log_time_ns
+        channel = self._channels.get(key) or self._register(key)
+        self._writer.add_message(channel, log_time_ns, payload, publish_time_ns,
+                                 sequence=self.messages & 0xFFFFFFFF)
+        self.messages += 1
+        self.payload_bytes += len(payload)
+        self.poll()
+
+    def set_run(self, descriptor: dict[str, Any]) -> None:
+        """Add the run descriptor as metadata :data:`~daq.wire.archive.RUN_METADATA` (this file
+        and every later split); a descriptor equal to the last one is not repeated."""
+        record = string_map(descriptor)
+        if self._run and self._run[-1] == record:
+            return
+        self._run.append(record)
+        self._writer.add_metadata(archive.RUN_METADATA, record)
+        self.flush()
+
+    def attach(self, name: str, data: bytes) -> None:
+        """Attach a whole file (parameter files: :data:`~daq.wire.archive.ATTACHMENTS`)."""
+        self._attachments[name] = bytes(data)
+        self._add_attachment(name, self._attachments[name])
+        self.flush()
+
+    def poll(self) -> None:
+        """Complete the open chunk and flush if ``flush_interval_s`` has passed; call this
+        when idle too."""
+        if self._clock() - self._last_flush >= self.options.flush_interval_s:
+            self.flush()
+
+    def flush(self) -> None:
+        """Complete the open chunk and hand everything written so far to the OS."""
+        self._finalize_chunk()
+        self._file.flush()
+        if self.options.fsync:
+            os.fsync(self._file.fileno())
+        self._last_flush = self._clock()
+
+    def close(self) -> None:
+        """Write the indexed summary and close the file; idempotent."""
+        if self._writer is None:
+            return
+        self._writer.finish()
+        self._file.close()
+        self._writer = self._file = None
+
+    @property
+    def path(self) -> Path:
+        """The file being written (the last one after :meth:`close`)."""
+        return self.files[-1]
+
+    def __enter__(self) -> "ArchiveWriter":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # -- files --------------------------------------------------------------------------------
+    def _file_path(self, index: int) -> Path:
+        if self._single:
+            return self.folder / (f"{self._base}.mcap" if index == 0
+                                  else f"{self._base}_{index:03d}.mcap")
+        return self.folder / f"{self._base}_{index:03d}.mcap"
+
+    def _open(self) -> None:
+        path = self._file_path(len(self.files))
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+            self._file = open(path, "xb")
+        except OSError as err:
+            raise ArchiveError(f"cannot write archive {path}: {err.strerror or err}") from err
+        self.files.append(path)
+        opts = self.options
+        self._writer = Writer(self._file, chunk_size=opts.chunk_size,
+                              compression=_COMPRESSION[opts.compression])
+        # mcap's Writer has no public "complete the chunk now"; its private method is the one
+        # finish() uses (tests/recorder/test_writer.py pins the behaviour).
+        self._finalize_chunk = getattr(self._writer, "_Writer__finalize_chunk")
+        self._writer.start(library=f"valvebench {__version__}")
+        self._channels: dict[str, int] = {}
+        self._schemas: dict[str, int] = {}
+        self._first_log_ns: int | None = None
+        self._writer.add_metadata(archive.RECORDER_METADATA, self._recorder_metadata())
+        for record in self._run:
+            self._writer.add_metadata(archive.RUN_METADATA, record)
+        for name, data in self._attachments.items():
+            self._add_attachment(name, data)
+        self.flush()
+
+    def _recorder_metadata(self) -> dict[str, str]:
+        return string_map({"software": f"valvebench {__version__}", "host": platform.node(),
+                           "bench_id": self.keys.bench_id, "split_index": len(self.files) - 1,
+                           "started": utc_stamp(self.started_ns), "file_opened_ns": time.time_ns(),
+                           "chunk_size": self.options.chunk_size,
+                           "flush_interval_s": self.options.flush_interval_s,
+                           "compression": self.options.compression})
+
+    def _split_due(self, log_time_ns: int) -> bool:
+        opts = self.options
+        if self._first_log_ns is None:
+            return False
+        return (log_time_ns - self._first_log_ns >= opts.split_duration_s * 1e9
+                or self._file.tell() >= opts.split_size)
+
+    def _rotate(self) -> None:
+        self.close()
+        self._open()
+
+    # -- schemas and channels -----------------------------------------------------------------
+    def _register(self, key: str) -> int:
+        codec = codec_for_key(self.keys, key)
+        if codec is None:
+            schema = self._schema("json", archive.JSON_SCHEMA_ENCODING, archive.JSON_SCHEMA)
+            encoding = archive.JSON_ENCODING
+        else:
+            schema = self._schema(codec.schema_name, SCHEMA_ENCODING, codec.schema)
+            encoding = MESSAGE_ENCODING
+        self._channels[key] = self._writer.register_channel(key, encoding, schema)
+        return self._channels[key]
+
+    def _schema(self, name: str, encoding: str, data: bytes) -> int:
+        if name not in self._schemas:
+            self._schemas[name] = self._writer.register_schema(name, encoding, data)
+        return self._schemas[name]
+
+    def _add_attachment(self, name: str, data: bytes) -> None:
+        media = _MEDIA_TYPES.get(Path(name).suffix, "application/octet-stream")
+        now = time.time_ns()
+        self._writer.add_attachment(create_time=now, log_time=now, name=name,
+                                    media_type=media, data=data)

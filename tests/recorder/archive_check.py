@@ -1,0 +1,63 @@
+"""Reading archives in tests with the official mcap packages only (no valvebench code)."""
+
+from __future__ import annotations
+
+import json
+import struct
+from collections import defaultdict
+from pathlib import Path
+
+from mcap.exceptions import McapError
+from mcap.reader import make_reader
+from mcap.stream_reader import StreamReader
+from mcap.records import Channel, Message, Metadata
+from mcap_ros2.decoder import DecoderFactory
+
+
+def decoded(path: Path) -> dict[str, list]:
+    """topic -> decoded messages, each channel decoded with the schema stored in the file."""
+    out: dict[str, list] = defaultdict(list)
+    factory = DecoderFactory()
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        for schema, channel, message in reader.iter_messages():
+            if channel.message_encoding == "json":
+                out[channel.topic].append(json.loads(message.data))
+            else:
+                assert schema.encoding == "ros2msg" and channel.message_encoding == "cdr"
+                out[channel.topic].append(factory.decoder_for("cdr", schema)(message.data))
+    return out
+
+
+def summary_and_metadata(path: Path):
+    """(summary or None, {metadata name: [data maps]}, {attachment name: bytes})."""
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        meta = defaultdict(list)
+        for m in reader.iter_metadata():
+            meta[m.name].append(dict(m.metadata))
+        attachments = {a.name: a.data for a in reader.iter_attachments()}
+    return summary, meta, attachments
+
+
+def salvage(path: Path) -> tuple[dict[str, list[Message]], dict[str, list[dict]], bool]:
+    """Stream a possibly truncated file until it ends or breaks: (topic -> messages,
+    metadata name -> maps, whether it ended cleanly with a footer)."""
+    channels: dict[int, str] = {}
+    messages: dict[str, list[Message]] = defaultdict(list)
+    meta: dict[str, list[dict]] = defaultdict(list)
+    clean = False
+    with open(path, "rb") as f:
+        try:
+            for record in StreamReader(f).records:
+                if isinstance(record, Channel):
+                    channels[record.id] = record.topic
+                elif isinstance(record, Message):
+                    messages[channels[record.channel_id]].append(record)
+                elif isinstance(record, Metadata):
+                    meta[record.name].append(dict(record.metadata))
+            clean = True
+        except (McapError, EOFError, ValueError, IndexError, struct.error):
+            pass  # the truncated end
+    return messages, meta, clean

@@ -1,0 +1,86 @@
+"""RecorderService in this process: run descriptors, bad payloads, the real daq sample flow."""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+
+from mcap.reader import make_reader
+
+from daq.config import load_bench_config
+from daq.recorder.service import RecorderService
+from daq.service import DaqService
+from daq.wire import SAMPLE, BenchKeys, archive
+
+from ..daq.benchsim import Collector, wait_for, wait_subscribed
+from .archive_check import decoded, summary_and_metadata
+
+
+def test_run_descriptor_from_query_and_put_goes_into_the_metadata(zenoh_pair, tmp_path):
+    service, client = zenoh_pair
+    keys = BenchKeys("runmeta")
+    tuning = tmp_path / "tuning.toml"
+    tuning.write_text("[pid]\nkp = 2.0\n")
+    first = {"law": "adaptive", "law_params": {"gamma": 0.5}, "tuning_file": str(tuning)}
+    queryable = client.declare_queryable(
+        keys.run, lambda q: q.reply(keys.run, json.dumps(first)))
+    rec = RecorderService(service, keys.bench_id, tmp_path / "out").start()
+    try:
+        wait_subscribed(client, keys.run)
+        assert list(client.liveliness().get(keys.alive("recorder"), timeout=2.0))
+        assert wait_for(lambda: len(rec.attachments) == 1)
+        client.put(keys.run, json.dumps({"law": "pid", "seed": 7}))
+        assert wait_for(lambda: rec.messages[keys.run] == 1)
+    finally:
+        rec.close()
+        queryable.undeclare()
+    summary, meta, attachments = summary_and_metadata(rec.writer.path)
+    assert meta[archive.RUN_METADATA] == [
+        {"law": "adaptive", "law_params": '{"gamma": 0.5}', "tuning_file": str(tuning)},
+        {"law": "pid", "seed": "7"}]
+    assert attachments == {"tuning.toml": b"[pid]\nkp = 2.0\n"}
+    assert decoded(rec.writer.path)[keys.run] == [{"law": "pid", "seed": 7}]
+
+
+def test_undecodable_payload_is_stored_as_it_arrived_counted_and_logged_once(
+        zenoh_pair, tmp_path, caplog):
+    service, client = zenoh_pair
+    keys = BenchKeys("badpayload")
+    bad = [b"\x00\x01\x00\x00\x09garbage", b"", b"short"]
+    with caplog.at_level(logging.WARNING, logger="daq.recorder.service"):
+        with RecorderService(service, keys.bench_id, tmp_path) as rec:
+            wait_subscribed(client, keys.sample)
+            for payload in bad:
+                client.put(keys.sample, payload)
+            assert wait_for(lambda: rec.messages[keys.sample] == 3)
+    assert rec.status()["undecodable"] == {keys.sample: 3}
+    warnings = [r for r in caplog.records if "undecodable" in r.getMessage()]
+    assert len(warnings) == 1 and warnings[0].key == keys.sample
+    with open(rec.writer.path, "rb") as f:
+        stored = [m.data for _, c, m in make_reader(f).iter_messages() if c.topic == keys.sample]
+    assert stored == bad
+
+
+def test_records_the_real_daq_sample_flow(zenoh_pair, channel, tmp_path):
+    """DaqService with the simulated bench (real time, 1 kHz) → zenoh → recorder → MCAP."""
+    service, client = zenoh_pair
+    cfg = load_bench_config(None, **{"bus.channel": channel, "bench_id": "daqflow"})
+    keys = BenchKeys(cfg.bench_id)
+    with RecorderService(client, keys.bench_id, tmp_path) as rec:
+        probe = Collector(client, keys.sample, SAMPLE)
+        with DaqService(cfg, service):
+            wait_subscribed(service, keys.sample)
+            probe.get(timeout=10)
+            time.sleep(1.5)
+        probe.close()
+        assert wait_for(lambda: rec._queue.qsize() == 0)
+    got = decoded(rec.writer.path)
+    seqs = [s.seq for s in got[keys.sample]]
+    assert len(seqs) >= 1000 and seqs == list(range(seqs[0], seqs[0] + len(seqs)))
+    assert len(got[keys.truth]) >= 1000
+    assert got[keys.event]  # SERVICE_START / SERVICE_STOP
+    with open(rec.writer.path, "rb") as f:
+        for _, _, message in make_reader(f).iter_messages(topics=[keys.sample]):
+            assert message.publish_time == SAMPLE.decode(message.data).host_ns
+            assert message.publish_time <= message.log_time
