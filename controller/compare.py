@@ -11,12 +11,14 @@ import argparse
 import json
 import os
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
 from typing import Any
 
 from analysis.comparison import aggregate, format_table
 from analysis.run import MetricOptions, run_metrics, run_tables_to_signals
 from daq.config import load_bench_config
+from daq.recorder.writer import ArchiveWriter
 from daq.sim.params import load_params, scaled_friction, with_drift
 from daq.sim.plant import make_plant
 
@@ -43,6 +45,7 @@ class Scenario:
     tuning: str | None = None
     friction: str | None = None
     options: MetricOptions = field(default_factory=MetricOptions)
+    out: str | None = None  # folder for one MCAP archive per run
 
 
 def run_one(sc: Scenario, law: str, seed: int) -> dict[str, Any]:
@@ -59,7 +62,14 @@ def run_one(sc: Scenario, law: str, seed: int) -> dict[str, Any]:
     loop = make_loop(law, load_named_profile(sc.profile, seed, sc.duration_s), tuning,
                      sc.fidelity)
     bench_cfg = load_bench_config(sc.bench_config)
-    tables = run_offline(loop, make_plant(params, seed=seed, fidelity=sc.fidelity), bench_cfg)
+    plant = make_plant(params, seed=seed, fidelity=sc.fidelity)
+    if sc.out is None:
+        tables = run_offline(loop, plant, bench_cfg)
+    else:
+        target = Path(sc.out) / f"{law}_seed{seed}.mcap"
+        with ArchiveWriter(target, bench_cfg.bench_id) as writer:
+            writer.set_run({"law": law, "seed": seed, "mode": "offline", **asdict(sc)})
+            tables = run_offline(loop, plant, bench_cfg, writer)
     metrics = run_metrics(run_tables_to_signals(tables.state, tables.sample, tables.truth),
                           sc.options)
     return {"law": law, "seed": seed, **metrics}
@@ -94,6 +104,7 @@ def add_subparser(subparsers) -> None:
                    help="adaptive estimates start at this multiple of the friction file")
     p.add_argument("--workers", type=int, help="processes (default: cores)")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
+    p.add_argument("--out", metavar="DIR", help="also write one MCAP archive per run here")
     p.set_defaults(func=run_simulate)
 
 
@@ -106,7 +117,7 @@ def run_simulate(args: argparse.Namespace) -> int:
                   args.profile, args.duration, args.bench_params, args.bench_config,
                   args.fidelity, args.friction_scale,
                   tuple(args.drift) if args.drift else None, args.start_scale, args.tuning,
-                  args.friction)
+                  args.friction, out=args.out)
     result = compare(sc, args.workers)
     print(json.dumps(result, indent=1) if args.json else format_table(result))
     return 0

@@ -1,5 +1,6 @@
 """Offline runs: the simulated bench (through the daq's own frame and command path) and a
-controller loop in one process, no zenoh; the result is the run's tables, as recorded."""
+controller loop in one process, no zenoh; the result is the run's tables, and optionally an
+MCAP archive laid out as the recorder writes one (log time = bench time)."""
 
 from __future__ import annotations
 
@@ -8,9 +9,11 @@ from dataclasses import dataclass
 import pandas as pd
 
 from daq.config import BenchConfig
+from daq.recorder.writer import ArchiveWriter
 from daq.sim.api import Plant
 from daq.sim.offline import OfflineBench
-from daq.wire import AmplifierCommand, BenchSample, ControllerState, SimTruth
+from daq.wire import (COMMAND, SAMPLE, STATE, TRUTH, AmplifierCommand, BenchKeys, BenchSample,
+                      ControllerState, SimTruth)
 
 from controller.loop import ControlLoop
 
@@ -25,21 +28,38 @@ class RunTables:
     truth: pd.DataFrame
 
 
-def run_offline(loop: ControlLoop, plant: Plant, bench_cfg: BenchConfig) -> RunTables:
-    """Step bench and loop until the loop's profile is over."""
+def run_offline(loop: ControlLoop, plant: Plant, bench_cfg: BenchConfig,
+                writer: ArchiveWriter | None = None) -> RunTables:
+    """Step bench and loop until the loop's profile is over (recording into ``writer``)."""
     bench = OfflineBench(plant, bench_cfg)
     samples, states, commands, truths = [], [], [], []
+    record = _recorder(writer, BenchKeys(bench_cfg.bench_id))
     while not loop.finished:
-        sample = bench.sample
+        sample, truth = bench.sample, bench.truth()
         samples.append(sample)
-        truths.append(bench.truth())
+        truths.append(truth)
         command, state = loop.answer(sample)
         commands.append(command)
+        record(sample, truth, command, state)
         if state is not None:
             states.append(state)
         bench.command(command)
     return RunTables(_frame(samples, BenchSample), _frame(states, ControllerState),
                      _frame(commands, AmplifierCommand), _frame(truths, SimTruth))
+
+
+def _recorder(writer: ArchiveWriter | None, keys: BenchKeys):
+    """A function writing one period's messages, as the recorder would have stored them."""
+    def record(sample, truth, command, state) -> None:
+        if writer is None:
+            return
+        t = sample.stamp_ns
+        writer.write(keys.truth, TRUTH.encode(truth), t, t)
+        writer.write(keys.sample, SAMPLE.encode(sample), t, sample.host_ns)
+        writer.write(keys.command, COMMAND.encode(command), t, command.host_ns)
+        if state is not None:
+            writer.write(keys.state, STATE.encode(state), t, t)
+    return record
 
 
 def _frame(rows: list, cls: type) -> pd.DataFrame:

@@ -26,6 +26,7 @@ from numba import njit
 from . import lugre
 from .api import Measurement, Truth
 from .main_stage import KernelPlant, make_truth
+from .main_stage import dead_zone as opening  # pilot opening x_pi of eq. (4) (m)
 from .params import BenchParams
 
 (KE, MP, BPP, K2P, KPF, FPC, VPE, XPIV, XPS, KQ, KCE, CH, PS,
@@ -33,16 +34,6 @@ from .params import BenchParams
 N_EXTRA = 14
 # state: time, main x, v, z, friction, p_L, pilot x_p, v_p
 T, X, V, Z, FF, PL, XP, VP = range(8)
-
-
-@njit(cache=True)
-def opening(xp: float, overlap: float) -> float:
-    """Pilot opening x_pi of eq. (4) (m)."""
-    if xp > overlap:
-        return xp - overlap
-    if xp < -overlap:
-        return xp + overlap
-    return 0.0
 
 
 @njit(cache=True)

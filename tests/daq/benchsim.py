@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import queue
 import time
 
@@ -10,6 +9,7 @@ import can
 import zenoh
 
 from daq import frames
+from daq.bench_cli import query as query_json  # noqa: F401  (the operator tool's query)
 from daq.wire import dbc
 from daq.wire.messages import BenchStatus
 
@@ -64,18 +64,6 @@ class Collector:
 
     def close(self) -> None:
         self._sub.undeclare()
-
-
-def query_json(session: zenoh.Session, key: str, payload: dict | None = None) -> dict:
-    """One JSON reply of a queryable (raises if none or an error reply)."""
-    kwargs = {"timeout": 2.0}
-    if payload is not None:
-        kwargs["payload"] = json.dumps(payload)
-    for reply in session.get(key, **kwargs):
-        if reply.ok is None:
-            raise AssertionError(f"error reply: {reply.err.payload.to_bytes()!r}")
-        return json.loads(reply.ok.payload.to_bytes())
-    raise AssertionError(f"no reply on {key}")
 
 
 def wait_for(predicate, timeout: float = 3.0, step: float = 0.01) -> bool:
