@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from analysis.metrics import summarise
@@ -28,18 +29,27 @@ def run_tables_to_signals(state: pd.DataFrame, sample: pd.DataFrame,
                           truth: pd.DataFrame | None = None) -> pd.DataFrame:
     """One row per answered sample, indexed by run time (s): x_ref, v_ref, x_meas, v_hat and,
     with ground truth, x_true and v_true."""
-    st = state.drop_duplicates("sample_seq").set_index("stamp_ns")
+    st = _unique(state, "sample_seq").set_index("stamp_ns")
     out = pd.DataFrame({"x_ref": st["x_ref_m"], "v_ref": st["v_ref_m_s"],
                         "v_hat": st["v_hat_m_s"]})
-    out["x_meas"] = sample.drop_duplicates("seq").set_index("stamp_ns")["position_m"]
+    out["x_meas"] = _unique(sample, "seq").set_index("stamp_ns")["position_m"]
     if truth is not None and len(truth):
-        tr = truth.drop_duplicates("stamp_ns").set_index("stamp_ns")
+        tr = _unique(truth, "stamp_ns").set_index("stamp_ns")
         out["x_true"] = tr["position_m"]
         out["v_true"] = tr["velocity_m_s"]
     out = out.dropna(subset=["x_meas"]).sort_index()
     out.index = (out.index - out.index[0]) * 1e-9
     out.index.name = "t_s"
     return out
+
+
+def _unique(table: pd.DataFrame, key: str) -> pd.DataFrame:
+    """``table`` without repeated ``key`` values (a recorder may see a message twice); the
+    common case, strictly increasing keys, costs one vectorised check."""
+    values = table[key].to_numpy()
+    if len(values) < 2 or bool(np.all(values[1:] > values[:-1])):
+        return table
+    return table.drop_duplicates(key)
 
 
 def run_metrics(signals: pd.DataFrame, opts: MetricOptions = MetricOptions()) -> dict[str, Any]:

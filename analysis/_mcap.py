@@ -1,0 +1,304 @@
+"""The MCAP record layer of :mod:`analysis.archive`: top-level records, chunks, and a numba
+kernel that walks a chunk's records and copies fixed-size payload fields into columns.
+
+MCAP (https://mcap.dev/spec): magic, then records of opcode (u8) + body length (u64 LE) +
+body; a Chunk body holds message start/end times, uncompressed size and CRC, the
+compression name and the (compressed) records; a Message body is channel id (u16),
+sequence (u32), log time and publish time (u64), then the payload.
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+import threading
+import zlib
+from typing import Any, Iterable, Mapping
+
+import lz4.frame
+import numpy as np
+import zstandard
+from numba import njit
+
+MAGIC = b"\x89MCAP0\r\n"
+OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x02, 0x03, 0x04, 0x05, 0x06
+OP_MESSAGE_INDEX, OP_STATISTICS, OP_METADATA, OP_DATA_END = 0x07, 0x0B, 0x0C, 0x0F
+MESSAGE_HEAD = 2 + 4 + 8 + 8  # channel id, sequence, log time, publish time
+SKIP, IN_PYTHON = -1, -2  # slot_of[channel id] for channels not copied by the kernel
+STOP_END, STOP_RECORD, STOP_FULL = 0, 1, 2
+
+
+class Damage(Exception):
+    """The file is damaged at byte ``offset``."""
+
+    def __init__(self, offset: int, reason: str):
+        super().__init__(reason)
+        self.offset, self.reason = offset, reason
+
+
+class ChunkDamage(Damage):
+    """Damage inside a chunk (or a run of un-chunked messages) that was read in full."""
+
+
+def records(f, size: int, keep: Iterable[int]) -> Iterable[tuple[int, int, Any]]:
+    """Top-level records from ``f``'s position: (opcode, offset, body bytes if opcode in
+    ``keep`` else body length). Raises :class:`Damage` at a truncated or invalid record."""
+    keep = frozenset(keep)
+    offset = f.tell()
+    while True:
+        head = f.read(9)
+        if not head:
+            raise Damage(offset, "file ends without a footer")
+        if len(head) < 9:
+            raise Damage(offset, "truncated record header")
+        op, length = head[0], int.from_bytes(head[1:], "little")
+        if op == 0 or 0x10 <= op < 0x80:
+            raise Damage(offset, f"invalid opcode 0x{op:02x}")
+        if length > size - offset - 9:
+            raise Damage(offset, f"truncated record (opcode 0x{op:02x}, {length} bytes, "
+                                 f"{size - offset - 9} left)")
+        if op in keep:
+            yield op, offset, f.read(length)
+        else:
+            yield op, offset, length
+            f.seek(offset + 9 + length)
+        if op == OP_FOOTER:
+            if f.read(8) != MAGIC:
+                raise Damage(offset + 9 + length, "no closing magic after the footer")
+            return
+        offset += 9 + length
+
+
+def message_counts(f, size: int) -> dict[int, int]:
+    """Messages per channel id from the summary's Statistics record ({} without a sound
+    footer); leaves ``f`` just after the leading magic."""
+    counts: dict[int, int] = {}
+    try:
+        f.seek(size - 8 - 29)
+        tail = f.read(37)
+        if tail[-8:] == MAGIC and tail[0] == OP_FOOTER:
+            f.seek(int.from_bytes(tail[9:17], "little"))
+            for op, _, body in records(f, size, keep=(OP_STATISTICS,)):
+                if op == OP_STATISTICS:
+                    n = int.from_bytes(body[42:46], "little")
+                    for pos in range(46, 46 + n, 10):
+                        cid, count = struct.unpack_from("<HQ", body, pos)
+                        counts[cid] = count
+                    break
+    except (Damage, OSError, ValueError, struct.error):
+        counts = {}
+    f.seek(8)
+    return counts
+
+
+def string(buf, pos: int) -> tuple[str, int]:
+    n = int.from_bytes(buf[pos:pos + 4], "little")
+    return bytes(buf[pos + 4:pos + 4 + n]).decode(), pos + 4 + n
+
+
+def string_map(buf, pos: int) -> tuple[dict[str, str], int]:
+    end = pos + 4 + int.from_bytes(buf[pos:pos + 4], "little")
+    out, pos = {}, pos + 4
+    while pos < end:
+        key, pos = string(buf, pos)
+        out[key], pos = string(buf, pos)
+    return out, end
+
+
+def metadata(body) -> tuple[str, dict[str, str]]:
+    name, pos = string(body, 0)
+    return name, string_map(body, pos)[0]
+
+
+def schema(body) -> tuple[int, str, str]:
+    """(id, name, encoding) of a Schema record."""
+    name, pos = string(body, 2)
+    return int.from_bytes(body[:2], "little"), name, string(body, pos)[0]
+
+
+def channel(body) -> tuple[int, int, str, str]:
+    """(id, schema id, topic, message encoding) of a Channel record."""
+    cid, sid = struct.unpack_from("<HH", body)
+    topic, pos = string(body, 4)
+    return cid, sid, topic, string(body, pos)[0]
+
+
+_local = threading.local()
+
+
+def _zstd() -> zstandard.ZstdDecompressor:
+    """This thread's decompressor (one may not be shared between threads)."""
+    if not hasattr(_local, "zstd"):
+        _local.zstd = zstandard.ZstdDecompressor()
+    return _local.zstd
+
+
+def decompress(body: bytes) -> np.ndarray:
+    """The records of a Chunk body as uint8; :class:`ValueError` if they do not check out
+    (decompression error, size or CRC mismatch)."""
+    _, _, usize, crc = struct.unpack_from("<QQQI", body)
+    compression, pos = string(body, 28)
+    n = int.from_bytes(body[pos:pos + 8], "little")
+    data = memoryview(body)[pos + 8:pos + 8 + n]
+    if len(data) != n:
+        raise ValueError("chunk records length exceeds the chunk")
+    try:
+        if compression == "zstd":
+            raw = _zstd().decompress(data, max_output_size=usize)
+        elif compression == "lz4":
+            raw = lz4.frame.decompress(data)
+        elif compression == "":
+            raw = data
+        else:
+            raise ValueError(f"unsupported compression {compression!r}")
+    except (zstandard.ZstdError, RuntimeError) as err:
+        raise ValueError(f"{compression} decompression failed: {err}") from err
+    if len(raw) != usize:
+        raise ValueError(f"chunk decompresses to {len(raw)} bytes, header says {usize}")
+    if crc and zlib.crc32(raw) != crc:
+        raise ValueError("chunk CRC mismatch")
+    return np.frombuffer(raw, np.uint8)
+
+
+@njit(cache=True, nogil=True)
+def le(buf, p, width):
+    """The little-endian integer of ``width`` bytes at ``buf[p]``, as int64 (bits kept)."""
+    v = np.int64(0)
+    for k in range(width - 1, -1, -1):
+        v = (v << 8) | np.int64(buf[p + k])
+    return v
+
+
+@njit(cache=True, nogil=True)
+def walk(buf, pos, header, slot_of, sizes, versions, rows, bad,
+         b8, s8, o8, b4, s4, o4, b2, s2, o2, b1, s1, o1):
+    """Walk the records of ``buf`` from ``pos``, copying every message of a channel with a
+    slot (``slot_of[channel id]`` ≥ 0) into the blocks: for width N, block rows
+    ``sN[slot, 0]``…``sN[slot, 1]`` get the N-byte fields at payload offsets ``oN[row]``, in
+    column ``rows[slot]``. A payload of the wrong size counts in ``bad[slot, 0]``, one whose
+    CDR header or version byte differs in ``bad[slot, 1]``. Message indexes are skipped.
+
+    Returns (stop, pos, slot): STOP_END at the end of the records (``pos`` < size if the
+    tail does not parse), STOP_RECORD at a record for Python (not a message, or a message
+    of an IN_PYTHON channel), STOP_FULL when ``slot`` has no room left.
+    """
+    n = buf.size
+    capacity = b8.shape[1]
+    while pos + 9 <= n:
+        length = le(buf, pos + 1, 8)
+        if length < 0 or length > n - pos - 9:
+            return 0, pos, -1
+        op = buf[pos]
+        if op == 5:
+            if length < 22:
+                return 1, pos, -1
+            slot = slot_of[np.int64(buf[pos + 9]) | (np.int64(buf[pos + 10]) << 8)]
+            if slot == -2:
+                return 1, pos, -1
+            if slot >= 0:
+                s = pos + 31
+                if length - 22 != sizes[slot]:
+                    bad[slot, 0] += 1
+                elif le(buf, s, 4) != header or buf[s + 4] != versions[slot]:
+                    bad[slot, 1] += 1
+                else:
+                    r = rows[slot]
+                    if r >= capacity:
+                        return 2, pos, slot
+                    for k in range(s8[slot, 0], s8[slot, 1]):
+                        b8[k, r] = le(buf, s + o8[k], 8)
+                    for k in range(s4[slot, 0], s4[slot, 1]):
+                        b4[k, r] = le(buf, s + o4[k], 4)
+                    for k in range(s2[slot, 0], s2[slot, 1]):
+                        b2[k, r] = le(buf, s + o2[k], 2)
+                    for k in range(s1[slot, 0], s1[slot, 1]):
+                        b1[k, r] = buf[s + o1[k]]
+                    rows[slot] = r + 1
+        elif op != 7:
+            return 1, pos, -1
+        pos += 9 + length
+    return 0, pos, -1
+
+
+BLOCK = {8: np.int64, 4: np.int32, 2: np.int16, 1: np.uint8}
+
+
+class Slots:
+    """Column storage of the fixed-size channels (``n`` slots): one integer block per field
+    width (rows: the fields of every slot, columns: messages; pandas' own layout), all with
+    one capacity, grown by doubling; plain arrays, so that calling :func:`walk` is cheap."""
+
+    def __init__(self, n: int):
+        self.dtypes: list[np.dtype | None] = [None] * n
+        self.fields: list[dict[int, list[str]]] = [{w: [] for w in BLOCK} for _ in range(n)]
+        self.blocks = {w: np.empty((0, 0), t) for w, t in BLOCK.items()}
+        self.spans = {w: np.zeros((n, 2), np.int64) for w in BLOCK}
+        self.offsets = {w: np.empty(0, np.int64) for w in BLOCK}
+        self.sizes = np.zeros(n, np.int64)
+        self.versions = np.zeros(n, np.int64)
+        self.rows = np.zeros(n, np.int64)
+        self.bad = np.zeros((n, 2), np.int64)
+
+    @property
+    def capacity(self) -> int:
+        return self.blocks[8].shape[1]
+
+    def setup(self, slot: int, dtype: np.dtype, fields: list[str], version: int,
+              capacity: int) -> None:
+        """Slot ``slot`` holds ``fields`` of payloads laid out as ``dtype`` (once)."""
+        if self.dtypes[slot] is not None:
+            return
+        self.dtypes[slot] = dtype
+        self.sizes[slot], self.versions[slot] = dtype.itemsize, version
+        capacity = max(capacity, self.capacity)
+        for w in BLOCK:
+            names = [f for f in fields if dtype[f].itemsize == w]
+            old = self.blocks[w]
+            new = np.empty((old.shape[0] + len(names), capacity), BLOCK[w])
+            new[:old.shape[0], :old.shape[1]] = old
+            self.blocks[w] = new
+            self.spans[w][slot] = old.shape[0], new.shape[0]
+            self.offsets[w] = np.r_[self.offsets[w],
+                                    [dtype.fields[f][1] for f in names]].astype(np.int64)
+            self.fields[slot][w] = names
+
+    def grow(self, capacity: int | None = None) -> None:
+        n = int(self.rows.max())
+        capacity = capacity or max(2 * self.capacity, 1 << 16)
+        for w, old in self.blocks.items():
+            new = np.empty((old.shape[0], capacity), old.dtype)
+            new[:, :n] = old[:, :n]
+            self.blocks[w] = new
+
+    def args(self) -> tuple:
+        """``sizes, versions, rows, bad, b8, s8, o8, …, b1, s1, o1`` for :func:`walk`."""
+        out: list[Any] = [self.sizes, self.versions, self.rows, self.bad]
+        for w in BLOCK:
+            out += [self.blocks[w], self.spans[w], self.offsets[w]]
+        return tuple(out)
+
+    def arrays(self, slot: int) -> dict[str, np.ndarray]:
+        """Field -> 1-D array (a view of its block row), uint64 as int64 when it fits."""
+        most = int(self.rows.max())
+        if self.capacity > most + most // 4 + 1024:
+            self.grow(most)  # do not keep a doubled block alive
+        n, dtype, out = int(self.rows[slot]), self.dtypes[slot], {}
+        for w, names in self.fields[slot].items():
+            for i, name in enumerate(names, start=int(self.spans[w][slot, 0])):
+                col = self.blocks[w][i, :n].view(dtype[name])
+                if col.dtype == np.uint64 and (col.size == 0 or col.max() < 2 ** 63):
+                    col = col.view(np.int64)
+                out[name] = col
+        return {f: out[f] for f in dtype.names if f in out}
+
+
+def descriptor(meta: Mapping[str, str]) -> dict[str, Any]:
+    """A metadata string map whose non-string values are JSON-encoded, decoded."""
+    out = {}
+    for key, value in meta.items():
+        try:
+            out[key] = json.loads(value)
+        except ValueError:
+            out[key] = value
+    return out
+

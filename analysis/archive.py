@@ -1,0 +1,342 @@
+"""Read a run's MCAP archive (layout: :mod:`daq.wire.archive`) into tables, streaming.
+
+A 1-hour 1 kHz run is ~11 M messages; decoding them one by one in Python would take longer
+than analysing them. So the file is read one top-level record at a time (:mod:`._mcap`):
+
+* each Chunk is decompressed (zstd, lz4 or none; CRC checked) on a two-thread pool a few
+  chunks ahead of the reader, so that only a handful of chunks are held at once;
+* a numba kernel walks the chunk's records and copies the requested fields of every
+  fixed-size payload straight into one column block per channel and field width, at the
+  offsets of :func:`record_dtype` (the CDR layout of :mod:`daq.wire.cdr`), checking each
+  payload's size, CDR header and version byte. Blocks are sized from the summary's message
+  counts when there is a summary, else grown by doubling;
+* everything else (schemas, channels, metadata, the JSON run descriptor, events, which
+  carry a string) goes through Python and the codecs' own ``decode``: those are few.
+
+Errors::
+
+    ValueError
+     └── ArchiveError      the file cannot be opened or is not an MCAP file
+
+A damaged file (truncated, corrupt chunk, garbage record) is not an error: what precedes
+the damage is returned, and ``RunArchive.warnings`` says where the damage is.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections import deque
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+
+from daq.wire import COMMAND, EVENT, SAMPLE, STATE, TRUTH, BenchKeys, Codec
+from daq.wire.archive import RECORDER_METADATA, RUN_METADATA
+from daq.wire.cdr import CDR_LE_HEADER, MESSAGE_ENCODING, field_types
+from daq.wire.keys import PREFIX
+
+from . import _mcap as m
+
+CODECS: dict[str, Codec] = {"sample": SAMPLE, "state": STATE, "truth": TRUTH,
+                            "command": COMMAND, "event": EVENT}
+DEFAULT_CHANNELS = ("sample", "state", "truth", "event")
+_FIXED = tuple(n for n, c in CODECS.items() if not c.has_string)  # kernel slots, in order
+_NUMPY = {"bool": "?", "uint8": "u1", "uint16": "<u2", "uint32": "<u4", "uint64": "<u8",
+          "int64": "<i8", "float64": "<f8"}
+_HEADER = int.from_bytes(CDR_LE_HEADER, "little")
+_AHEAD = 4  # chunks being decompressed ahead of the reader
+
+
+class ArchiveError(ValueError):
+    """A file that cannot be read as an MCAP archive at all."""
+
+
+@dataclass
+class RunArchive:
+    """The tables of one archive file: ``tables[name]`` has the wire field names as columns
+    (uint64 fields as int64 when every value fits), one row per message in file order."""
+
+    path: str
+    tables: dict[str, pd.DataFrame]
+    descriptor: dict[str, Any]
+    warnings: list[str] = field(default_factory=list)
+    recorder: dict[str, Any] = field(default_factory=dict)  # "valvebench.recorder" metadata
+    bench_id: str | None = None
+
+
+def record_dtype(codec: Codec) -> np.dtype:
+    """The numpy dtype of the fixed part of ``codec``'s CDR payload: the 4-byte header
+    (``_header``), ``version``, then each field aligned to its size after the header."""
+    fields = [f for f in field_types(codec.cls) if f[1] != "string"]
+    names, formats, offsets, offset = ["_header", "version"], ["<u4", "u1"], [0, 4], 1
+    for name, kind in fields:
+        size = np.dtype(_NUMPY[kind]).itemsize
+        offset += -offset % size
+        names.append(name)
+        formats.append(_NUMPY[kind])
+        offsets.append(4 + offset)
+        offset += size
+    return np.dtype({"names": names, "formats": formats, "offsets": offsets,
+                     "itemsize": 4 + offset})
+
+
+def read_run(path: str | os.PathLike, channels: Sequence[str] = DEFAULT_CHANNELS,
+             fields: Mapping[str, Sequence[str]] | None = None) -> RunArchive:
+    """Read the ``channels`` (``sample``, ``state``, ``truth``, ``event``, ``command``) of
+    the archive at ``path``; ``fields[name]`` limits that table to those wire fields (default:
+    all). :class:`ArchiveError` if the file is not MCAP; damage becomes a warning."""
+    for name in channels:
+        if name not in CODECS:
+            raise ValueError(f"unknown channel {name!r}; expected one of {', '.join(CODECS)}")
+    return _Reader(os.fspath(path), tuple(channels), dict(fields or {})).read()
+
+
+def peek_metadata(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, Any], int]:
+    """(run descriptor, recorder metadata, first chunk's start time in ns) of ``path``, from
+    its Metadata records, seeking over everything else; ({}, {}, 0) where absent."""
+    run, rec, start = {}, {}, 0
+    with _open(os.fspath(path)) as f:
+        try:
+            for op, offset, body in m.records(f, os.fstat(f.fileno()).st_size,
+                                              keep=(m.OP_METADATA,)):
+                if op == m.OP_CHUNK and not start:
+                    f.seek(offset + 9)
+                    start = int.from_bytes(f.read(8), "little")
+                elif op == m.OP_METADATA:
+                    name, meta = m.metadata(body)
+                    run = m.descriptor(meta) if name == RUN_METADATA else run
+                    rec = m.descriptor(meta) if name == RECORDER_METADATA else rec
+                elif op == m.OP_DATA_END:
+                    break
+        except m.Damage:
+            pass
+    return run, rec, start
+
+
+def _open(path: str):
+    try:
+        f = open(path, "rb")
+    except OSError as err:
+        raise ArchiveError(f"{path}: cannot open ({err.strerror})") from err
+    if f.read(8) != m.MAGIC:
+        f.close()
+        raise ArchiveError(f"{path} is not an MCAP file")
+    return f
+
+
+@dataclass
+class _Channel:
+    name: str  # "sample", … or "run" (the JSON run descriptor)
+    topic: str
+    codec: Codec | None
+    fields: list[str]
+    rows: list[tuple] = field(default_factory=list)  # decoded in Python (string payloads)
+    bad: dict[str, int] = field(default_factory=dict)  # reason -> messages dropped
+
+
+class _Reader:
+    def __init__(self, path: str, channels: tuple[str, ...], fields: dict):
+        self.path, self.wanted, self.fields = path, channels, fields
+        self.schemas: dict[int, tuple[str, str]] = {}
+        self.channels: dict[int, _Channel | None] = {}
+        self.slots = m.Slots(len(_FIXED))
+        self.slot_of = np.full(1 << 16, m.SKIP, np.int64)
+        self.counts: dict[int, int] = {}  # messages per channel id, from the summary
+        self.descriptor: dict[str, Any] = {}
+        self.run_json: dict[str, Any] | None = None
+        self.recorder: dict[str, Any] = {}
+        self.bench_id: str | None = None
+        self.warnings: list[str] = []
+        self.loose = bytearray()  # un-chunked message records, walked like a chunk
+
+    def read(self) -> RunArchive:
+        with _open(self.path) as f, ThreadPoolExecutor(2) as pool:
+            self._read(f, pool)
+        if self.run_json:
+            self.descriptor = {**self.run_json, **self.descriptor}
+        tables = {name: self._table(name) for name in self.wanted}
+        return RunArchive(self.path, tables, self.descriptor, self.warnings, self.recorder,
+                          self.bench_id)
+
+    # -- the file -------------------------------------------------------------------------
+    def _read(self, f, pool: ThreadPoolExecutor) -> None:
+        size = os.fstat(f.fileno()).st_size
+        self.counts = m.message_counts(f, size)
+        ahead: deque[tuple[int, Future]] = deque()
+        keep = (m.OP_SCHEMA, m.OP_CHANNEL, m.OP_MESSAGE, m.OP_CHUNK, m.OP_METADATA)
+        try:
+            for op, offset, body in m.records(f, size, keep):
+                if op != m.OP_MESSAGE:
+                    self._flush_loose(offset)
+                if op == m.OP_CHUNK:
+                    ahead.append((offset, pool.submit(m.decompress, body)))
+                    if len(ahead) >= _AHEAD:
+                        self._chunk(*ahead.popleft())
+                    continue
+                while ahead:  # in record order: schemas and channels before their messages
+                    self._chunk(*ahead.popleft())
+                if op == m.OP_MESSAGE:
+                    self.loose += bytes([op]) + len(body).to_bytes(8, "little") + body
+                elif op in (m.OP_SCHEMA, m.OP_CHANNEL, m.OP_METADATA):
+                    self._record(op, body)
+                elif op == m.OP_DATA_END:
+                    break  # the summary only repeats the data section
+            while ahead:
+                self._chunk(*ahead.popleft())
+            self._flush_loose(f.tell())
+        except m.Damage as damage:
+            if not isinstance(damage, m.ChunkDamage):  # the chunks read before it are whole
+                try:
+                    while ahead:
+                        self._chunk(*ahead.popleft())
+                    self._flush_loose(damage.offset)
+                except m.Damage as first:
+                    damage = first
+            self.warnings.append(f"{self.path}: damaged at byte {damage.offset} "
+                                 f"({damage.reason}); analysed up to there")
+
+    def _flush_loose(self, offset: int) -> None:
+        if self.loose:
+            buf, self.loose = np.frombuffer(bytes(self.loose), np.uint8), bytearray()
+            self._walk(buf, offset)
+
+    def _chunk(self, offset: int, fut: Future) -> None:
+        try:
+            buf = fut.result()
+        except ValueError as err:
+            raise m.ChunkDamage(offset, str(err)) from None
+        self._walk(buf, offset)
+
+    def _walk(self, buf: np.ndarray, offset: int) -> None:
+        """All records of a chunk: the kernel copies fixed-size messages, stopping for what
+        Python handles (schemas, channels, string payloads) and for blocks to grow."""
+        pos, args = 0, self.slots.args()
+        while True:
+            stop, pos, slot = m.walk(buf, pos, _HEADER, self.slot_of, *args)
+            if stop == m.STOP_END:
+                if pos < buf.size:
+                    raise m.ChunkDamage(offset, f"malformed record at byte {pos} of the chunk")
+                return
+            if stop == m.STOP_FULL:
+                self.slots.grow()
+            else:
+                length = int(m.le(buf, pos + 1, 8))
+                body = buf[pos + 9:pos + 9 + length].tobytes()
+                if buf[pos] == m.OP_MESSAGE:
+                    if length < m.MESSAGE_HEAD:
+                        raise m.ChunkDamage(offset, "message record shorter than its header")
+                    self._message(int.from_bytes(body[:2], "little"), body[m.MESSAGE_HEAD:])
+                else:
+                    self._record(int(buf[pos]), body)
+                pos += 9 + length
+            args = self.slots.args()
+
+    # -- records --------------------------------------------------------------------------
+    def _record(self, op: int, body: bytes) -> None:
+        if op == m.OP_SCHEMA:
+            sid, name, encoding = m.schema(body)
+            self.schemas[sid] = (name, encoding)
+        elif op == m.OP_CHANNEL:
+            cid, sid, topic, encoding = m.channel(body)
+            if cid not in self.channels:
+                self.channels[cid] = self._plan(cid, topic, encoding, self.schemas.get(sid))
+        elif op == m.OP_METADATA:
+            name, meta = m.metadata(body)
+            if name == RUN_METADATA:
+                self.descriptor = m.descriptor(meta)
+            elif name == RECORDER_METADATA:
+                self.recorder = m.descriptor(meta)
+
+    def _message(self, cid: int, payload: bytes) -> None:
+        ch = self.channels.get(cid)
+        if ch is None:
+            return
+        if ch.codec is None:  # the JSON run descriptor: the first one counts
+            if self.run_json is None:
+                try:
+                    self.run_json = json.loads(payload)
+                except ValueError:
+                    _drop(ch, "not JSON", 1)
+            return
+        try:
+            ch.rows.append(ch.codec.decode(payload))
+        except ValueError as err:
+            _drop(ch, str(err), 1)
+
+    def _plan(self, cid: int, topic: str, encoding: str, schema) -> _Channel | None:
+        """What to do with the messages of a new channel: a slot of the kernel, Python, or
+        nothing (topics of no interest)."""
+        chunks = topic.split("/")
+        if len(chunks) < 3 or chunks[0] != PREFIX:
+            return None
+        try:
+            keys = BenchKeys(chunks[1])
+        except ValueError:
+            return None
+        if topic == keys.run:
+            self.slot_of[cid] = m.IN_PYTHON
+            return _Channel("run", topic, None, [])
+        name = next((n for n in self.wanted if getattr(keys, n) == topic), None)
+        if name is None:
+            return None
+        if self.bench_id not in (None, keys.bench_id):
+            self.warnings.append(f"{self.path}: {topic} ignored: the file is of bench "
+                                 f"{self.bench_id}")
+            return None
+        codec = CODECS[name]
+        if encoding != MESSAGE_ENCODING or schema is None or schema[0] != codec.schema_name:
+            self.warnings.append(f"{self.path}: {topic} ignored: encoding {encoding!r}, "
+                                 f"schema {schema and schema[0]!r}; expected "
+                                 f"{MESSAGE_ENCODING} {codec.schema_name}")
+            return None
+        self.bench_id = keys.bench_id
+        fields = self._fields_of(name)
+        if codec.has_string:
+            self.slot_of[cid] = m.IN_PYTHON
+        else:
+            slot = _FIXED.index(name)
+            self.slots.setup(slot, record_dtype(codec), fields, codec.version,
+                             self.counts.get(cid, 1 << 16))
+            self.slot_of[cid] = slot
+        return _Channel(name, topic, codec, fields)
+
+    def _fields_of(self, name: str) -> list[str]:
+        every = list(CODECS[name].cls._fields)
+        wanted = self.fields.get(name)
+        if wanted is None:
+            return every
+        unknown = [f for f in wanted if f not in every]
+        if unknown:
+            raise ValueError(f"{name}: unknown field(s) {unknown}; the fields are {every}")
+        return [f for f in every if f in wanted]
+
+    # -- tables ---------------------------------------------------------------------------
+    def _table(self, name: str) -> pd.DataFrame:
+        codec, fields = CODECS[name], self._fields_of(name)
+        mine = [ch for ch in self.channels.values() if ch is not None and ch.name == name]
+        for ch in mine:
+            for reason, n in ch.bad.items():
+                self.warnings.append(f"{self.path}: {ch.topic}: {n} message(s) skipped "
+                                     f"({reason})")
+        if codec.has_string:
+            rows = [r for ch in mine for r in ch.rows]
+            return pd.DataFrame.from_records(rows, columns=list(codec.cls._fields))[fields]
+        slot = _FIXED.index(name)
+        if self.slots.dtypes[slot] is None:
+            dtype = record_dtype(codec)
+            return pd.DataFrame({f: np.empty(0, dtype[f]) for f in fields})
+        topic = mine[0].topic if mine else name
+        for reason, n in zip(("payload size differs from the codec's",
+                              f"not CDR version {codec.version}"), self.slots.bad[slot]):
+            if n:
+                self.warnings.append(f"{self.path}: {topic}: {n} message(s) skipped "
+                                     f"({reason})")
+        return pd.DataFrame(self.slots.arrays(slot), copy=False)
+
+
+def _drop(ch: _Channel, reason: str, n: int) -> None:
+    ch.bad[reason] = ch.bad.get(reason, 0) + n

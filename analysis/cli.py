@@ -1,0 +1,131 @@
+"""``valvebench analyse PATH…``: batch analysis of MCAP archives (files or folders).
+
+One row per run (split files joined), the controllers side by side, PNG figures and a
+Markdown + HTML report. Bad files are reported and skipped: the exit status is 0 if at
+least one run was analysed, 2 if none could be.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from typing import Any, TextIO
+
+from analysis.batch import BatchResult, analyse, write_table
+from analysis.run import MetricOptions
+
+
+def add_subparser(subparsers) -> None:
+    p = subparsers.add_parser("analyse", help="batch analysis of MCAP run archives",
+                              description=__doc__)
+    p.add_argument("paths", nargs="+", metavar="PATH", help="MCAP files or folders of them")
+    p.add_argument("--out", metavar="FILE", help="per-run table as .csv or .parquet")
+    p.add_argument("--json", action="store_true",
+                   help="print runs (full metric lists), side-by-side and warnings as JSON")
+    p.add_argument("--report", metavar="DIR", help="write report.md, report.html and the "
+                   "figures into DIR")
+    p.add_argument("--no-figures", action="store_true", help="no PNG figures in the report")
+    defaults = MetricOptions()
+    p.add_argument("--dead-band", type=float, metavar="M", default=defaults.dead_band_m,
+                   help=f"centre dead band half width d (m, default {defaults.dead_band_m:g})")
+    p.add_argument("--dwell-threshold", type=float, metavar="M_S",
+                   default=defaults.dwell_threshold_m_s,
+                   help="|v| below this counts as stuck (m/s, default "
+                        f"{defaults.dwell_threshold_m_s:g})")
+    p.add_argument("--settle", type=float, metavar="S", default=defaults.settle_s,
+                   help=f"transient excluded from the error band (s, default "
+                        f"{defaults.settle_s:g})")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    options = MetricOptions(args.dead_band, args.dwell_threshold, args.settle)
+    if args.out and not args.out.lower().endswith((".csv", ".parquet")):
+        raise ValueError(f"--out {args.out}: expected a .csv or .parquet file name")
+    figures = None
+    if args.report and not args.no_figures:
+        figures = f"{args.report.rstrip('/')}/figures"
+    bar = None if args.no_progress or not sys.stderr.isatty() else ProgressBar(sys.stderr)
+    result = analyse(args.paths, options, figures, bar)
+    if args.out:
+        write_table(result.runs, args.out)
+    if args.report:
+        from analysis.report import write_report
+
+        md, page = write_report(result, args.report)
+        print(f"report: {md}, {page}", file=sys.stderr)
+    for line in _problems(result):
+        print(line, file=sys.stderr)
+    print(json.dumps(to_json(result), indent=1, default=_default) if args.json
+          else format_summary(result))
+    return 0 if any(r.ok for r in result.results) else 2
+
+
+class ProgressBar:
+    """``[#####.....] 3/10 run-003.mcap  12 s`` on one line of ``stream``."""
+
+    def __init__(self, stream: TextIO, width: int = 30):
+        self.stream, self.width, self.t0 = stream, width, time.monotonic()
+
+    def __call__(self, done: int, total: int, label: str) -> None:
+        if total <= 1 and done == 0:
+            return
+        filled = self.width * done // max(total, 1)
+        line = (f"\r[{'#' * filled}{'.' * (self.width - filled)}] {done}/{total} "
+                f"{label[:40]:<40} {time.monotonic() - self.t0:5.0f} s")
+        self.stream.write(line + ("\n" if done >= total else ""))
+        self.stream.flush()
+
+
+def to_json(result: BatchResult) -> dict[str, Any]:
+    """Runs with their full metrics (lists of lags and dwells), the side-by-side table and
+    the warnings; NaN becomes null."""
+    by_law = {law: {f"{fig} {stat}": _clean(v) for (fig, stat), v in col.items()}
+              for law, col in result.by_law.items()}
+    runs = [{**(r.metrics or r.row), "files": r.files, "figures": r.figures,
+             "warnings": r.warnings} for r in result.results]
+    return {"runs": _clean(runs), "by_law": by_law, "warnings": result.warnings}
+
+
+def format_summary(result: BatchResult) -> str:
+    """The side-by-side table (µm, ms; mean [min, max] over runs) and the run counts."""
+    from analysis.report import side_by_side_rows
+
+    lines = []
+    if not result.by_law.empty:
+        head, rows = side_by_side_rows(result.by_law)
+        widths = [max(len(str(r[i])) for r in [head, *rows]) for i in range(len(head))]
+        for k, row in enumerate([head, *rows]):
+            lines.append("  ".join(f"{c:<{w}}" if i == 0 else f"{c:>{w}}"
+                                   for i, (c, w) in enumerate(zip(row, widths))))
+            if k == 0:
+                lines.append("-" * len(lines[-1]))
+    ok = sum(r.ok for r in result.results)
+    lines.append(f"{len(result.results)} run(s): {ok} analysed, {len(result.results) - ok} "
+                 f"failed, {len(result.warnings)} warning(s)")
+    return "\n".join(lines)
+
+
+def _problems(result: BatchResult) -> list[str]:
+    out = [f"warning: {w}" for w in result.warnings]
+    return out + [f"error: {r.row['error']}" for r in result.results if not r.ok]
+
+
+def _clean(value: Any) -> Any:
+    if isinstance(value, float):
+        return None if not math.isfinite(value) else value
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_clean(v) for v in value]
+    return value
+
+
+def _default(value: Any) -> Any:
+    if hasattr(value, "item"):  # numpy scalars
+        return _clean(value.item())
+    return str(value)

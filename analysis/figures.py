@@ -1,0 +1,148 @@
+"""PNG figures of one run, like the paper's (matplotlib, Agg backend; positions in mm/µm).
+
+* ``<stem>_response.png``: x_ref and the position (true where there is ground truth, and
+  measured) over time, with two zooms: a reversal of the reference and a centre crossing;
+* ``<stem>_error.png``: e(t) = x − x_ref with the steady window shaded and the band drawn;
+* ``<stem>_estimates.png``: the adaptive estimates σ̂0, σ̂1, σ̂ over time, if the run has them.
+
+Long runs are thinned to :data:`MAX_POINTS` points per curve for the overviews; the zooms
+use every sample.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+MAX_POINTS = 20_000
+ESTIMATES = (("sigma0_hat_n_m", "σ̂0 (N/m)"), ("sigma1_hat_n_s_m", "σ̂1 (N·s/m)"),
+             ("sigma_hat_n_s_m", "σ̂ (N·s/m)"))
+
+
+def run_figures(signals: pd.DataFrame, state: pd.DataFrame, metrics: dict[str, Any],
+                out_dir: str | os.PathLike, stem: str) -> list[str]:
+    """Write the run's figures into ``out_dir``; their paths."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [_save(response(signals, metrics), out / f"{stem}_response.png"),
+             _save(error_curve(signals, metrics), out / f"{stem}_error.png")]
+    fig = estimates(state)
+    if fig is not None:
+        paths.append(_save(fig, out / f"{stem}_estimates.png"))
+    return paths
+
+
+def _position(signals: pd.DataFrame) -> tuple[str, str]:
+    if "x_true" in signals and signals["x_true"].notna().all():
+        return "x_true", "x (true)"
+    return "x_meas", "x (measured)"
+
+
+def _thin(s: pd.Series) -> pd.Series:
+    step = max(1, len(s) // MAX_POINTS)
+    return s.iloc[::step]
+
+
+def response(signals: pd.DataFrame, metrics: dict[str, Any]) -> plt.Figure:
+    """Reference and position over time, with zooms on a reversal and a centre crossing."""
+    fig = plt.figure(figsize=(10, 7), layout="constrained")
+    grid = fig.add_gridspec(2, 2, height_ratios=(3, 2))
+    ax = fig.add_subplot(grid[0, :])
+    x_key, x_label = _position(signals)
+    curves = [("x_ref", "x_ref", "k--"), (x_key, x_label, "C0")]
+    if x_key != "x_meas":
+        curves.append(("x_meas", "x (measured)", "C1"))
+    for key, label, style in curves:
+        s = _thin(signals[key])
+        ax.plot(s.index, s.to_numpy() * 1e3, style, lw=0.8, label=label)
+    ax.set(xlabel="t (s)", ylabel="position (mm)", title="Response")
+    ax.legend(loc="upper right", fontsize="small")
+    span = _span(signals)
+    zooms = (("reversal", _first(metrics, "reversal_t_s", "reversal_incomplete_t_s")),
+             ("centre crossing", _first(metrics, "dead_zone_t_s", "dead_zone_incomplete_t_s")))
+    for col, (title, t) in enumerate(zooms):
+        zax = fig.add_subplot(grid[1, col])
+        if t is None:
+            zax.text(0.5, 0.5, f"no {title}", ha="center", va="center",
+                     transform=zax.transAxes)
+            zax.set_axis_off()
+            continue
+        part = signals.loc[t - span:t + span]
+        dt_ms = (part.index.to_numpy() - t) * 1e3
+        for key, label, style in curves:
+            zax.plot(dt_ms, part[key].to_numpy() * 1e3, style, lw=0.9, label=label)
+        band = metrics.get("dead_zone_band_m")
+        if title == "centre crossing" and band:
+            for level in (-band, band):
+                zax.axhline(level * 1e3, color="C3", lw=0.8, ls=":")
+            zax.set_ylim(-4e3 * band, 4e3 * band)
+        zax.set(xlabel=f"t − {t:.3f} s (ms)", ylabel="position (mm)", title=f"zoom: {title}")
+        ax.axvline(t, color="C3", alpha=0.4, lw=1)
+    return fig
+
+
+def error_curve(signals: pd.DataFrame, metrics: dict[str, Any]) -> plt.Figure:
+    """e(t) = x − x_ref (µm) with the steady window and its error band."""
+    x_key, x_label = _position(signals)
+    e = _thin(signals[x_key] - signals["x_ref"])
+    fig, ax = plt.subplots(figsize=(10, 4), layout="constrained")
+    ax.plot(e.index, e.to_numpy() * 1e6, "C0", lw=0.7, label=f"e = {x_label} − x_ref")
+    window = metrics.get("error_window_s")
+    if window:
+        ax.axvspan(*window, color="C2", alpha=0.1, label="steady window")
+    band = metrics.get("error_band_m")
+    if band:
+        for level in band:
+            ax.axhline(level * 1e6, color="C3", lw=0.8, ls=":")
+        ax.plot([], [], "C3:", label=f"band [{band[0] * 1e6:+.1f}, {band[1] * 1e6:+.1f}] µm")
+    ax.set(xlabel="t (s)", ylabel="error (µm)", title="Tracking error")
+    ax.legend(loc="upper right", fontsize="small")
+    return fig
+
+
+def estimates(state: pd.DataFrame) -> plt.Figure | None:
+    """σ̂0, σ̂1, σ̂ over time (the adaptive law's estimates); None if the run has none."""
+    present = [(k, label) for k, label in ESTIMATES
+               if k in state and state[k].notna().any()]
+    if not present or "stamp_ns" not in state:
+        return None
+    t = (state["stamp_ns"].to_numpy() - state["stamp_ns"].iloc[0]) * 1e-9
+    step = max(1, len(t) // MAX_POINTS)
+    fig, axes = plt.subplots(len(present), 1, figsize=(10, 2.2 * len(present)), sharex=True,
+                             layout="constrained", squeeze=False)
+    for ax, (key, label) in zip(axes[:, 0], present):
+        ax.plot(t[::step], state[key].to_numpy()[::step], "C0", lw=0.8)
+        ax.set_ylabel(label)
+    axes[0, 0].set_title("Estimate convergence")
+    axes[-1, 0].set_xlabel("t (s)")
+    return fig
+
+
+def _span(signals: pd.DataFrame) -> float:
+    """Half width of the zooms (s)."""
+    duration = float(signals.index[-1] - signals.index[0]) if len(signals) else 1.0
+    return float(np.clip(duration / 200, 0.02, 0.25))
+
+
+def _first(metrics: dict[str, Any], *keys: str) -> float | None:
+    for key in keys:
+        times = metrics.get(key) or []
+        if times:
+            return float(times[len(times) // 2])  # one well inside the run
+    return None
+
+
+def _save(fig: plt.Figure, path: Path) -> str:
+    try:
+        fig.savefig(path, dpi=110)
+    finally:
+        plt.close(fig)
+    return str(path)
