@@ -28,20 +28,26 @@ from analysis.metrics import MetricsError
 from analysis.run import MetricOptions, json_safe, run_metrics
 
 log = logging.getLogger(__name__)
-COLUMNS = ("t", "x_ref", "v_ref", "x_meas", "v_hat", "x_true", "v_true")
+COLUMNS = ("t", "x_ref", "v_ref", "x_meas", "v_hat")
 
 
 class LiveAnalysis:
-    """Accumulates one run's signals; publishes window and run metrics through ``publish``."""
+    """Accumulates one run's signals; publishes window and run metrics through ``publish``.
+
+    Truth and state arrive on different links, so they are joined by bench stamp when a
+    window is evaluated, not on arrival.
+    """
 
     def __init__(self, publish, window_s: float = 20.0, opts: MetricOptions = MetricOptions()):
         self.publish, self.window_s, self.opts = publish, window_s, opts
         self._lock = threading.Lock()
-        self._truth: dict[int, tuple[float, float]] = {}
         self._reset()
 
     def _reset(self) -> None:
         self.cols = {c: array("d") for c in COLUMNS}
+        self._stamps = array("q")
+        self._truth = {c: array("d") for c in ("x_true", "v_true")}
+        self._truth_stamps = array("q")
         self._t0_ns: int | None = None
         self._window_start = 0
         self._windows = 0
@@ -49,38 +55,44 @@ class LiveAnalysis:
 
     def on_truth(self, t) -> None:
         with self._lock:
-            self._truth[t.stamp_ns] = (t.position_m, t.velocity_m_s)
-            if len(self._truth) > 1000:  # truths never matched by a state
-                for k in sorted(self._truth)[:500]:
-                    del self._truth[k]
+            self._truth_stamps.append(t.stamp_ns)
+            self._truth["x_true"].append(t.position_m)
+            self._truth["v_true"].append(t.velocity_m_s)
 
     def on_state(self, s) -> None:
         with self._lock:
             if self._t0_ns is None:
                 self._t0_ns = s.stamp_ns
-            x_true, v_true = self._truth.pop(s.stamp_ns, (float("nan"), float("nan")))
             row = ((s.stamp_ns - self._t0_ns) * 1e-9, s.x_ref_m, s.v_ref_m_s,
-                   s.x_ref_m + s.error_m, s.v_hat_m_s, x_true, v_true)
+                   s.x_ref_m + s.error_m, s.v_hat_m_s)
             for c, v in zip(COLUMNS, row):
                 self.cols[c].append(v)
+            self._stamps.append(s.stamp_ns)
             self.last_state_wall = time.monotonic()
             if row[0] >= (self._windows + 1) * self.window_s:
-                self._emit("window", self._window_start, len(self.cols["t"]))
+                self._emit("window", self._window_start, len(self._stamps))
                 self._windows += 1
-                self._window_start = len(self.cols["t"])
+                self._window_start = len(self._stamps)
 
     def end_run(self) -> None:
         """Publish the whole run's metrics (if any) and start afresh."""
         with self._lock:
-            if self.cols["t"]:
-                self._emit("run", 0, len(self.cols["t"]))
+            if self._stamps:
+                self._emit("run", 0, len(self._stamps))
             self._reset()
 
-    def _emit(self, kind: str, i0: int, i1: int) -> None:
-        frame = pd.DataFrame({c: pd.Series(self.cols[c][i0:i1]) for c in COLUMNS[1:]})
+    def _frame(self, i0: int, i1: int) -> pd.DataFrame:
+        frame = pd.DataFrame({c: self.cols[c][i0:i1] for c in COLUMNS[1:5]},
+                             index=pd.Index(self._stamps[i0:i1], name="stamp_ns"))
+        truth = pd.DataFrame(dict(self._truth), index=pd.Index(self._truth_stamps))
+        truth = truth[~truth.index.duplicated()]
+        frame = frame.join(truth, how="left")
         frame.index = pd.Index(self.cols["t"][i0:i1], name="t_s")
-        if frame["x_true"].isna().any():
-            frame = frame.drop(columns=["x_true", "v_true"])
+        return frame.drop(columns=["x_true", "v_true"]) if frame["x_true"].isna().any() \
+            else frame
+
+    def _emit(self, kind: str, i0: int, i1: int) -> None:
+        frame = self._frame(i0, i1)
         opts = self.opts if kind == "run" or self._windows == 0 else \
             MetricOptions(self.opts.dead_band_m, self.opts.dwell_threshold_m_s, 0.0)
         try:

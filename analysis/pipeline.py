@@ -27,7 +27,6 @@ import zenoh
 
 from daq.bench_cli import query
 from daq.wire import BenchKeys
-from daq.zconf import add_zenoh_arguments
 
 log = logging.getLogger("run")
 SERVICES = ("daq", "recorder", "analysis", "controller")
@@ -148,7 +147,6 @@ def add_subparser(subparsers) -> None:
     p.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep")
     p.add_argument("--bench-id", default="bench0")
     p.add_argument("--out", default="runs", help="parent folder of the run folder")
-    add_zenoh_arguments(p)
     p.set_defaults(func=run)
 
 

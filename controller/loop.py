@@ -46,6 +46,7 @@ class ControlLoop:
         self.missing = 0  # samples never seen (gaps in seq)
         self.repeated = 0  # samples seen twice or out of order (not answered)
         self.interruptions = 0  # runs cut short by enable dropping
+        self._released = False
         self._restart()
 
     def _restart(self) -> None:
@@ -60,8 +61,8 @@ class ControlLoop:
 
     @property
     def finished(self) -> bool:
-        """Whether the profile's duration is over."""
-        return self._kf is not None and self._kf.t_s >= self.cfg.profile.duration_s
+        """Whether the profile is over and the bench has been released."""
+        return self._released
 
     def answer(self, sample: BenchSample) -> tuple[AmplifierCommand, ControllerState | None] | None:
         """The command and state for ``sample`` (no state while waiting to be enabled); None
@@ -83,6 +84,10 @@ class ControlLoop:
             self._t0_ns = sample.stamp_ns
         t = self.t_s(sample)
         c = self.cfg
+        if t >= c.profile.duration_s or self._released:  # the end: release the bench
+            self._released = True
+            self._seq += 1
+            return AmplifierCommand(self._seq, sample.seq, time.time_ns(), 0.0, False), None
         x = sample.position_m
         self._kf = (kf.initial_state(t, x, c.estimator.r_m2) if self._kf is None
                     else kf.step(self._kf, t, x, c.estimator.q, c.estimator.r_m2))

@@ -73,14 +73,15 @@ class ControllerService:
             return
         with self._lock:  # zenoh may call back from several threads
             if self.loop.finished:
-                self.done.set()
                 return
             answer = self.loop.answer(sample)
             if answer is None:
                 return
             command, state = answer
             self._command.put(COMMAND.encode(command))
-            if state is None:  # waiting for the daq to be armed
+            if self.loop.finished:
+                self.done.set()
+            if state is None:  # waiting for the daq to be armed, or released at the end
                 return
             self._state.put(STATE.encode(state))
             self.answered += 1

@@ -13,6 +13,8 @@ wall time), so that every rule of DESIGN section 6 is tested directly:
 * the watchdog trips when ``periods`` bench samples pass without a valid fresh command, or when
   no valid command came for ``wall_timeout_s`` of wall time (a stalled bench or lock-step run).
   Tripped, the gate only emits the safe command with enable dropped, until :meth:`arm`.
+* a valid command with enable dropped *releases* the bench: the safe command goes out and the
+  gate disarms (a controller at the end of its run), without counting a watchdog trip.
 """
 
 from __future__ import annotations
@@ -92,9 +94,12 @@ class CommandGate:
             self.deadline_misses += 1
         periods = max(cmd.sample_seq - self._last_answered, 1)
         self._last_seq, self._last_answered, self._last_valid_wall = cmd.seq, cmd.sample_seq, now_s
-        target = cmd.current_a if cmd.enable else self.limits.safe_current_a
-        self._current = self._clamp(target, periods * self.period_s)
-        return Output(self._current, bool(cmd.enable), cmd.sample_seq)
+        if not cmd.enable:
+            self.armed, self.trip_reason = False, "released by the controller"
+            self._current = self.limits.safe_current_a
+            return Output(self._current, False, cmd.sample_seq)
+        self._current = self._clamp(cmd.current_a, periods * self.period_s)
+        return Output(self._current, True, cmd.sample_seq)
 
     def _check(self, cmd: AmplifierCommand) -> RejectReason | None:
         if not math.isfinite(cmd.current_a):

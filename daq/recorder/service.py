@@ -53,6 +53,8 @@ class RecorderService:
         self._lock = threading.Lock()  # the counters (written by the writer thread)
         self._declared: list = []
         self._thread = threading.Thread(target=self._run, name="recorder-writer", daemon=True)
+        self._run_known = False  # a run descriptor has been recorded
+        self._asked_again = False
 
     # -- lifecycle ----------------------------------------------------------------------------
     def start(self) -> "RecorderService":
@@ -139,6 +141,11 @@ class RecorderService:
             self.bytes += len(payload)
         if key == self.keys.run:
             self._set_run(payload)
+        elif key == self.keys.command and not self._run_known and not self._asked_again:
+            # the controller came up after our query and its put went by before our
+            # subscription reached it: ask once more now that it is answering samples
+            self._asked_again = True
+            self.session.get(self.keys.run, self._on_run_reply, timeout=2.0)
         backlog = self._queue.qsize()
         if backlog > self.max_backlog:
             self.max_backlog = backlog
@@ -166,6 +173,7 @@ class RecorderService:
             self._warn(self.keys.run, "run descriptor is not a JSON object", str(err))
             return
         self.writer.set_run(descriptor)
+        self._run_known = True
         for field, name in _FILE_FIELDS.items():
             self._attach_file(name, descriptor.get(field))
         log.info("run descriptor recorded", extra={"fields": len(descriptor)})

@@ -91,7 +91,7 @@ class SimBenchNode:
             self.cycle.take_command(signals)
 
     def _send_cycle(self) -> None:
+        if self.on_truth is not None:  # first: the truth of a cycle precedes its sample
+            self.on_truth(self.cycle.truth())
         for frame in self.cycle.frames():
             self.bus.send(frame)
-        if self.on_truth is not None:
-            self.on_truth(self.cycle.truth())

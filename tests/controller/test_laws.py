@@ -98,3 +98,14 @@ def test_friction_file_round_trip_and_errors(tmp_path) -> None:
         load_friction(bad)
     with pytest.raises(FrictionFileError, match="nope.toml"):
         load_friction(tmp_path / "nope.toml")
+
+
+def test_tuning_errors_name_file_and_key(tmp_path) -> None:
+    from controller.tuning import DEFAULT, TuningError
+    text = DEFAULT.read_text().replace("gamma0 = 0.03", "gamma0 = -1.0")
+    bad = tmp_path / "tuning.toml"
+    bad.write_text(text)
+    (tmp_path / "friction_paper.toml").write_text(
+        (DEFAULT.parent / "friction_paper.toml").read_text())
+    with pytest.raises(TuningError, match=r"tuning\.toml.*'gamma0'"):
+        load_tuning(bad)

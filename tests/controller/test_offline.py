@@ -4,6 +4,7 @@ Short runs only (the long study is bench/controller_study.py).
 """
 
 import math
+import random
 
 import numpy as np
 import pytest
@@ -44,9 +45,9 @@ def _max_err(r: offline.Result) -> float:
 @pytest.mark.parametrize("scenario", SCENARIOS)
 @pytest.mark.parametrize("law", ["pid", "feedforward", "adaptive"])
 def test_no_divergence(law: str, scenario: str) -> None:
-    """Two seeds, a zero crossing (phase near π) in a 4 s run: everything stays bounded."""
-    for seed in (1, 2):
-        r = _run(law, SCENARIOS[scenario], seed, 4.0, 2.2 + 0.2 * seed)
+    """Three seeds, a reversal and a zero crossing in an 8 s run: everything stays bounded."""
+    for seed in (1, 2, 3):
+        r = _run(law, SCENARIOS[scenario], seed, 8.0, 1.2 + 0.3 * seed)
         assert np.all(np.isfinite(r.u)) and np.all(np.abs(r.current) <= 2.5)
         assert _max_err(r) < 1e-3  # bounded: a slip may happen on a mistuned bench, not divergence
         assert np.all(np.abs(r.v_hat) < 0.1)
@@ -70,6 +71,19 @@ def test_adaptive_beats_baselines_on_a_short_run() -> None:
            ("pid", "feedforward", "adaptive")}
     assert err["adaptive"] < 12e-6
     assert err["adaptive"] < 0.6 * err["feedforward"] and err["adaptive"] < 0.5 * err["pid"]
+
+
+def test_adaptive_beats_feedforward_under_drift() -> None:
+    """Bench F_s, F_c +30 % over 10..15 s; feed-forward keeps the identified values, the adaptive
+    estimates start 30 % low. 4 seeds x 30 s, random phase (the study: 8 x 40 s gives 3.3x)."""
+    bench = with_drift(BENCH, 1.3, 1.3, 10.0, 15.0)
+    tu = TUNING._replace(adaptive=adaptive.scaled_start(TUNING.adaptive, 0.7))
+    worst = {}
+    for law in ("feedforward", "adaptive"):
+        worst[law] = max(_max_err(_run(law, bench, seed, 30.0, random.Random(seed).uniform(
+            0.0, 2.0 * math.pi), tuning=tu)) for seed in (1, 2, 3, 4))
+    assert worst["adaptive"] < 25e-6
+    assert worst["feedforward"] > 2.5 * worst["adaptive"]
 
 
 def test_adaptive_tracks_drift_from_30_percent_off() -> None:

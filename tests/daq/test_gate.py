@@ -57,10 +57,12 @@ def test_slew_limit_scales_with_the_periods_between_answered_samples():
     assert g.on_command(cmd(2, 3, 1.0), 0.0).current_a == pytest.approx(0.4)
 
 
-def test_disable_sends_the_safe_current():
+def test_enable_dropped_releases_the_bench_without_a_trip():
     g = gate(safe_current_a=0.0)
     out = g.on_command(cmd(1, 0, 0.05, enable=False), 0.0)
     assert out == Output(0.0, False, 0)
+    assert not g.armed and g.trips == 0 and g.trip_reason == "released by the controller"
+    assert g.on_command(cmd(2, 0, 0.05), 0.0) is RejectReason.DISARMED
 
 
 def test_watchdog_trips_on_the_n_plus_first_sample_and_latches():

@@ -1,0 +1,39 @@
+"""``valvebench run`` end to end: four processes over zenoh, archives, report; the archive's
+metrics equal the offline simulation's for the same seed (lock-step)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from analysis.batch import analyse
+from controller.compare import Scenario, run_one
+
+DURATION_S = "4"
+
+
+@pytest.mark.timeout(300)
+def test_run_records_analyses_and_matches_offline(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "daq.cli", "run", "--laws", "pid,adaptive",
+                           "--duration", DURATION_S, "--seed", "3", "--out", str(tmp_path)],
+                          capture_output=True, text=True, timeout=280)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    (folder,) = tmp_path.iterdir()
+    assert "live analysis over zenoh: 2/2 runs give the same error band" in proc.stdout
+    assert (folder / "report" / "report.md").is_file()
+    assert sorted(p.name for p in folder.iterdir()) == ["adaptive", "live_metrics.json", "logs",
+                                                         "pid", "report"]
+    result = analyse([folder])
+    assert [r.ok for r in result.results] == [True, True]
+    for r in result.results:
+        law = r.metrics["law"]
+        offline = run_one(Scenario(laws=(law,), duration_s=float(DURATION_S)), law, 3)
+        for key in ("error_band_m", "measured_error_band_m", "error_rms_m",
+                    "dead_zone_lag_s", "reversal_dwell_s"):
+            assert r.metrics[key] == offline[key], (law, key)
+        assert r.row["watchdog_trips"] == 0 and r.row["seq_missing"] == 0
+    live = json.loads((folder / "live_metrics.json").read_text())
+    assert set(live) == {"pid", "adaptive"}
