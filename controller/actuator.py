@@ -15,9 +15,20 @@ Every map has the same pure signature ``(force_n, p_l_pa, period_s, state, param
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, Callable, NamedTuple
 
 from controller.laws.common import sign
+
+
+MapStep = Callable[[float, float, float, Any, Any], tuple[float, Any]]
+
+
+class Actuator(NamedTuple):
+    """An actuator map: its pure step function, parameters and initial state."""
+
+    step: MapStep
+    params: Any
+    initial: Any
 
 
 class MainStageMap(NamedTuple):

@@ -25,7 +25,7 @@ from daq.sim.plant import make_plant
 from controller.cli import add_law_arguments, tuning_from
 from controller.laws.adaptive import scaled_start
 from controller.setup import load_named_profile, make_loop
-from controller.simulate import run_offline
+from controller.simulate import RunTables, run_offline
 from controller.tuning import LAWS
 
 @dataclass(frozen=True)
@@ -39,7 +39,7 @@ class Scenario:
     bench_params: str | None = None  # plant parameter file (None = packaged)
     bench_config: str | None = None
     fidelity: str = "main_stage"
-    friction_scale: float = 1.0  # bench friction F_s, F_c × this
+    friction_scale: float = 1.0  # bench friction F_s, F_c, σ0, σ1, σ2 × this (v_s kept)
     drift: tuple[float, float, float] | None = None  # (scale, t_start_s, t_end_s)
     start_scale: float = 1.0  # adaptive estimates start at × this
     tuning: str | None = None
@@ -48,11 +48,12 @@ class Scenario:
     out: str | None = None  # folder for one MCAP archive per run
 
 
-def run_one(sc: Scenario, law: str, seed: int) -> dict[str, Any]:
-    """One offline run; its metrics, with law and seed."""
+def run_tables(sc: Scenario, law: str, seed: int) -> RunTables:
+    """One offline run of the scenario: its tables (and its archive when ``sc.out``)."""
     params = load_params(sc.bench_params)
     if sc.friction_scale != 1.0:
-        params = scaled_friction(params, fs=sc.friction_scale, fc=sc.friction_scale)
+        f = sc.friction_scale
+        params = scaled_friction(params, fs=f, fc=f, sigma0=f, sigma1=f, sigma2=f)
     if sc.drift is not None:
         scale, t0, t1 = sc.drift
         params = with_drift(params, fs_scale=scale, fc_scale=scale, t_start_s=t0, t_end_s=t1)
@@ -64,12 +65,16 @@ def run_one(sc: Scenario, law: str, seed: int) -> dict[str, Any]:
     bench_cfg = load_bench_config(sc.bench_config)
     plant = make_plant(params, seed=seed, fidelity=sc.fidelity)
     if sc.out is None:
-        tables = run_offline(loop, plant, bench_cfg)
-    else:
-        target = Path(sc.out) / f"{law}_seed{seed}.mcap"
-        with ArchiveWriter(target, bench_cfg.bench_id) as writer:
-            writer.set_run({"law": law, "seed": seed, "mode": "offline", **asdict(sc)})
-            tables = run_offline(loop, plant, bench_cfg, writer)
+        return run_offline(loop, plant, bench_cfg)
+    target = Path(sc.out) / f"{law}_seed{seed}.mcap"
+    with ArchiveWriter(target, bench_cfg.bench_id) as writer:
+        writer.set_run({"law": law, "seed": seed, "mode": "offline", **asdict(sc)})
+        return run_offline(loop, plant, bench_cfg, writer)
+
+
+def run_one(sc: Scenario, law: str, seed: int) -> dict[str, Any]:
+    """One offline run; its metrics (:func:`analysis.run.run_metrics`), with law and seed."""
+    tables = run_tables(sc, law, seed)
     metrics = run_metrics(run_tables_to_signals(tables.state, tables.sample, tables.truth),
                           sc.options)
     return {"law": law, "seed": seed, **metrics}
@@ -97,7 +102,7 @@ def add_subparser(subparsers) -> None:
     p.add_argument("--bench-params", metavar="FILE.toml", help="plant parameters")
     p.add_argument("--bench-config", metavar="FILE.toml", help="bench configuration")
     p.add_argument("--friction-scale", type=float, default=1.0,
-                   help="scale the bench's F_s and F_c (e.g. 0.7, 1.3)")
+                   help="scale the bench's F_s, F_c, σ0, σ1, σ2 (e.g. 0.7, 1.3)")
     p.add_argument("--drift", type=float, nargs=3, metavar=("SCALE", "T0", "T1"),
                    help="bench F_s, F_c ramp to SCALE between T0 and T1 s")
     p.add_argument("--start-scale", type=float, default=1.0,

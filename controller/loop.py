@@ -19,7 +19,7 @@ from daq.wire import AmplifierCommand, BenchSample, BenchStatus, ControlLaw, Con
 from controller import estimator as kf
 from controller.laws import Law
 from controller.laws.common import Meas
-from controller.offline import Actuator
+from controller.actuator import Actuator
 from controller.profiles import Profile
 
 LAW_IDS = {"pid": ControlLaw.PID, "feedforward": ControlLaw.FEEDFORWARD,

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from controller import actuator
 from controller.loop import ControlLoop, LoopConfig
-from controller.offline import Actuator
+from controller.actuator import Actuator
 from controller.profiles import Profile, ProfileError, load_profile
 from controller.tuning import LAWS, Tuning, load_tuning, make_law
 

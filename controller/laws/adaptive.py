@@ -14,7 +14,6 @@ flipped preload_delay_s after the reference's zero crossing.
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 from controller.laws.common import Meas, ModelParams, observer_step, preload_sign, smooth_abs
@@ -41,9 +40,10 @@ class AdaptiveParams(NamedTuple):
     leakage: float = 0.0  # leakage rate towards ``start`` (1/s)
     freeze_band_m: float = 10e-6  # adaptation/injection frozen while |x_d| < this (m)
     lead_s: float = 1.5e-3  # ahead reference offset after t_k (s)
-    preload_delay_s: float = 0.3e-3  # F_mk0 flip delay after the zero crossing (s)
+    preload_delay_s: float = 0.0  # F_mk0 flip delay after the zero crossing (s)
     v_eps: float = 0.0  # smoothing of |v| in h (m/s)
-    preload_margin_m: float = math.inf  # flip only once s·x̂ >= −margin (m)
+    preload_margin_m: float = 4e-6  # flip only once s·x̂ >= −margin (m); inf: no check
+    preload_ramp_m: float = 0.0  # > 0: ramp F_mk0 over |x_d| < ramp instead of flipping (m)
 
 
 class AdaptiveState(NamedTuple):
@@ -58,7 +58,7 @@ class AdaptiveState(NamedTuple):
     s1: float = 0.0  # σ̂1 (N·s/m)
     s: float = 0.0  # σ̂ (N·s/m)
     u: float = 0.0  # force demand (N)
-    preload: float = 1.0  # sign applied to F_mk0
+    preload: float = 0.0  # sign of F_mk0 in force (±1; 0 before the reference first leaves 0)
 
 
 def initial_state(p: AdaptiveParams) -> AdaptiveState:
@@ -96,7 +96,7 @@ def step(t_s: float, period_s: float, m: Meas, st: AdaptiveState,
     z1 = observer_step(st.z1, vr + p.gamma1 * h * inj, h, period_s)
     s0, s1, s = _adapt(st, eps, h, vr, period_s, p) if active else (st.s0, st.s1, st.s)
     pre, held = preload_sign(m, st.preload, p.lead_s, p.preload_delay_s, period_s,
-                             p.preload_margin_m)
+                             p.preload_margin_m, p.preload_ramp_m)
     mod = p.model
     u = (-p.k * eps + mod.m_m * (m.a_ahead - p.lam * de) + mod.k_mk * m.x_hat
          + mod.F_mk0 * pre + s0 * z0 - s1 * h * z1 + s * vr)

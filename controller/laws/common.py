@@ -70,7 +70,7 @@ def sign(x: float) -> float:
 
 
 def preload_sign(m: Meas, held: float, lead_s: float, delay_s: float, period_s: float,
-                 margin_m: float = math.inf) -> tuple[float, float]:
+                 margin_m: float = math.inf, ramp_m: float = 0.0) -> tuple[float, float]:
     """(factor in [−1, 1] for F_mk0, new held sign): sign(x_d(t − delay)) over the command's period.
 
     The command computed at t_k acts over [t_k + T, t_k + 2T]; ``x_ahead`` was taken at
@@ -79,10 +79,14 @@ def preload_sign(m: Meas, held: float, lead_s: float, delay_s: float, period_s: 
     flip falls gets the time-average of the two signs (what a flip at that instant would
     give through the amplifier's zero-order hold). The flip also waits until the spool
     estimate x̂ is within margin_m of zero or past it (a lagging spool must not be launched).
-    ``held`` (±1) is the sign in force before; it stays when x_d ≡ 0.
+    ``held`` is the sign in force before (±1, or 0 before x_d first leaves 0); it stays when
+    x_d ≡ 0.
     """
     x0 = m.x_ahead + m.v_ahead * (period_s - delay_s - lead_s)
     x1 = x0 + m.v_ahead * period_s
+    if ramp_m > 0.0:  # linear ramp over |x_d| < ramp_m instead of a flip (window midpoint)
+        f = min(max(0.5 * (x0 + x1) / ramp_m, -1.0), 1.0)
+        return f, (sign(f) if abs(f) == 1.0 else held)
     s0, s1 = sign(x0), sign(x1)
     if s1 == 0.0 or s1 == held:
         return held, held

@@ -8,7 +8,6 @@ feed-forward terms use the reference ahead (the command acts one period later).
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 from controller.laws import pid
@@ -23,9 +22,10 @@ class FFParams(NamedTuple):
     model: ModelParams
     friction: Friction
     lead_s: float = 1.5e-3  # where the ahead reference is taken, after t_k (s)
-    preload_delay_s: float = 0.3e-3  # F_mk0 flips this long after x_d crosses zero (s)
+    preload_delay_s: float = 0.0  # F_mk0 flips this long after x_d crosses zero (s)
     v_eps: float = 0.0  # smoothing of |v| in h (m/s)
-    preload_margin_m: float = math.inf  # flip only once s·x̂ >= −margin (m)
+    preload_margin_m: float = 4e-6  # flip only once s·x̂ >= −margin (m); inf: no check
+    preload_ramp_m: float = 0.0  # > 0: ramp F_mk0 over |x_d| < ramp instead of flipping (m)
 
 
 class FFState(NamedTuple):
@@ -33,7 +33,7 @@ class FFState(NamedTuple):
 
     integral: float = 0.0
     z: float = 0.0
-    preload: float = 1.0
+    preload: float = 0.0
     u: float = 0.0
 
 
@@ -51,7 +51,7 @@ def step(t_s: float, period_s: float, m: Meas, s: FFState,
     u_pid, integral = pid.pid_force(t_s, period_s, m, s.integral, p.pid)
     f_f, z = lugre_ff(s.z, m.v_ahead, p.friction, p.v_eps, period_s)
     pre, held = preload_sign(m, s.preload, p.lead_s, p.preload_delay_s, period_s,
-                             p.preload_margin_m)
+                             p.preload_margin_m, p.preload_ramp_m)
     mod = p.model
     u = u_pid + mod.m_m * m.a_ahead + mod.k_mk * m.x_ahead + mod.F_mk0 * pre + f_f
     return u, FFState(integral, z, held, u)
