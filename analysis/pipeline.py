@@ -106,10 +106,18 @@ def run_law(law: str, args: argparse.Namespace, folder: Path) -> dict | None:
         log.info("run started", extra={"law": law, "folder": str(folder / law)})
         while procs["controller"].poll() is None:
             _check_alive(procs, logs)
-            time.sleep(0.2)
+            _check_armed(query(client, keys.status), law)
+            time.sleep(0.5)
         if procs["controller"].returncode != 0:
             _check_alive({"controller": procs["controller"]}, logs)
         return _run_metrics(metrics, timeout_s=10.0)
+
+
+def _check_armed(status: dict, law: str) -> None:
+    """A run whose bench was disarmed before the controller released it is lost: say why."""
+    if not status["armed"] and status["trip_reason"] != "released by the controller":
+        raise PipelineError(f"{law}: the daq disarmed during the run ({status['trip_reason']});"
+                            " the run is incomplete")
 
 
 def _wait_alive(client: zenoh.Session, keys: BenchKeys, procs, logs: Path,
@@ -155,12 +163,18 @@ def run(args: argparse.Namespace) -> int:
     folder = Path(args.out) / stamp
     folder.mkdir(parents=True, exist_ok=False)
     started = time.monotonic()
-    live = {}
+    live, failed = {}, []
     for law in [x.strip() for x in args.laws.split(",") if x.strip()]:
-        live[law] = run_law(law, args, folder)
+        try:
+            live[law] = run_law(law, args, folder)
+        except PipelineError as err:  # the other controllers still run
+            log.error("run failed", extra={"law": law, "error": str(err)})
+            failed.append(f"{law}: {err}")
     (folder / "live_metrics.json").write_text(json.dumps(live, indent=1))
     from analysis.pipeline_report import report
 
     print(report(folder, live, args))
+    for line in failed:
+        print(f"failed: {line}")
     print(f"\nrun folder: {folder}  ({time.monotonic() - started:.0f} s)")
-    return 0
+    return 1 if failed else 0

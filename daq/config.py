@@ -29,6 +29,12 @@ class CommandLimits:
     safe_current_a: float = 0.0  # current sent with enable dropped when tripped/disarmed (A)
 
 
+#: the wall-clock watchdog of a lock-step bench: the bench cannot move without a command, so
+#: this only has to catch a controller that died, not a slow one (a loaded machine stalls a
+#: Python process for 100 ms now and then, measured)
+LOCKSTEP_WALL_TIMEOUT_S = 2.0
+
+
 @dataclass(frozen=True)
 class WatchdogConfig:
     periods: int = 3  # trip after this many bench periods without a valid fresh command
@@ -66,6 +72,17 @@ class BenchConfig:
     @property
     def period_s(self) -> float:
         return 1.0 / self.rate_hz
+
+    @property
+    def lockstep(self) -> bool:
+        """Whether this daq runs a simulated bench in lock-step."""
+        return self.sim.enabled and not self.replay.file and self.sim.mode == "lockstep"
+
+    @property
+    def wall_timeout_s(self) -> float:
+        """The wall-clock watchdog in force (s): see :data:`LOCKSTEP_WALL_TIMEOUT_S`."""
+        wall = self.watchdog.wall_timeout_s
+        return max(wall, LOCKSTEP_WALL_TIMEOUT_S) if self.lockstep else wall
 
 
 def _build(cls: type, table: dict[str, Any], where: str) -> Any:

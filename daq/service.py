@@ -7,6 +7,7 @@ watchdog, and the safe command while disarmed). One lock guards the gate and the
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import threading
@@ -36,7 +37,8 @@ class DaqService:
     def __init__(self, cfg: BenchConfig, session: zenoh.Session):
         self.cfg, self.session = cfg, session
         self.keys = BenchKeys(cfg.bench_id)
-        self.gate = CommandGate(cfg.command, cfg.watchdog, cfg.period_s)
+        self.gate = CommandGate(cfg.command, dataclasses.replace(
+            cfg.watchdog, wall_timeout_s=cfg.wall_timeout_s), cfg.period_s)
         self._lock = threading.Lock()  # the gate and bus sends
         self._log_lock = threading.Lock()  # python-can log writers are not thread-safe
         self._stop = threading.Event()
@@ -96,7 +98,7 @@ class DaqService:
 
     @property
     def _lockstep(self) -> bool:
-        return self.sim is not None and self.cfg.sim.mode == "lockstep"
+        return self.sim is not None and self.cfg.lockstep
 
     def _create_sim(self) -> None:
         from .sim.params import load_params

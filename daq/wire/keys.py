@@ -15,6 +15,11 @@ key                              publisher   payload
 ``<root>/controller/run``       controller  JSON run descriptor (put at start; queryable)
 ``<root>/analysis/metrics``     analysis    JSON live metrics (per reference period, per run)
 ``<root>/sim/truth``            sim bench   :class:`~daq.wire.messages.SimTruth`
+``<root>/supervisor/status``    supervisor  queryable: JSON run-control state
+``<root>/supervisor/start``     supervisor  queryable: start a run (operator role only)
+``<root>/supervisor/stop``      supervisor  queryable: stop the run (operator role only)
+``<root>/supervisor/runs``      supervisor  queryable: JSON list of the archived runs
+``<root>/supervisor/summary``   supervisor  queryable: JSON summary metrics of one run
 ``<root>/alive/<service>``      any         liveliness token
 ==============================  ==========  =============================================
 """
@@ -89,6 +94,26 @@ class BenchKeys:
     @property
     def truth(self) -> str:
         return f"{self.root}/sim/truth"
+
+    @property
+    def run_status(self) -> str:
+        return f"{self.root}/supervisor/status"
+
+    @property
+    def run_start(self) -> str:
+        return f"{self.root}/supervisor/start"
+
+    @property
+    def run_stop(self) -> str:
+        return f"{self.root}/supervisor/stop"
+
+    @property
+    def run_list(self) -> str:
+        return f"{self.root}/supervisor/runs"
+
+    @property
+    def run_summary(self) -> str:
+        return f"{self.root}/supervisor/summary"
 
     def alive(self, service: str) -> str:
         """Liveliness token key of ``service`` (``daq``, ``controller``, …)."""

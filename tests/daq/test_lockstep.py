@@ -35,12 +35,15 @@ def test_lockstep_bench_waits_for_each_command(zenoh_pair, channel):
         query_json(client, KEYS.arm)
         assert wait_for(lambda: len(answered) == 200, timeout=10)
         time.sleep(0.3)  # the responder is silent now: the bench must wait
+        first = [s.seq for s in seen.drain(0)]
+        assert first == list(range(201)) and daq.gate.armed
+        # the lock-step wall-clock watchdog (2 s) trips; its one safe command moves the bench
+        # on by one more sample, then it waits again
+        assert wait_for(lambda: daq.gate.trips == 1, timeout=4)
+        time.sleep(0.2)
         seqs = [s.seq for s in seen.drain(0)]
-        assert seqs == list(range(len(seqs)))
-        # 200 answered samples, the 201st waits; the watchdog's one safe command moves the
-        # bench on by one more, then it waits again.
-        assert len(seqs) == 202
-        assert not daq.gate.armed and daq.gate.trips == 1
+        assert seqs == [201]
+        assert not daq.gate.armed
     sub.undeclare()
     pub.undeclare()
     seen.close()

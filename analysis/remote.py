@@ -1,0 +1,90 @@
+"""Run control of a remote bench through its supervisor (analysis/supervisor.py).
+
+``valvebench remote status|start|stop|runs|summary`` sends one request; ``valvebench run
+--connect …`` (or ``--config operator.json5``) runs the job on a remote bench instead of
+spawning the services here: for each law it starts a run, waits for its end and prints the
+run's summary metrics. Both need the ``operator`` role to start or stop (the router's ACL).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import zenoh
+
+from daq.bench_cli import query
+from daq.wire import BenchKeys
+from daq.zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, zenoh_config
+
+ACTIONS = ("status", "start", "stop", "runs", "summary")
+
+
+def request(session: zenoh.Session, keys: BenchKeys, action: str, payload: dict | None = None,
+            timeout_s: float = 5.0) -> dict:
+    key = {"status": keys.run_status, "start": keys.run_start, "stop": keys.run_stop,
+           "runs": keys.run_list, "summary": keys.run_summary}[action]
+    return query(session, key, payload or {}, timeout_s)
+
+
+def remote_run(session: zenoh.Session, keys: BenchKeys, run: dict, poll_s: float = 1.0) -> dict:
+    """Start ``run`` on the remote bench, wait for its end; the supervisor's ``last_run``."""
+    request(session, keys, "start", run, timeout_s=60.0)
+    while (status := request(session, keys, "status"))["state"] == "running":
+        time.sleep(poll_s)
+    return status["last_run"]
+
+
+def add_subparser(subparsers) -> None:
+    p = subparsers.add_parser("remote", help="run control of a remote bench (supervisor)",
+                              description=__doc__)
+    p.add_argument("action", choices=ACTIONS)
+    p.add_argument("--bench-id", default="bench0")
+    p.add_argument("--law", default="adaptive")
+    p.add_argument("--profile", default="paper_sine_random_phase")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--duration", type=float, help="run length (s)")
+    p.add_argument("--run", help="the archived run of `summary` (a name from `runs`)")
+    p.add_argument("--by", default="operator", help="who asks (recorded)")
+    add_zenoh_arguments(p)
+    p.set_defaults(func=run_remote)
+
+
+def run_remote(args: argparse.Namespace) -> int:
+    keys = BenchKeys(args.bench_id)
+    payload = {"start": {"law": args.law, "profile": args.profile, "seed": args.seed,
+                         "duration_s": args.duration, "by": args.by},
+               "stop": {"by": args.by}, "summary": {"run": args.run}}.get(args.action)
+    with zenoh.open(zenoh_config(args, default_connect=[EMBEDDED_ENDPOINT])) as session:
+        answer = request(session, keys, args.action, payload,
+                         timeout_s={"start": 60.0, "summary": 60.0, "stop": 20.0}.get(args.action, 5.0))
+    print(json.dumps(answer, indent=1))
+    return 0
+
+
+def add_run_subparser(subparsers) -> None:
+    """``valvebench run`` (analysis.pipeline) plus ``--connect/--config``: drive a remote
+    bench through its supervisor instead of spawning the services on this machine."""
+    from analysis import pipeline
+
+    pipeline.add_subparser(subparsers)
+    p = subparsers.choices["run"]
+    g = p.add_argument_group("remote bench (through its supervisor)")
+    g.add_argument("--config", metavar="FILE.json5", help="zenoh config (role operator)")
+    g.add_argument("-e", "--connect", action="append", default=[], metavar="ENDPOINT")
+    p.set_defaults(func=lambda a: _run_job(a, pipeline.run))
+
+
+def _run_job(args: argparse.Namespace, local) -> int:
+    if not (args.config or args.connect):
+        return local(args)
+    keys = BenchKeys(args.bench_id)
+    zargs = argparse.Namespace(config=args.config, connect=args.connect, listen=[], mode=None)
+    with zenoh.open(zenoh_config(zargs)) as session:
+        for law in [x.strip() for x in args.laws.split(",") if x.strip()]:
+            last = remote_run(session, keys, {"law": law, "profile": args.profile,
+                                              "seed": args.seed, "duration_s": args.duration})
+            print(json.dumps({"law": law, "run": last}, indent=1), flush=True)
+        print(json.dumps(request(session, keys, "runs"), indent=1))
+    return 0
