@@ -29,11 +29,14 @@ def request(session: zenoh.Session, keys: BenchKeys, action: str, payload: dict 
 
 
 def remote_run(session: zenoh.Session, keys: BenchKeys, run: dict, poll_s: float = 1.0) -> dict:
-    """Start ``run`` on the remote bench, wait for its end; the supervisor's ``last_run``."""
+    """Start ``run`` on the remote bench, wait for its end; the supervisor's ``last_run`` and
+    the daq's watchdog state at the end (a trip during the run shows in ``trip_reason``)."""
     request(session, keys, "start", run, timeout_s=60.0)
     while (status := request(session, keys, "status"))["state"] == "running":
         time.sleep(poll_s)
-    return status["last_run"]
+    daq = query(session, keys.status)
+    return {**status["last_run"], "daq": {k: daq.get(k) for k in
+                                          ("armed", "trip_reason", "watchdog_trips")}}
 
 
 def add_subparser(subparsers) -> None:

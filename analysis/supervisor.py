@@ -84,7 +84,8 @@ class Supervisor:
         k = keys
         handlers = {k.run_status: self._status, k.run_start: self._start, k.run_stop: self._stop,
                     k.run_list: self._list, k.run_summary: self._summary}
-        self._entities = [session.declare_queryable(key, _answering(fn))
+        slow = {k.run_start, k.run_stop, k.run_summary}  # answered from a worker thread
+        self._entities = [session.declare_queryable(key, _answering(fn, key in slow))
                           for key, fn in handlers.items()]
         self._entities.append(session.liveliness().declare_token(k.alive("supervisor")))
 
@@ -202,9 +203,10 @@ class Supervisor:
             e.undeclare()
 
 
-def _answering(handler):
-    """A queryable callback: JSON request in, JSON answer (or an error reply) out."""
-    def callback(q: zenoh.Query) -> None:
+def _answering(handler, threaded: bool = False):
+    """A queryable callback: JSON request in, JSON answer (or an error reply) out; a slow
+    handler runs in a thread of its own so that zenoh's callback thread is never held."""
+    def answer(q: zenoh.Query) -> None:
         try:
             raw = q.payload.to_bytes() if q.payload is not None else b""
             request = json.loads(raw) if raw.strip() else {}
@@ -216,6 +218,13 @@ def _answering(handler):
         except Exception as err:  # a request never kills the supervisor  # noqa: BLE001
             log.exception("request failed")
             q.reply_err(json.dumps({"error": f"{type(err).__name__}: {err}"}))
+
+    def callback(q: zenoh.Query) -> None:
+        if threaded:
+            threading.Thread(target=answer, args=(q,), name="supervisor-request",
+                             daemon=True).start()
+        else:
+            answer(q)
     return callback
 
 

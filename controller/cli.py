@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import argparse
 import logging
-import time
 
 import zenoh
 
 from daq.config import load_bench_config
+from daq.realtime import tune_for_realtime
 from daq.service_cli import add_bench_arguments
 from daq.shutdown import stop_on_signals
 from daq.zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, zenoh_config
@@ -58,6 +58,7 @@ def run_controller(args: argparse.Namespace) -> int:
     tuning = tuning_from(args)
     loop = make_loop(args.law, load_named_profile(args.profile, args.seed, args.duration),
                      tuning, args.fidelity)
+    tune_for_realtime()
     listen = [EMBEDDED_ENDPOINT] if args.with_daq else []
     connect = [] if args.with_daq else [EMBEDDED_ENDPOINT]
     stop = stop_on_signals()

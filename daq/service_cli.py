@@ -9,6 +9,7 @@ import time
 import zenoh
 
 from .config import load_bench_config
+from .realtime import tune_for_realtime
 from .service import DaqService
 from .shutdown import stop_on_signals
 from .zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, zenoh_config
@@ -67,6 +68,7 @@ def overrides(args: argparse.Namespace) -> dict:
 def run(args: argparse.Namespace) -> int:
     cfg = load_bench_config(args.bench_config, **overrides(args))
     log.debug("bench configuration", extra={"config": cfg})
+    tune_for_realtime()
     conf = zenoh_config(args, default_listen=[EMBEDDED_ENDPOINT])
     stop = stop_on_signals()
     with zenoh.open(conf) as session, DaqService(cfg, session) as daq:

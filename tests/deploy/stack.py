@@ -1,0 +1,101 @@
+"""Test helpers: the bench's secrets, valvebench processes and role sessions through the
+secure router, all on 127.0.0.1."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+import zenoh
+
+ROOT = Path(__file__).resolve().parents[2]
+MAKE_CERTS = ROOT / "deploy" / "make-certs.sh"
+
+
+def make_secrets(folder: Path, port: int, users: tuple[str, ...] = ()) -> Path:
+    """Run deploy/make-certs.sh into ``folder/tls`` for a router on 127.0.0.1:``port``."""
+    endpoint = f"tls/127.0.0.1:{port}"
+    out = subprocess.run(["bash", str(MAKE_CERTS), "-d", str(folder / "tls"), "-e", endpoint,
+                          "-l", endpoint, *users], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    return folder / "tls"
+
+
+def role_config(tls: Path, user: str, connect_timeout_ms: int | None = 3000,
+                drop: tuple[str, ...] = (), **edits) -> zenoh.Config:
+    """The rendered client config of ``user``; ``drop`` removes lines containing those words
+    (e.g. the certificate), ``edits`` are json5 inserts (``a/b`` keys given as ``a__b``)."""
+    text = (tls / "users" / f"{user}.json5").read_text()
+    text = "\n".join(l for l in text.splitlines() if not any(d in l for d in drop))
+    conf = zenoh.Config.from_json5(text)
+    if connect_timeout_ms is not None:
+        conf.insert_json5("connect/timeout_ms", str(connect_timeout_ms))
+        conf.insert_json5("connect/exit_on_failure", "true")
+    for key, value in edits.items():
+        conf.insert_json5(key.replace("__", "/"), json.dumps(value))
+    return conf
+
+
+class Procs:
+    """``valvebench`` child processes with logs in ``logs``; all stopped by :meth:`stop_all`."""
+
+    def __init__(self, logs: Path):
+        self.logs, self.procs = logs, {}
+        logs.mkdir(parents=True, exist_ok=True)
+
+    def start(self, name: str, *args: str) -> subprocess.Popen:
+        out = (self.logs / f"{name}.log").open("a")
+        proc = subprocess.Popen([sys.executable, "-m", "daq.cli", *args], stdout=out,
+                                stderr=subprocess.STDOUT, cwd=ROOT)
+        out.close()
+        self.procs[name] = proc
+        return proc
+
+    def stop(self, name: str, sig=signal.SIGTERM) -> int:
+        proc = self.procs.pop(name)
+        if proc.poll() is None:
+            proc.send_signal(sig)
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        return proc.returncode
+
+    def stop_all(self) -> None:
+        for name in reversed(list(self.procs)):
+            self.stop(name)
+
+    def log(self, name: str) -> str:
+        return (self.logs / f"{name}.log").read_text()
+
+
+@contextmanager
+def procs(logs: Path):
+    p = Procs(logs)
+    try:
+        yield p
+    finally:
+        p.stop_all()
+
+
+def wait_for(predicate, timeout: float = 10.0, step: float = 0.1) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        try:
+            if predicate():
+                return True
+        except Exception:  # noqa: BLE001 (not yet: a query without answer, a missing file)
+            pass
+        time.sleep(step)
+    return bool(predicate())
+
+
+def alive(session: zenoh.Session, key: str) -> set[str]:
+    return {str(r.ok.key_expr).rsplit("/", 1)[-1]
+            for r in session.liveliness().get(key, timeout=1.0) if r.ok is not None}

@@ -1,0 +1,182 @@
+"""The production topology on 127.0.0.1: router with TLS + mTLS + user/password + ACL, every
+service and tool a client of it, each in its own process."""
+
+from __future__ import annotations
+
+import json
+import signal
+import time
+
+import pytest
+import zenoh
+
+from daq.bench_cli import NoReply, query
+from daq.wire import BenchKeys
+from tests.conftest import free_port
+
+from .stack import alive, make_secrets, procs, role_config, wait_for
+
+pytestmark = pytest.mark.timeout(90)
+KEYS = BenchKeys("lab-t")
+SERVICES = {"daq", "recorder", "analysis", "supervisor"}
+
+
+@pytest.fixture(scope="module")
+def bench(tmp_path_factory):
+    """(tls folder, Procs, monitor summary path): router, daq, recorder, analysis, supervisor
+    and a monitor process, all up."""
+    tmp = tmp_path_factory.mktemp("bench")
+    tls = make_secrets(tmp, free_port())
+    cfg = lambda user: ["--bench-id", KEYS.bench_id, "--config", str(tls / "users" / f"{user}.json5")]  # noqa
+    summary = tmp / "monitor.json"
+    with procs(tmp / "logs") as p:
+        p.start("router", "router", "--config", str(tls / "router.json5"))
+        # lock-step: its wall watchdog is 2 s (daq/config.py), robust on this loaded machine
+        p.start("daq", "daq", *cfg("daq"), "--sim-mode", "lockstep")
+        p.start("recorder", "record", *cfg("recorder"), "--out", str(tmp / "archive"))
+        p.start("analysis", "analysis", *cfg("analysis"), "--window", "2")
+        p.start("supervisor", "supervisor", *cfg("supervisor"), "--archive", str(tmp / "archive"),
+                "--controller-config", str(tls / "users" / "controller.json5"),
+                "--logs", str(tmp / "logs"))
+        p.start("monitor", "monitor", *cfg("monitor"), "--no-screen", "--summary-out", str(summary))
+        with zenoh.open(role_config(tls, "operator", 20000)) as op:
+            assert wait_for(lambda: alive(op, KEYS.alive_all) >= SERVICES, 40), \
+                f"services not up: {alive(op, KEYS.alive_all)}"
+        yield tls, p, summary
+
+
+def _monitor(summary) -> dict:
+    return json.loads(summary.read_text())
+
+
+def _malformed(session) -> int:
+    return query(session, KEYS.status)["rejected_commands"].get("MALFORMED", 0)
+
+
+def test_monitor_is_denied_everything_but_reading(bench):
+    tls, _, _ = bench
+    with zenoh.open(role_config(tls, "monitor")) as mon, \
+            zenoh.open(role_config(tls, "controller")) as ctl:
+        assert query(mon, KEYS.status)["bench_id"] == KEYS.bench_id  # reading is allowed
+        for key in (KEYS.command, "valvebench/**", f"{KEYS.root}/*", f"{KEYS.root}/**",
+                    "valvebench/*/controller/command"):
+            mon.put(key, b"evil")
+        mon.delete(KEYS.command)
+        for key, payload in ((KEYS.run_start, {"law": "pid"}), (KEYS.arm, {"by": "monitor"}),
+                             (KEYS.run_stop, {})):
+            with pytest.raises(NoReply):
+                query(mon, key, payload, timeout_s=1.0)
+        assert list(mon.get("valvebench/**", timeout=1.0)) == []
+        time.sleep(0.5)
+        status = query(mon, KEYS.status)
+        assert _malformed(mon) == 0 and not status["armed"]  # the daq saw none of it
+        ctl.put(KEYS.command, b"junk")  # positive control: the controller's put reaches it
+        assert wait_for(lambda: _malformed(mon) == 1, 5)
+
+
+def test_only_the_daq_may_publish_samples(bench):
+    tls, _, _ = bench
+    with zenoh.open(role_config(tls, "monitor")) as mon, \
+            zenoh.open(role_config(tls, "controller")) as ctl, \
+            zenoh.open(role_config(tls, "operator")) as op:
+        seen: list[bytes] = []
+        sub = mon.declare_subscriber(KEYS.sample, lambda s: seen.append(s.payload.to_bytes()))
+        time.sleep(0.5)
+        for session in (ctl, op):  # the lock-step bench is not armed yet: no real samples
+            session.put(KEYS.sample, b"forged")
+            session.put(KEYS.metrics, b"forged")
+        time.sleep(0.5)
+        sub.undeclare()
+        assert seen == []
+
+
+def test_operator_runs_and_monitor_sees_it_live(bench):
+    tls, _, summary = bench
+    with zenoh.open(role_config(tls, "operator")) as op:
+        with pytest.raises(ValueError, match="profile"):
+            query(op, KEYS.run_start, {"profile": "/etc/passwd"})
+        state = query(op, KEYS.run_start, {"law": "pid", "profile": "steps",
+                                           "duration_s": 4.0, "by": "test"}, timeout_s=40)
+        assert state["state"] == "running" and state["run"]["law"] == "pid"
+        assert wait_for(lambda: query(op, KEYS.status)["armed"], 5)
+        assert wait_for(lambda: _monitor(summary)["metrics_msgs"] > 0, 20), _monitor(summary)
+        m = _monitor(summary)
+        assert m["samples"] > 100 and m["states"] > 100 and "controller" in m["alive"]
+        assert wait_for(lambda: query(op, KEYS.run_status)["state"] == "idle", 20)
+        assert query(op, KEYS.run_status)["last_run"]["returncode"] == 0
+        query(op, KEYS.run_stop, {})  # disarms
+        runs = query(op, KEYS.run_list)["runs"]
+        assert runs, "no archived run"
+    with zenoh.open(role_config(tls, "monitor")) as mon:  # a monitor may list and summarise
+        answer = query(mon, KEYS.run_summary, {"run": runs[-1]["run"]}, timeout_s=40)
+        assert answer["ok"], answer
+        assert answer["summary"]["samples"] > 0
+
+
+def test_remote_run_and_remote_cli(bench):
+    tls, p, _ = bench
+    import subprocess
+    import sys
+
+    def cli(user, *args, timeout=60):
+        return subprocess.run([sys.executable, "-m", "daq.cli", *args, "--bench-id", KEYS.bench_id,
+                               "--config", str(tls / "users" / f"{user}.json5")],
+                              capture_output=True, text=True, timeout=timeout, cwd=p.logs)
+
+    out = cli("operator", "run", "--laws", "pid", "--profile", "steps", "--duration", "3")
+    assert out.returncode == 0, out.stderr[-1000:]
+    assert '"returncode": 0' in out.stdout and '"runs"' in out.stdout
+    denied = cli("monitor", "remote", "start", "--law", "pid", "--profile", "steps", timeout=90)
+    assert denied.returncode == 1 and "no answer" in denied.stderr
+    assert '"state": "idle"' in cli("monitor", "remote", "status").stdout
+
+
+def test_wrong_credentials_are_rejected(bench, tmp_path):
+    tls, p, _ = bench
+    other = make_secrets(tmp_path, 7447, ("monitor:monitor",))  # another bench CA
+    bad = {
+        "wrong password": role_config(tls, "monitor", 1500,
+                                      transport__auth__usrpwd__password="not-it"),
+        "no certificate": role_config(tls, "monitor", 1500,
+                                      drop=("connect_private_key", "connect_certificate")),
+        "other CA": role_config(tls, "monitor", 1500, **{
+            "transport__link__tls__connect_private_key": str(other / "users/monitor.key"),
+            "transport__link__tls__connect_certificate": str(other / "users/monitor.pem")}),
+        "other user's password": role_config(tls, "monitor", 1500, **{
+            "transport__auth__usrpwd__user": "operator"}),
+    }
+    for what, conf in bad.items():
+        with pytest.raises(zenoh.ZError):
+            zenoh.open(conf).close()
+            pytest.fail(f"{what}: accepted")
+    secrets = [l.split(":", 1)[1] for l in (tls / "credentials.txt").read_text().splitlines()]
+    logs = "".join(f.read_text() for f in p.logs.glob("*.log"))
+    assert not any(s in logs for s in secrets)
+
+
+def test_router_restart_trips_watchdog_and_everything_reconnects(bench):
+    tls, p, summary = bench
+    with zenoh.open(role_config(tls, "operator")) as op:
+        query(op, KEYS.run_start, {"law": "pid", "profile": "steps", "duration_s": 60.0},
+              timeout_s=40)
+        assert wait_for(lambda: query(op, KEYS.status)["armed"], 5)
+        trips = query(op, KEYS.status)["watchdog_trips"]
+        p.stop("router", signal.SIGKILL)
+        assert wait_for(lambda: not _monitor(summary)["link_up"], 5)
+        time.sleep(2.5)  # > the lock-step wall watchdog (2 s)
+        p.start("router", "router", "--config", str(tls / "router.json5"))
+        assert wait_for(lambda: alive(op, KEYS.alive_all) >= SERVICES | {"controller"}, 20)
+        status = query(op, KEYS.status)
+        assert not status["armed"] and status["watchdog_trips"] > trips  # safe state
+        assert wait_for(lambda: _monitor(summary)["link_up"], 10)
+        m0 = _monitor(summary)
+        assert m0["link_drops"] >= 1 and m0["armed"] is False  # the monitor shows SAFE
+        before = query(op, KEYS.status)["latest_sample"]
+        query(op, KEYS.arm, {"by": "test re-arm"})
+        # a lock-step bench advances only on the controller's commands: data flows again
+        assert wait_for(lambda: query(op, KEYS.status)["latest_sample"] > before + 200, 20)
+        assert wait_for(lambda: _monitor(summary)["states"] > m0["states"] + 100, 10)
+        m1 = _monitor(summary)
+        assert m1["samples"] > m0["samples"] and m1["states"] > m0["states"]
+        assert query(op, KEYS.run_stop, {})["state"] == "idle"
+        assert not query(op, KEYS.status)["armed"]
