@@ -115,7 +115,10 @@ def add_subparser(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    keys = BenchKeys(args.bench_id or "bench0")
+    from daq.config import load_bench_config
+
+    bench_id = args.bench_id or load_bench_config(args.bench_config).bench_id
+    keys = BenchKeys(bench_id)
     stop = stop_on_signals()
     with zenoh.open(zenoh_config(args, default_connect=[EMBEDDED_ENDPOINT])) as session:
         pub = session.declare_publisher(keys.metrics)

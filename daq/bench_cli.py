@@ -12,7 +12,7 @@ from .zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, zenoh_config
 
 
 class NoReply(ConnectionError):
-    """The daq did not answer (not running, not reachable, or access denied)."""
+    """No answer (the service is not running, not reachable, or access was denied)."""
 
 
 def query(session: zenoh.Session, key: str, payload: dict | None = None,
@@ -25,7 +25,8 @@ def query(session: zenoh.Session, key: str, payload: dict | None = None,
         if reply.ok is None:
             raise ValueError(f"{key}: {reply.err.payload.to_bytes().decode(errors='replace')}")
         return json.loads(reply.ok.payload.to_bytes())
-    raise NoReply(f"no answer on {key} within {timeout_s} s: is the daq running and reachable?")
+    raise NoReply(f"no answer on {key} within {timeout_s} s: is the service running and "
+                  "reachable, and does your role allow this query (access denied)?")
 
 
 def add_subparser(subparsers) -> None:
