@@ -251,11 +251,12 @@ class Slots:
         self.dtypes[slot] = dtype
         self.sizes[slot], self.versions[slot] = dtype.itemsize, version
         capacity = max(capacity, self.capacity)
+        used = int(self.rows.max())  # copy only what was written: fresh pages stay untouched
         for w in BLOCK:
             names = [f for f in fields if dtype[f].itemsize == w]
             old = self.blocks[w]
             new = np.empty((old.shape[0] + len(names), capacity), BLOCK[w])
-            new[:old.shape[0], :old.shape[1]] = old
+            new[:old.shape[0], :used] = old[:, :used]
             self.blocks[w] = new
             self.spans[w][slot] = old.shape[0], new.shape[0]
             self.offsets[w] = np.r_[self.offsets[w],
