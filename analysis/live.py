@@ -124,8 +124,8 @@ def run(args: argparse.Namespace) -> int:
         pub = session.declare_publisher(keys.metrics)
         live = LiveAnalysis(lambda m: pub.put(json.dumps(json_safe(m))),
                             args.window, MetricOptions(args.dead_band, args.dwell_threshold))
-        subs = [session.declare_subscriber(keys.state, _decoding(STATE, live.on_state)),
-                session.declare_subscriber(keys.truth, _decoding(TRUTH, live.on_truth)),
+        subs = [session.declare_subscriber(keys.state, decoding(STATE, live.on_state)),
+                session.declare_subscriber(keys.truth, decoding(TRUTH, live.on_truth)),
                 session.liveliness().declare_token(keys.alive("analysis"))]
         log.info("analysis running", extra={"bench_id": keys.bench_id})
         while not stop.wait(0.2):
@@ -137,7 +137,9 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _decoding(codec, handler):
+def decoding(codec, handler):
+    """A zenoh subscriber callback that decodes with ``codec`` and hands the message to
+    ``handler``; an undecodable payload is logged, never raised into zenoh."""
     def callback(sample: zenoh.Sample) -> None:
         try:
             handler(codec.decode(sample.payload.to_bytes()))

@@ -19,7 +19,6 @@ import argparse
 import json
 import logging
 import re
-import signal
 import subprocess
 import sys
 import threading
@@ -32,6 +31,8 @@ from daq.bench_cli import query
 from daq.service_cli import add_bench_arguments
 from daq.shutdown import stop_on_signals
 from daq.wire import BenchKeys
+
+from analysis.pipeline import stop_process
 from daq.zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, zenoh_config
 
 log = logging.getLogger("supervisor")
@@ -154,15 +155,8 @@ class Supervisor:
             return self._state()
 
     def _terminate(self) -> None:
-        proc = self._proc
-        if proc is None or proc.poll() is not None:
-            return
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+        if self._proc is not None:
+            stop_process(self._proc)
 
     def _list(self, request: dict) -> dict:
         return {"runs": [{"run": name, "files": len(files), **meta}

@@ -18,8 +18,10 @@ import zenoh
 from daq.bench_cli import NoReply, query
 from daq.service_cli import add_bench_arguments
 from daq.shutdown import stop_on_signals
-from daq.wire import EVENT, SAMPLE, STATE, BenchKeys, CodecError
+from daq.wire import EVENT, SAMPLE, STATE, BenchKeys
 from daq.zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, zenoh_config
+
+from analysis.live import decoding
 
 from .state import MonitorState
 
@@ -45,9 +47,9 @@ class Monitor:
         self.session, self.keys, self.state = session, keys, state
         s, k = session, keys
         self._entities = [
-            s.declare_subscriber(k.sample, _decoding(SAMPLE, state.on_sample)),
-            s.declare_subscriber(k.state, _decoding(STATE, state.on_state)),
-            s.declare_subscriber(k.event, _decoding(EVENT, state.on_event)),
+            s.declare_subscriber(k.sample, decoding(SAMPLE, state.on_sample)),
+            s.declare_subscriber(k.state, decoding(STATE, state.on_state)),
+            s.declare_subscriber(k.event, decoding(EVENT, state.on_event)),
             s.declare_subscriber(k.metrics, self._on_metrics),
             s.liveliness().declare_subscriber(k.alive_all, self._on_alive, history=True),
         ]
@@ -141,13 +143,3 @@ def _show(args, state: MonitorState, keys: BenchKeys, stop: threading.Event) -> 
         while not done():
             stop.wait(1.0 / args.refresh)
             live.update(render(state, title))
-
-
-def _decoding(codec, handler):
-    def callback(sample: zenoh.Sample) -> None:
-        try:
-            handler(codec.decode(sample.payload.to_bytes()))
-        except CodecError as err:
-            log.warning("undecodable message", extra={"key": str(sample.key_expr),
-                                                      "error": str(err)})
-    return callback
