@@ -73,6 +73,16 @@ class KernelPlant:
         self._ns += round(duration_s * 1e9)
         self._st[T] = self._ns * 1e-9  # T = 0 in both state layouts
 
+    def pressures(self) -> tuple[float, float]:
+        """True chamber pressures (p_A, p_B) (Pa)."""
+        raise NotImplementedError
+
+    def measure(self) -> Measurement:
+        """Sensor readings now; X = 1 in both state layouts."""
+        p_a, p_b = self.pressures()
+        x, p_a, p_b = self._sensors.read(float(self._st[X]), p_a, p_b)
+        return Measurement(float(self._st[T]), x, p_a, p_b, self._current)
+
 
 class MainStagePlant(KernelPlant):
     """The eq. (13)/(14) bench; measure() is meant to be called once per control period."""
@@ -89,11 +99,6 @@ class MainStagePlant(KernelPlant):
         ps = self.params.hydraulics.supply_pa
         p_l = float(self._st[FACT]) / self.params.main_stage.area_m2
         return 0.5 * (ps + p_l), 0.5 * (ps - p_l)
-
-    def measure(self) -> Measurement:
-        p_a, p_b = self.pressures()
-        x, p_a, p_b = self._sensors.read(float(self._st[X]), p_a, p_b)
-        return Measurement(float(self._st[T]), x, p_a, p_b, self._current)
 
     def truth(self) -> Truth:
         """Ground truth; ``sigma2_n_s_m`` is the positive row's σ2."""

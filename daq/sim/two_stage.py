@@ -24,7 +24,7 @@ import numpy as np
 from numba import njit
 
 from . import lugre
-from .api import Measurement, Truth
+from .api import Truth
 from .main_stage import KernelPlant, make_truth
 from .main_stage import dead_zone as opening  # pilot opening x_pi of eq. (4) (m)
 from .params import BenchParams
@@ -96,11 +96,6 @@ class TwoStagePlant(KernelPlant):
         """True chamber pressures (p_A, p_B) (Pa)."""
         ps, p_l = self.params.hydraulics.supply_pa, float(self._st[PL])
         return 0.5 * (ps + p_l), 0.5 * (ps - p_l)
-
-    def measure(self) -> Measurement:
-        p_a, p_b = self.pressures()
-        x, p_a, p_b = self._sensors.read(float(self._st[X]), p_a, p_b)
-        return Measurement(float(self._st[T]), x, p_a, p_b, self._current)
 
     def truth(self) -> Truth:
         st = self._st
