@@ -24,6 +24,7 @@ MAGIC = b"\x89MCAP0\r\n"
 OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x02, 0x03, 0x04, 0x05, 0x06
 OP_MESSAGE_INDEX, OP_STATISTICS, OP_METADATA, OP_DATA_END = 0x07, 0x0B, 0x0C, 0x0F
 MESSAGE_HEAD = 2 + 4 + 8 + 8  # channel id, sequence, log time, publish time
+CHUNK_HEAD = 8 + 8 + 8 + 4 + 4 + 8  # times, records size and CRC, compression, records length
 SKIP, IN_PYTHON = -1, -2  # slot_of[channel id] for channels not copied by the kernel
 STOP_END, STOP_RECORD, STOP_FULL = 0, 1, 2
 
@@ -133,9 +134,26 @@ def _zstd() -> zstandard.ZstdDecompressor:
     return _local.zstd
 
 
-def decompress(body: bytes) -> np.ndarray:
+def uncompressed_size(body: bytes) -> int:
+    """The records size (bytes) a Chunk body's header announces."""
+    return int.from_bytes(body[16:24], "little")
+
+
+def decompress(body: bytes, validate_crc: bool) -> np.ndarray:
     """The records of a Chunk body as uint8; :class:`ValueError` if they do not check out
-    (decompression error, size or CRC mismatch)."""
+    (short body, decompression error, size or CRC mismatch).
+
+    The CRC32 of the records is always checked for uncompressed chunks, where it is the
+    only check, and for compressed ones if ``validate_crc`` (the default of
+    :func:`analysis.archive.read_run`; mcap's own reader checks none by default). It costs
+    as much CPU as zstd (~2 GB/s each: ~0.7 s for the 1.5 GB of records of the 1-hour
+    benchmark archive, which still reads within its 3 s target). Without it, damaged
+    compressed data almost always fails to decompress or to give the header's size, and
+    :func:`walk` checks each payload's size, CDR header and version byte; but the zstd
+    frames of mcap's Writer carry no checksum, so a flipped bit could pass.
+    """
+    if len(body) < CHUNK_HEAD:
+        raise ValueError("chunk record shorter than its header")
     _, _, usize, crc = struct.unpack_from("<QQQI", body)
     compression, pos = string(body, 28)
     n = int.from_bytes(body[pos:pos + 8], "little")
@@ -155,9 +173,24 @@ def decompress(body: bytes) -> np.ndarray:
         raise ValueError(f"{compression} decompression failed: {err}") from err
     if len(raw) != usize:
         raise ValueError(f"chunk decompresses to {len(raw)} bytes, header says {usize}")
-    if crc and zlib.crc32(raw) != crc:
+    if crc and (validate_crc or compression == "") and zlib.crc32(raw) != crc:
         raise ValueError("chunk CRC mismatch")
     return np.frombuffer(raw, np.uint8)
+
+
+Decompressed = list[tuple[int, np.ndarray | ValueError]]  # (chunk offset, records or error)
+
+
+def decompress_all(chunks: list[tuple[int, bytes]], validate_crc: bool) -> Decompressed:
+    """:func:`decompress` of each (offset, Chunk body), up to the first error."""
+    out: Decompressed = []
+    for offset, body in chunks:
+        try:
+            out.append((offset, decompress(body, validate_crc)))
+        except ValueError as err:
+            out.append((offset, err))
+            break
+    return out
 
 
 @njit(cache=True, nogil=True)

@@ -3,8 +3,10 @@
 A 1-hour 1 kHz run is ~11 M messages; decoding them one by one in Python would take longer
 than analysing them. So the file is read one top-level record at a time (:mod:`._mcap`):
 
-* each Chunk is decompressed (zstd, lz4 or none; CRC checked) on a two-thread pool a few
-  chunks ahead of the reader, so that only a handful of chunks are held at once;
+* the Chunks are decompressed (zstd, lz4 or none) on a two-thread pool, in batches of
+  ~1 MiB (a task per chunk cost more in thread hand-offs than it gained) a few batches
+  ahead of the reader, so that only a few MiB of chunks are held at once. Their CRCs are
+  checked unless the caller opts out for compressed ones (:func:`._mcap.decompress`);
 * a numba kernel walks the chunk's records and copies the requested fields of every
   fixed-size payload straight into one column block per channel and field width, at the
   offsets of :func:`record_dtype` (the CDR layout of :mod:`daq.wire.cdr`), checking each
@@ -48,7 +50,9 @@ _FIXED = tuple(n for n, c in CODECS.items() if not c.has_string)  # kernel slots
 _NUMPY = {"bool": "?", "uint8": "u1", "uint16": "<u2", "uint32": "<u4", "uint64": "<u8",
           "int64": "<i8", "float64": "<f8"}
 _HEADER = int.from_bytes(CDR_LE_HEADER, "little")
-_AHEAD = 4  # chunks being decompressed ahead of the reader
+_BATCH = 1 << 20  # bytes of decompressed records per pool task
+_AHEAD = 4  # batches being decompressed ahead of the reader
+_THREADS = 2  # decompressing; the calling thread walks the chunks meanwhile
 
 
 class ArchiveError(ValueError):
@@ -85,14 +89,17 @@ def record_dtype(codec: Codec) -> np.dtype:
 
 
 def read_run(path: str | os.PathLike, channels: Sequence[str] = DEFAULT_CHANNELS,
-             fields: Mapping[str, Sequence[str]] | None = None) -> RunArchive:
+             fields: Mapping[str, Sequence[str]] | None = None,
+             validate_crcs: bool = True) -> RunArchive:
     """Read the ``channels`` (``sample``, ``state``, ``truth``, ``event``, ``command``) of
     the archive at ``path``; ``fields[name]`` limits that table to those wire fields (default:
-    all). :class:`ArchiveError` if the file is not MCAP; damage becomes a warning."""
+    all); ``validate_crcs=False`` skips the CRC of compressed chunks (faster, as mcap's own
+    reader does by default; see :func:`._mcap.decompress`). :class:`ArchiveError` if the file is not MCAP; damage
+    becomes a warning."""
     for name in channels:
         if name not in CODECS:
             raise ValueError(f"unknown channel {name!r}; expected one of {', '.join(CODECS)}")
-    return _Reader(os.fspath(path), tuple(channels), dict(fields or {})).read()
+    return _Reader(os.fspath(path), tuple(channels), dict(fields or {}), validate_crcs).read()
 
 
 def peek_metadata(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, Any], int]:
@@ -138,9 +145,44 @@ class _Channel:
     bad: dict[str, int] = field(default_factory=dict)  # reason -> messages dropped
 
 
+class _Chunks:
+    """Chunk bodies decompressed on ``pool`` in batches of about :data:`_BATCH` bytes, at
+    most :data:`_AHEAD` batches ahead of the reader; handed back in file order."""
+
+    def __init__(self, pool: ThreadPoolExecutor, validate_crcs: bool):
+        self.pool, self.validate_crcs = pool, validate_crcs
+        self.batch: list[tuple[int, bytes]] = []
+        self.size = 0  # decompressed bytes of the batch
+        self.ahead: deque[Future[m.Decompressed]] = deque()
+
+    def add(self, offset: int, body: bytes) -> m.Decompressed:
+        """Queue the chunk at ``offset``; returns the oldest batch if too many are ahead."""
+        self.batch.append((offset, body))
+        self.size += m.uncompressed_size(body)
+        if self.size >= _BATCH:
+            self._submit()
+        return self.ahead.popleft().result() if len(self.ahead) > _AHEAD else []
+
+    def drain(self) -> m.Decompressed:
+        """Every queued chunk."""
+        self._submit()
+        out: m.Decompressed = []
+        while self.ahead:
+            out += self.ahead.popleft().result()
+        return out
+
+    def _submit(self) -> None:
+        if self.batch:
+            self.ahead.append(self.pool.submit(m.decompress_all, self.batch,
+                                               self.validate_crcs))
+            self.batch, self.size = [], 0
+
+
 class _Reader:
-    def __init__(self, path: str, channels: tuple[str, ...], fields: dict):
+    def __init__(self, path: str, channels: tuple[str, ...], fields: dict,
+                 validate_crcs: bool):
         self.path, self.wanted, self.fields = path, channels, fields
+        self.validate_crcs = validate_crcs
         self.schemas: dict[int, tuple[str, str]] = {}
         self.channels: dict[int, _Channel | None] = {}
         self.slots = m.Slots(len(_FIXED))
@@ -154,8 +196,8 @@ class _Reader:
         self.loose = bytearray()  # un-chunked message records, walked like a chunk
 
     def read(self) -> RunArchive:
-        with _open(self.path) as f, ThreadPoolExecutor(2) as pool:
-            self._read(f, pool)
+        with _open(self.path) as f, ThreadPoolExecutor(_THREADS) as pool:
+            self._read(f, _Chunks(pool, self.validate_crcs))
         if self.run_json:
             self.descriptor = {**self.run_json, **self.descriptor}
         tables = {name: self._table(name) for name in self.wanted}
@@ -163,36 +205,31 @@ class _Reader:
                           self.bench_id)
 
     # -- the file -------------------------------------------------------------------------
-    def _read(self, f, pool: ThreadPoolExecutor) -> None:
+    def _read(self, f, chunks: _Chunks) -> None:
         size = os.fstat(f.fileno()).st_size
         self.counts = m.message_counts(f, size)
-        ahead: deque[tuple[int, Future]] = deque()
         keep = (m.OP_SCHEMA, m.OP_CHANNEL, m.OP_MESSAGE, m.OP_CHUNK, m.OP_METADATA)
         try:
             for op, offset, body in m.records(f, size, keep):
                 if op != m.OP_MESSAGE:
                     self._flush_loose(offset)
                 if op == m.OP_CHUNK:
-                    ahead.append((offset, pool.submit(m.decompress, body)))
-                    if len(ahead) >= _AHEAD:
-                        self._chunk(*ahead.popleft())
+                    self._chunks(chunks.add(offset, body))
                     continue
-                while ahead:  # in record order: schemas and channels before their messages
-                    self._chunk(*ahead.popleft())
+                if op in keep or op == m.OP_DATA_END:  # in file order with the chunks
+                    self._chunks(chunks.drain())  # (schemas, channels before their messages)
                 if op == m.OP_MESSAGE:
                     self.loose += bytes([op]) + len(body).to_bytes(8, "little") + body
                 elif op in (m.OP_SCHEMA, m.OP_CHANNEL, m.OP_METADATA):
                     self._record(op, body)
                 elif op == m.OP_DATA_END:
                     break  # the summary only repeats the data section
-            while ahead:
-                self._chunk(*ahead.popleft())
+            self._chunks(chunks.drain())
             self._flush_loose(f.tell())
         except m.Damage as damage:
             if not isinstance(damage, m.ChunkDamage):  # the chunks read before it are whole
                 try:
-                    while ahead:
-                        self._chunk(*ahead.popleft())
+                    self._chunks(chunks.drain())
                     self._flush_loose(damage.offset)
                 except m.Damage as first:
                     damage = first
@@ -204,12 +241,11 @@ class _Reader:
             buf, self.loose = np.frombuffer(bytes(self.loose), np.uint8), bytearray()
             self._walk(buf, offset)
 
-    def _chunk(self, offset: int, fut: Future) -> None:
-        try:
-            buf = fut.result()
-        except ValueError as err:
-            raise m.ChunkDamage(offset, str(err)) from None
-        self._walk(buf, offset)
+    def _chunks(self, decompressed: m.Decompressed) -> None:
+        for offset, buf in decompressed:
+            if isinstance(buf, ValueError):
+                raise m.ChunkDamage(offset, str(buf))
+            self._walk(buf, offset)
 
     def _walk(self, buf: np.ndarray, offset: int) -> None:
         """All records of a chunk: the kernel copies fixed-size messages, stopping for what

@@ -84,21 +84,27 @@ def _check_alive(procs: dict[str, subprocess.Popen], logs: Path) -> None:
             raise PipelineError(f"{name} exited with {proc.returncode}: " + " | ".join(tail))
 
 
-def run_law(law: str, args: argparse.Namespace, folder: Path) -> dict | None:
-    """One controller's run through the whole pipeline; returns the live run metrics."""
+def run_law(law: str, args: argparse.Namespace, folder: Path,
+            name: str | None = None) -> dict | None:
+    """One controller's run through the whole pipeline, recorded into ``folder/NAME``
+    (default: the law); returns the live run metrics."""
     keys = BenchKeys(args.bench_id)
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
-    logs = folder / "logs" / law
+    name = name or law
+    logs = folder / "logs" / name
     logs.mkdir(parents=True, exist_ok=True)
     common = ["--log-level", args.log_level, "--log-format", "json"]
     link = ["--bench-id", keys.bench_id, "--connect", endpoint]
     law_args = ["--law", law, "--seed", str(args.seed), "--profile", args.profile]
     if args.duration:
         law_args += ["--duration", str(args.duration)]
+    for option in ("tuning", "friction"):
+        if getattr(args, option, None):
+            law_args += [f"--{option}", str(getattr(args, option))]
     cmds = {
         "daq": [*common, "daq", "--bench-id", keys.bench_id, "--listen", endpoint,
                 "--sim-mode", args.mode, "--seed", str(args.seed)],
-        "recorder": [*common, "record", *link, "--out", str(folder / law)],
+        "recorder": [*common, "record", *link, "--out", str(folder / name)],
         "analysis": [*common, "analysis", *link],
         "controller": [*common, "controller", *link, *law_args],
     }
@@ -109,7 +115,7 @@ def run_law(law: str, args: argparse.Namespace, folder: Path) -> dict | None:
         procs = {n: stack.enter_context(service(n, cmds[n], logs)) for n in SERVICES}
         _wait_alive(client, keys, procs, logs)
         query(client, keys.arm, {"by": "valvebench run"})
-        log.info("run started", extra={"law": law, "folder": str(folder / law)})
+        log.info("run started", extra={"law": law, "folder": str(folder / name)})
         while procs["controller"].poll() is None:
             _check_alive(procs, logs)
             _check_armed(query(client, keys.status), law)
@@ -161,6 +167,9 @@ def add_subparser(subparsers) -> None:
     p.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep")
     p.add_argument("--bench-id", default="bench0")
     p.add_argument("--out", default="runs", help="parent folder of the run folder")
+    p.add_argument("--tuning", metavar="FILE.toml", help="controller tuning (default: packaged)")
+    p.add_argument("--friction", metavar="FILE.toml",
+                   help="friction parameters, e.g. from `valvebench identify`")
     p.set_defaults(func=run)
 
 

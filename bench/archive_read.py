@@ -8,10 +8,12 @@ Parquet files. Then times
 * MCAP → tables (:func:`analysis.archive.read_run`) → :func:`analysis.run.run_metrics`,
 * Parquet (pyarrow) → the same tables → :func:`analysis.run.run_metrics`,
 
-each in a fresh process (so that peak RSS is its own), and prints both times, their ratio,
-the split read/metrics, peak RSS, and the machine. Target: MCAP ≤ 3 s, peak ≤ 1 GiB.
+each in a fresh process (so that peak RSS is its own), ``--repeat`` times, and prints the
+minimum and median times, their ratio, the split read/signals/metrics (of the fastest run),
+peak RSS, and the machine. Target: MCAP ≤ 3 s (median), peak ≤ 1 GiB.
 
     python bench/archive_read.py [--minutes 60] [--compression zstd|lz4|none] [--regenerate]
+                                 [--repeat 5] [--skip-crcs]
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import json
 import os
 import platform
 import resource
+import statistics
 import subprocess
 import sys
 import time
@@ -123,11 +126,12 @@ def generate(minutes: float, compression: str, chunk_kib: int,
     return path, prefix
 
 
-def measure(kind: str, path: str) -> dict:
-    """One timing, in this process: read, then metrics."""
+def measure(kind: str, path: str, validate_crcs: bool = True) -> dict:
+    """One timing (s), in this process: read, then metrics."""
     t0 = time.perf_counter()
     if kind == "mcap":
-        tables = read_run(path, channels=("sample", "state", "truth"), fields=FIELDS).tables
+        tables = read_run(path, channels=("sample", "state", "truth"), fields=FIELDS,
+                          validate_crcs=validate_crcs).tables
     else:
         tables = {n: pd.read_parquet(f"{path}.{n}.parquet", columns=f)
                   for n, f in FIELDS.items()}
@@ -141,10 +145,21 @@ def measure(kind: str, path: str) -> dict:
             "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
 
 
-def child(kind: str, path: str) -> dict:
-    out = subprocess.run([sys.executable, __file__, "--child", kind, path], check=True,
-                         capture_output=True, text=True, cwd=os.getcwd())
+def child(kind: str, path: str, validate_crcs: bool) -> dict:
+    flag = [] if validate_crcs else ["--skip-crcs"]
+    out = subprocess.run([sys.executable, __file__, "--child", kind, path, *flag],
+                         check=True, capture_output=True, text=True, cwd=os.getcwd())
     return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def runs(kind: str, path: str, repeat: int, validate_crcs: bool) -> dict:
+    """The fastest of ``repeat`` runs, with the ``min_s`` and ``median_s`` of the totals and
+    the highest peak RSS."""
+    results = [child(kind, path, validate_crcs) for _ in range(repeat)]
+    totals = [r["total_s"] for r in results]
+    return {**min(results, key=lambda r: r["total_s"]), "min_s": min(totals),
+            "median_s": statistics.median(totals),
+            "peak_rss_mib": max(r["peak_rss_mib"] for r in results)}
 
 
 def main() -> None:
@@ -154,33 +169,37 @@ def main() -> None:
     p.add_argument("--chunk-kib", type=int, default=128,
                    help="uncompressed chunk size (KiB; default 128, the recorder's)")
     p.add_argument("--regenerate", action="store_true")
-    p.add_argument("--repeat", type=int, default=3)
+    p.add_argument("--repeat", type=int, default=5)
+    p.add_argument("--skip-crcs", action="store_true",
+                   help="do not check the CRCs of compressed MCAP chunks (the reader's default "
+                        "checks them)")
     p.add_argument("--child", nargs=2, help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.child:
-        measure(*args.child)  # warm-up: numba cache, page cache
-        print(json.dumps(measure(*args.child)))
+        measure(*args.child, not args.skip_crcs)  # warm-up: numba cache, page cache
+        print(json.dumps(measure(*args.child, not args.skip_crcs)))
         return
     print(f"machine: {platform.node()} {platform.machine()} {platform.processor()}, "
           f"{os.cpu_count()} cores, Python {platform.python_version()}, "
           f"numpy {np.__version__}, pandas {pd.__version__}")
     path, prefix = generate(args.minutes, args.compression, args.chunk_kib, args.regenerate)
-    print(f"archive: {path} ({os.path.getsize(path) / 2**20:.0f} MiB); load average before: "
+    print(f"archive: {path} ({os.path.getsize(path) / 2**20:.0f} MiB), chunk CRCs "
+          f"{'skipped' if args.skip_crcs else 'checked'}; load average before: "
           f"{os.getloadavg()}")
-    res = {kind: min((child(kind, src) for _ in range(args.repeat)),
-                     key=lambda r: r["total_s"])
+    res = {kind: runs(kind, src, args.repeat, not args.skip_crcs)
            for kind, src in (("mcap", path), ("parquet", prefix))}
     for kind, r in res.items():
-        print(f"{kind:<8} {r['rows']:,} samples: total {r['total_s']:.2f} s (read "
+        print(f"{kind:<8} {r['rows']:,} samples, {args.repeat} runs: total min "
+              f"{r['min_s']:.2f} s, median {r['median_s']:.2f} s; fastest: read "
               f"{r['read_s']:.2f} + signals {r['signals_s']:.2f} + metrics "
-              f"{r['metrics_s']:.2f}), peak RSS {r['peak_rss_mib']:.0f} MiB")
+              f"{r['metrics_s']:.2f}; peak RSS {r['peak_rss_mib']:.0f} MiB")
     print(f"load average (1, 5, 15 min) after the runs: {os.getloadavg()}")
     m, q = res["mcap"], res["parquet"]
-    print(f"MCAP / Parquet: total {m['total_s'] / q['total_s']:.2f}x, read "
-          f"{m['read_s'] / q['read_s']:.2f}x; same error RMS: "
+    print(f"MCAP / Parquet (medians): total {m['median_s'] / q['median_s']:.2f}x; fastest "
+          f"read {m['read_s'] / q['read_s']:.2f}x; same error RMS: "
           f"{m['error_rms_m'] == q['error_rms_m']}")
-    print(f"targets: MCAP ≤ 3 s: {'met' if m['total_s'] <= 3 else 'MISSED'}; peak ≤ 1 GiB: "
-          f"{'met' if m['peak_rss_mib'] <= 1024 else 'MISSED'}")
+    print(f"targets: MCAP ≤ 3 s (median): {'met' if m['median_s'] <= 3 else 'MISSED'}; "
+          f"peak ≤ 1 GiB: {'met' if m['peak_rss_mib'] <= 1024 else 'MISSED'}")
 
 
 if __name__ == "__main__":

@@ -15,7 +15,7 @@ from daq.zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, zenoh_config
 
 from controller.service import ControllerService
 from controller.setup import DEFAULT_PROFILE, FIDELITIES, load_named_profile, make_loop
-from controller.tuning import LAWS, load_tuning
+from controller.tuning import ALL_LAWS, load_tuning
 
 log = logging.getLogger("controller")
 
@@ -44,7 +44,7 @@ def add_subparser(subparsers) -> None:
     add_bench_arguments(p)
     add_zenoh_arguments(p)
     add_law_arguments(p)
-    p.add_argument("--law", choices=LAWS, default="adaptive")
+    p.add_argument("--law", choices=ALL_LAWS, default="adaptive")
     p.add_argument("--seed", type=int, default=0, help="seed of a random-phase profile")
     p.add_argument("--with-daq", action="store_true",
                    help="run the daq in this process too (co-located, same zenoh session)")

@@ -19,7 +19,7 @@ from analysis.comparison import aggregate, format_table
 from analysis.run import MetricOptions, run_metrics, run_tables_to_signals
 from daq.config import load_bench_config
 from daq.recorder.writer import ArchiveWriter
-from daq.sim.params import load_params, scaled_friction, with_drift
+from daq.sim.params import load_params, random_friction, scaled_friction, with_drift
 from daq.sim.plant import make_plant
 
 from controller.cli import add_law_arguments, tuning_from
@@ -41,11 +41,13 @@ class Scenario:
     fidelity: str = "main_stage"
     friction_scale: float = 1.0  # bench friction F_s, F_c, σ0, σ1, σ2 × this (v_s kept)
     drift: tuple[float, float, float] | None = None  # (scale, t_start_s, t_end_s)
+    random_friction: int | None = None  # seed: bench friction drawn within ±40 % of the file's
     start_scale: float = 1.0  # adaptive estimates start at × this
     tuning: str | None = None
     friction: str | None = None
     options: MetricOptions = field(default_factory=MetricOptions)
     out: str | None = None  # folder for one MCAP archive per run
+    run_name: str | None = None  # archive name stem (default: the law)
 
 
 def run_tables(sc: Scenario, law: str, seed: int) -> RunTables:
@@ -54,6 +56,8 @@ def run_tables(sc: Scenario, law: str, seed: int) -> RunTables:
     if sc.friction_scale != 1.0:
         f = sc.friction_scale
         params = scaled_friction(params, fs=f, fc=f, sigma0=f, sigma1=f, sigma2=f)
+    if sc.random_friction is not None:
+        params = random_friction(params, sc.random_friction)
     if sc.drift is not None:
         scale, t0, t1 = sc.drift
         params = with_drift(params, fs_scale=scale, fc_scale=scale, t_start_s=t0, t_end_s=t1)
@@ -66,7 +70,7 @@ def run_tables(sc: Scenario, law: str, seed: int) -> RunTables:
     plant = make_plant(params, seed=seed, fidelity=sc.fidelity)
     if sc.out is None:
         return run_offline(loop, plant, bench_cfg)
-    target = Path(sc.out) / f"{law}_seed{seed}.mcap"
+    target = Path(sc.out) / f"{sc.run_name or law}_seed{seed}.mcap"
     with ArchiveWriter(target, bench_cfg.bench_id) as writer:
         writer.set_run({"law": law, "seed": seed, "mode": "offline", **asdict(sc)})
         return run_offline(loop, plant, bench_cfg, writer)

@@ -23,7 +23,7 @@ from controller.actuator import Actuator
 from controller.profiles import Profile
 
 LAW_IDS = {"pid": ControlLaw.PID, "feedforward": ControlLaw.FEEDFORWARD,
-           "adaptive": ControlLaw.ADAPTIVE}
+           "adaptive": ControlLaw.ADAPTIVE, "identify": ControlLaw.IDENTIFY}
 _NAN = math.nan
 
 

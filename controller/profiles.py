@@ -3,8 +3,9 @@
 File format (SI)::
 
     [profile]
-    kind = "sine"          # sine | triangle | steps | multisine | ramps
+    kind = "sine"          # sine | triangle | steps | multisine | ramps | sweep
     duration_s = 40.0      # after it the reference holds its last position at rest
+                           # (optional for sweep: default its natural length)
     ramp_in_s = 1.0        # smooth start: the shape is multiplied by a quintic 0→1 window
     # kind-specific keys, see the ``_build_*`` functions
 
@@ -13,6 +14,7 @@ Errors are :class:`ProfileError` (a ValueError) naming the file and the key.
 
 from __future__ import annotations
 
+import bisect
 import math
 import random
 from pathlib import Path
@@ -124,6 +126,76 @@ def steps(levels: list[tuple[float, float]], rise_s: float) -> Shape:
     return f
 
 
+class Piece(NamedTuple):
+    """Constant acceleration from (t0, x0, v0): x = x0 + v0·τ + a·τ²/2, τ = t − t0 (SI)."""
+
+    t0: float
+    x0: float
+    v0: float
+    a: float
+
+
+def piecewise(pieces: list[Piece]) -> Shape:
+    """The shape made of consecutive constant-acceleration pieces (the last one lasts)."""
+    starts = [p.t0 for p in pieces]
+
+    def f(t: float) -> tuple[float, float, float]:
+        p = pieces[max(0, bisect.bisect_right(starts, t) - 1)]
+        tau = t - p.t0
+        return p.x0 + p.v0 * tau + 0.5 * p.a * tau * tau, p.v0 + p.a * tau, p.a
+    return f
+
+
+def _move(pieces: list[Piece], t: float, x: float, target: float, speed: float,
+          accel: float, dwell: float) -> tuple[float, float]:
+    """Append a rest-to-rest move x → target (m) at ``speed`` (m/s), accelerating at ``accel``
+    (m/s², raised so that speeding up and slowing down take at most 20 % of the distance),
+    then ``dwell`` s at rest. Returns the (t, x) where it ends."""
+    dist, s = abs(target - x), math.copysign(1.0, target - x)
+    a = max(accel, speed * speed / (0.2 * dist))
+    t_acc = speed / a
+    t_cruise = dist / speed - t_acc
+    x_acc = 0.5 * speed * t_acc
+    pieces += [Piece(t, x, 0.0, s * a), Piece(t + t_acc, x + s * x_acc, s * speed, 0.0),
+               Piece(t + t_acc + t_cruise, target - s * x_acc, s * speed, -s * a),
+               Piece(t + 2 * t_acc + t_cruise, target, 0.0, 0.0)]
+    return t + 2 * t_acc + t_cruise + dwell, target
+
+
+def speed_sweep(speeds_m_s: list[float], low_m: float, high_m: float, accel_m_s2: float,
+                cruise_s: float, dwell_s: float) -> tuple[Shape, float]:
+    """Constant-velocity runs for friction identification (DESIGN section 5), and their length (s).
+
+    After ``dwell_s`` at rest at 0 the spool goes to ``low_m``; then for each speed, in the order given, it
+    runs up and back down between ``low_m`` and at most ``high_m`` (one side of the centre, so
+    the preload's sign never flips), repeating the pair until each direction has had about
+    ``cruise_s`` of constant velocity. Slow speeds travel only what ``cruise_s`` needs.
+    """
+    span = high_m - low_m
+    pieces = [Piece(0.0, 0.0, 0.0, 0.0)]  # at rest for dwell_s first
+    t, x = _move(pieces, dwell_s, 0.0, low_m, min(speeds_m_s), accel_m_s2, dwell_s)
+    for v in speeds_m_s:
+        travel = min(span, 1.25 * v * cruise_s)
+        for _ in range(max(1, math.ceil(v * cruise_s / (0.8 * travel)))):
+            t, x = _move(pieces, t, x, low_m + travel, v, accel_m_s2, dwell_s)
+            t, x = _move(pieces, t, x, low_m, v, accel_m_s2, dwell_s)
+    return piecewise(pieces), t
+
+
+def _sweep(tab: dict, src: str) -> tuple[Shape, float]:
+    n = lambda k, **kw: number(tab, k, src, **kw)  # noqa: E731
+    speeds = tab.get("speeds_m_s")
+    if (not isinstance(speeds, list) or not speeds
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                       and math.isfinite(v) and v > 0 for v in speeds)):
+        raise ProfileError(f"{src}: key profile.speeds_m_s must be a non-empty list of "
+                           "speeds > 0 (m/s)")
+    low = n("low_m")
+    high = n("high_m", lo=low + 1e-6)
+    return speed_sweep([float(v) for v in speeds], low, high, n("accel_m_s2", lo=1e-9),
+                       n("cruise_s", lo=1e-3), n("dwell_s", lo=0.0, default=0.3))
+
+
 def _pairs(tab: dict, key: str, src: str, width: int) -> list[tuple[float, ...]]:
     rows = tab.get(key)
     if not isinstance(rows, list) or not rows:
@@ -176,8 +248,9 @@ def load_profile(path: str | Path, seed: int | None = None) -> Profile:
     if not isinstance(kind, str):
         raise ProfileError(f"{src}: key profile.kind missing or not a string")
     try:
-        shape = _shape(kind, tab, src, seed)
-        dur = number(tab, "duration_s", src, lo=0.0)
+        shape, natural = _sweep(tab, src) if kind == "sweep" else (_shape(kind, tab, src, seed),
+                                                                    None)
+        dur = number(tab, "duration_s", src, lo=0.0, default=natural)
         ramp = number(tab, "ramp_in_s", src, lo=0.0, default=0.0)
     except ProfileError:
         raise

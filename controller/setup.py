@@ -9,7 +9,7 @@ from controller import actuator
 from controller.loop import ControlLoop, LoopConfig
 from controller.actuator import Actuator
 from controller.profiles import Profile, ProfileError, load_profile
-from controller.tuning import LAWS, Tuning, load_tuning, make_law
+from controller.tuning import ALL_LAWS, Tuning, load_tuning, make_law
 
 FIDELITIES = ("main_stage", "two_stage")
 DEFAULT_PROFILE = "paper_sine_random_phase"
@@ -40,12 +40,13 @@ def make_actuator(tuning: Tuning, fidelity: str) -> Actuator:
 
 def make_loop(law: str, profile: Profile, tuning: Tuning | None = None,
               fidelity: str = "main_stage") -> ControlLoop:
-    """A fresh loop for ``law`` (one of ``pid``, ``feedforward``, ``adaptive``)."""
+    """A fresh loop for ``law`` (``pid``, ``feedforward``, ``adaptive`` or ``identify``)."""
     tuning = tuning or load_tuning()
-    if law not in LAWS:
-        raise ValueError(f"unknown law {law!r}; expected one of {', '.join(LAWS)}")
+    if law not in ALL_LAWS:
+        raise ValueError(f"unknown law {law!r}; expected one of {', '.join(ALL_LAWS)}")
+    estimator = tuning.identify.estimator if law == "identify" else tuning.estimator
     return ControlLoop(LoopConfig(make_law(law, tuning), profile, make_actuator(tuning, fidelity),
-                                  tuning.estimator, tuning.period_s, tuning.lead_s))
+                                  estimator, tuning.period_s, tuning.lead_s))
 
 
 def load_named_profile(name_or_path: str, seed: int | None = None,

@@ -13,12 +13,14 @@ from typing import Any, NamedTuple
 
 from controller import actuator as act
 from controller.estimator import EstimatorParams, measurement_variance
-from controller.laws import Law, adaptive, adaptive_law, feedforward, feedforward_law, pid, pid_law
+from controller.laws import (Law, adaptive, adaptive_law, feedforward, feedforward_law, identify,
+                             identify_law, pid, pid_law)
 from controller.laws.common import ConfigError, ModelParams, number, read_toml, table
 from controller.laws.friction import Friction, FrictionFileError, load_friction
 
 DEFAULT = Path(__file__).with_name("tuning.toml")
-LAWS = ("pid", "feedforward", "adaptive")
+LAWS = ("pid", "feedforward", "adaptive")  # the controller comparison
+ALL_LAWS = (*LAWS, "identify")  # + the PID that runs the friction identification
 
 
 class TuningError(ConfigError):
@@ -36,7 +38,15 @@ class Tuning(NamedTuple):
     adaptive: adaptive.AdaptiveParams
     main_stage_map: act.MainStageMap
     two_stage_map: act.TwoStageMap
+    identify: "IdentifyTuning"
     source: str
+
+
+class IdentifyTuning(NamedTuple):
+    """The friction identification's loop: its law's parameters and Kalman filter."""
+
+    law: identify.IdentifyParams
+    estimator: EstimatorParams
 
 
 def _pid(tab: dict, src: str, freeze: float) -> pid.PIDParams:
@@ -44,7 +54,8 @@ def _pid(tab: dict, src: str, freeze: float) -> pid.PIDParams:
     return pid.PIDParams(n("k_p", lo=0), n("T_i", lo=1e-9), n("T_d", lo=0), n("u_i", default=0),
                          n("u_d", lo=0, default=0), n("f_d", lo=0, default=0),
                          n("i_max_n", lo=0, default=500.0),
-                         n("freeze_band_m", lo=0, default=freeze))
+                         n("freeze_band_m", lo=0, default=freeze),
+                         n("d_speed_m_s", lo=0, default=0.0))
 
 
 def _friction(tab: dict, key: str, base: Path, src: str) -> Friction:
@@ -110,19 +121,26 @@ def load_tuning(path: str | Path | None = None, friction: Friction | None = None
         fr_ad = friction or _friction(ad, "friction_file", base, src)
         p_ad = _adaptive(ad, src, c, fr_ad)
         ms, ts = _maps(doc, src)
+        ident = table(doc, "identification", src)
+        p_id = IdentifyTuning(identify.IdentifyParams(
+            _pid(table(ident, "pid", src), src, 0.0), number(ident, "hold_after_s", src, lo=0),
+            number(ident, "k_step_n_m", src, lo=0), number(ident, "open_band_m", src, lo=0)),
+            EstimatorParams(number(ident, "q", src, lo=0), est.r_m2))
     except (TuningError, FrictionFileError):
         raise
     except ConfigError as err:
         raise TuningError(str(err)) from err
-    return Tuning(c["period"], c["lead"], est, p_pid, p_ff, p_ad, ms, ts, src)
+    return Tuning(c["period"], c["lead"], est, p_pid, p_ff, p_ad, ms, ts, p_id, src)
 
 
 def make_law(name: str, tuning: Tuning) -> Law:
-    """The named law ("pid", "feedforward", "adaptive") with the tuning's parameters."""
+    """The named law (one of :data:`ALL_LAWS`) with the tuning's parameters."""
     if name == "pid":
         return pid_law(tuning.pid)
+    if name == "identify":
+        return identify_law(tuning.identify.law)
     if name == "feedforward":
         return feedforward_law(tuning.feedforward)
     if name == "adaptive":
         return adaptive_law(tuning.adaptive)
-    raise ValueError(f"unknown law {name!r}; expected one of {LAWS}")
+    raise ValueError(f"unknown law {name!r}; expected one of {ALL_LAWS}")

@@ -2,7 +2,8 @@
 
 - ``pid``: the amplifier's PID law, eq. (1), in force units;
 - ``feedforward``: PID + fixed LuGre feed-forward;
-- ``adaptive``: the adaptive LuGre compensator of DESIGN section 3.
+- ``adaptive``: the adaptive LuGre compensator of DESIGN section 3;
+- ``identify``: the friction identification's PID, open loop at rest.
 
 A :class:`Law` bundles a step function with its parameters and initial state, so loops
 (``controller.offline``, the service) stay generic.
@@ -12,7 +13,7 @@ from __future__ import annotations
 
 from typing import Any, Callable, NamedTuple
 
-from controller.laws import adaptive, feedforward, pid
+from controller.laws import adaptive, feedforward, identify, pid
 from controller.laws.common import Meas
 
 Step = Callable[[float, float, Meas, Any, Any], tuple[float, Any]]
@@ -30,6 +31,11 @@ class Law(NamedTuple):
 def pid_law(p: pid.PIDParams) -> Law:
     """The PID amplifier law."""
     return Law("pid", pid.step, p, pid.PIDState())
+
+
+def identify_law(p: identify.IdentifyParams) -> Law:
+    """The friction identification's PID, open loop at rest."""
+    return Law("identify", identify.step, p, identify.IdentifyState())
 
 
 def feedforward_law(p: feedforward.FFParams) -> Law:

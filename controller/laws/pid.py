@@ -5,6 +5,10 @@ Here the law outputs the main-spool force demand (N) and the actuator map makes 
 so k_p = k_a·k_s·k_f (N/m), the bias u_i and the dither amplitude u_d are in N, the dither is
 u_d·sin(2π·f_d·t). e = x_d − x̂, de/dt = v_d − v̂ (Kalman velocity, no numeric differencing).
 The integrator is frozen while |x_d| < freeze_band_m and clamped to ±i_max_n of force.
+With ``d_speed_m_s`` > 0 the derivative term fades in with the reference speed,
+T_d·min(1, |v_d|/d_speed_m_s): the friction identification's constant-velocity runs need its
+damping against the Stribeck slope at a few mm/s, but at 0.3 mm/s the noise it feeds in makes
+the spool reverse in presliding and lowers the friction it is there to measure.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ class PIDParams(NamedTuple):
     f_d: float = 0.0  # dither frequency (Hz)
     i_max_n: float = 500.0  # clamp of the integral term (N)
     freeze_band_m: float = 0.0  # integrator frozen while |x_d| < this (m)
+    d_speed_m_s: float = 0.0  # full T_d from this reference speed up (m/s); 0: always full
 
 
 class PIDState(NamedTuple):
@@ -44,7 +49,8 @@ def pid_force(t_s: float, period_s: float, m: Meas, integral: float,
         lim = p.i_max_n * p.T_i / p.k_p
         integral = min(max(integral + e * period_s, -lim), lim)
     i_term = integral / p.T_i if math.isfinite(p.T_i) else 0.0
-    u = p.k_p * (e + i_term + p.T_d * de) + p.u_i
+    t_d = p.T_d * min(1.0, abs(m.v_d) / p.d_speed_m_s) if p.d_speed_m_s > 0.0 else p.T_d
+    u = p.k_p * (e + i_term + t_d * de) + p.u_i
     if p.u_d:
         u += p.u_d * math.sin(2.0 * math.pi * p.f_d * t_s)
     return u, integral

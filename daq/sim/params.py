@@ -8,6 +8,7 @@ value checks on parameters built in code (``dataclasses.replace``, :func:`scaled
 
 import dataclasses
 import math
+import random
 import tomllib
 from dataclasses import dataclass, field, fields
 from importlib import resources
@@ -240,3 +241,27 @@ def with_drift(params: BenchParams, fs_scale: float = 1.0, fc_scale: float = 1.0
     end = t_start_s if t_end_s is None else t_end_s
     drift = Drift(float(fs_scale), float(fc_scale), float(t_start_s), float(end))
     return check_params(dataclasses.replace(params, drift=drift))
+
+
+def random_friction(params: BenchParams, seed: int, spread: float = 0.4,
+                    xi: float = 0.7) -> BenchParams:
+    """Friction drawn uniformly within ±``spread`` of the file's, for identification studies.
+
+    Drawn independently: F_c, the Stribeck excess F_s − F_c and v_s of each direction, and
+    σ0, σ2 (shared by both rows, as in the paper's tables); σ1 then follows eq. (36),
+    σ1 + σ2 = 2ξ·√(m_m·(k_mk + σ0)), which is the relation the identification assumes.
+    Drawing the excess rather than F_s keeps F_s > F_c; F_s still moves by about ±40 %.
+    """
+    rng = random.Random(seed)
+    draw = lambda v: v * rng.uniform(1.0 - spread, 1.0 + spread)  # noqa: E731
+    ms, pos = params.main_stage, params.friction.positive
+    sigma0, sigma2 = draw(pos.sigma0_n_m), draw(pos.sigma2_n_s_m)
+    sigma1 = max(0.0, 2.0 * xi * math.sqrt(ms.mass_kg * (ms.spring_n_m + sigma0)) - sigma2)
+
+    def row(r: FrictionRow) -> FrictionRow:
+        fc = draw(r.fc_n)
+        return FrictionRow(fc + draw(r.fs_n - r.fc_n), fc, draw(r.vs_m_s), sigma0, sigma1, sigma2)
+
+    fr = Friction(row(params.friction.positive), row(params.friction.negative))
+    return check_params(dataclasses.replace(params, friction=fr,
+                                            source=f"{params.source} (random friction, seed {seed})"))

@@ -128,6 +128,7 @@ class ControlLaw(enum.IntEnum):
     PID = 1
     FEEDFORWARD = 2
     ADAPTIVE = 3
+    IDENTIFY = 4  # the friction identification's PID (its own gains)
 
 
 class ControllerState(NamedTuple):
@@ -162,4 +163,4 @@ EVENT = Codec(BenchEvent, f"{SCHEMA_PACKAGE}/BenchEvent", version=1,
               doc={"kind": "EventKind", "code": "RejectReason or BadFrame for those kinds"})
 TRUTH = Codec(SimTruth, f"{SCHEMA_PACKAGE}/SimTruth", version=1)
 STATE = Codec(ControllerState, f"{SCHEMA_PACKAGE}/ControllerState", version=1,
-              doc={"law": "ControlLaw: 1 PID, 2 PID + LuGre feed-forward, 3 adaptive LuGre"})
+              doc={"law": "ControlLaw: 1 PID, 2 PID + LuGre feed-forward, 3 adaptive LuGre, 4 identification PID"})

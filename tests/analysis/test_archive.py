@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
+from analysis import archive
 from analysis.archive import ArchiveError, peek_metadata, read_run, record_dtype
 from daq.wire import (EVENT, SAMPLE, STATE, TRUTH, BenchEvent, BenchKeys, BenchSample,
                       ControllerState, SimTruth)
@@ -211,6 +212,48 @@ def test_crc_mismatch_of_an_uncompressed_chunk(tmp_path):
     src.write_bytes(bytes(raw))
     run = read_run(src)
     assert "CRC" in run.warnings[0] and f"byte {start} " in run.warnings[0]
+
+
+def test_crc_of_a_compressed_chunk_is_checked_unless_skipped(tmp_path, good):
+    chunks = chunk_spans(good)
+    raw = bytearray(good.read_bytes())
+    start, _ = chunks[2]
+    raw[start + 9 + 24] ^= 0x01  # the stored CRC: the records still decompress
+    path = tmp_path / "crc.mcap"
+    path.write_bytes(bytes(raw))
+    ref = official(good)
+    run = read_run(path, validate_crcs=False)
+    assert run.warnings == []
+    assert_same(run.tables["sample"], ref["sample"])
+    run = read_run(path)
+    assert len(run.warnings) == 1 and "CRC" in run.warnings[0]
+    assert f"damaged at byte {start} " in run.warnings[0]
+    assert 0 < len(run.tables["sample"]) < len(ref["sample"])
+    is_prefix(run.tables["sample"], ref["sample"])
+
+
+@pytest.mark.parametrize("damage", [None, "corrupt", "truncated"])
+def test_chunks_in_many_batches_stay_in_file_order(tmp_path, good, monkeypatch, damage):
+    monkeypatch.setattr(archive, "_BATCH", 1)  # a batch per chunk, the fewest ahead
+    monkeypatch.setattr(archive, "_AHEAD", 1)
+    chunks = chunk_spans(good)
+    start, length = chunks[len(chunks) // 2]
+    raw = bytearray(good.read_bytes())
+    if damage == "corrupt":
+        raw[start + length - 20] ^= 0xFF
+    elif damage == "truncated":
+        raw = raw[:start + length // 2]
+    path = tmp_path / "batches.mcap"
+    path.write_bytes(bytes(raw))
+    run = read_run(path)
+    ref = official(good)
+    assert len(run.warnings) == (damage is not None)
+    for name in ("sample", "state", "truth", "event"):
+        if damage:
+            assert len(run.tables[name]) < len(ref[name])
+            is_prefix(run.tables[name], ref[name])
+        else:
+            assert_same(run.tables[name], ref[name])
 
 
 def test_not_an_mcap_file(tmp_path):

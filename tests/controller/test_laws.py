@@ -5,7 +5,7 @@ import random
 
 import pytest
 
-from controller.laws import adaptive, common, feedforward, pid
+from controller.laws import adaptive, common, feedforward, identify, pid
 from controller.laws.friction import PAPER, FrictionFileError, g, load_friction
 from controller.tuning import load_tuning, make_law
 
@@ -20,7 +20,7 @@ def _meas(rnd: random.Random) -> common.Meas:
                        v, rnd.uniform(-1e-2, 1e-2), x + 1.5e-3 * v, v, 0.0)
 
 
-@pytest.mark.parametrize("name", ["pid", "feedforward", "adaptive"])
+@pytest.mark.parametrize("name", ["pid", "feedforward", "adaptive", "identify"])
 def test_step_is_deterministic_and_bounded(name: str) -> None:
     law = make_law(name, TUNING)
     runs = []
@@ -109,3 +109,34 @@ def test_tuning_errors_name_file_and_key(tmp_path) -> None:
         (DEFAULT.parent / "friction_paper.toml").read_text())
     with pytest.raises(TuningError, match=r"tuning\.toml.*'gamma0'"):
         load_tuning(bad)
+
+
+def _at(x_d: float, x_hat: float, v_d: float = 0.0) -> common.Meas:
+    return common.Meas(x_hat, x_hat, 0.0, x_d, v_d, 0.0, x_d, v_d, 0.0)
+
+
+def test_pid_derivative_fades_in_with_reference_speed() -> None:
+    p = TUNING.identify.law.pid
+    assert p.d_speed_m_s > 0
+    def d_term(v_d: float) -> float:
+        m = common.Meas(0.0, 0.0, 0.0, 0.0, v_d, 0.0, 0.0, v_d, 0.0)
+        return pid.pid_force(0.0, T, m, 0.0, p._replace(T_i=math.inf))[0]
+    full = p.k_p * p.T_d
+    assert d_term(2 * p.d_speed_m_s) == pytest.approx(full * 2 * p.d_speed_m_s)
+    assert d_term(p.d_speed_m_s / 2) == pytest.approx(full * p.d_speed_m_s / 2 / 2)
+
+
+def test_identify_law_freezes_at_rest_and_steps_in_open_loop() -> None:
+    p = TUNING.identify.law
+    rnd, s = random.Random(3), identify.IdentifyState()
+    for k in range(int(p.hold_after_s / T) + 200):  # at rest at 3 mm, noisy feedback
+        u, s = identify.step(k * T, T, _at(3e-3, 3e-3 + rnd.gauss(0, 1e-6)), s, p)
+    assert s.x_hold == 3e-3
+    frozen = [identify.step(0.0, T, _at(3e-3, 3e-3 + rnd.gauss(0, 1e-6)), s, p)[0]
+              for _ in range(5)]
+    assert len(set(frozen)) == 1  # the noise no longer reaches the command
+    u_step, _ = identify.step(0.0, T, _at(3e-3 - 5e-6, 3e-3), s, p)
+    assert u_step - frozen[0] == pytest.approx(-p.k_step_n_m * 5e-6)
+    # the spool breaks away (or the reference moves on): closed loop again, bumplessly
+    u_closed, s2 = identify.step(0.0, T, _at(3e-3, 3e-3 + 2 * p.open_band_m), s, p)
+    assert s2.x_hold is None and abs(u_closed - frozen[0]) < p.pid.k_p * 3 * p.open_band_m

@@ -53,3 +53,20 @@ def test_errors_name_file_and_key(tmp_path: Path, body: str, key: str) -> None:
     f.write_text("[profile]\n" + body)
     with pytest.raises(ProfileError, match=rf"bad\.toml.*profile\.{key}"):
         load_profile(f)
+
+
+def test_sweep_runs_each_speed_both_ways_on_one_side(tmp_path) -> None:
+    from controller.setup import load_named_profile
+    p = load_named_profile("identify_sweep")
+    speeds = {round(p.sample(t)[1], 9) for t in [i * 1e-3 for i in range(int(p.duration_s * 1e3))]}
+    assert {5e-4, -5e-4, 4e-2, -4e-2} <= speeds
+    xs = [p.sample(i * 1e-2)[0] for i in range(300, int(p.duration_s * 100))]
+    assert min(xs) >= 0.5e-3 - 1e-12 and max(xs) <= 7e-3 + 1e-12
+
+
+def test_sweep_profile_errors(tmp_path) -> None:
+    path = tmp_path / "s.toml"
+    path.write_text('[profile]\nkind = "sweep"\nspeeds_m_s = [1e-3, -2e-3]\nlow_m = 0.5e-3\n'
+                    'high_m = 7e-3\naccel_m_s2 = 0.5\ncruise_s = 1.0\n')
+    with pytest.raises(ProfileError, match="speeds_m_s"):
+        load_profile(path)

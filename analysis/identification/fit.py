@@ -1,0 +1,76 @@
+"""Runs → friction parameters: the whole fit of DESIGN section 5 in one call."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Iterable, NamedTuple
+
+import pandas as pd
+
+from .errors import IdentificationError
+from .presliding import Presliding, XI, fit_sigma0, sigma1_ci, sigma1_eq36
+from .segments import Hold, SegmentOptions, Sliding, friction_signals, holds, sliding_segments
+from .stribeck import StribeckFit, fit_both
+from .valve import Valve
+
+
+class RunData(NamedTuple):
+    """One recorded run: a name (its file) and its ``sample`` and ``state`` tables."""
+
+    name: str
+    sample: pd.DataFrame
+    state: pd.DataFrame
+
+
+@dataclass
+class Identification:
+    """The fitted parameters of both directions and the data behind them (SI)."""
+
+    stribeck: dict[str, StribeckFit]
+    presliding: Presliding
+    sigma1: dict[str, float]  # eq. (36), N·s/m
+    sigma1_ci: dict[str, float]
+    valve: Valve
+    runs: list[str]
+    sliding: list[Sliding]
+    holds: list[Hold]
+    skipped: list[str] = field(default_factory=list)  # segments left out, and why
+    xi: float = XI
+
+    def x_s(self, direction: str) -> float:
+        """Steady presliding displacement F_c/σ0 of eq. (32) (m)."""
+        return self.stribeck[direction].F_c / self.presliding.sigma0
+
+
+def identify(runs: Iterable[RunData], valve: Valve,
+             opts: SegmentOptions = SegmentOptions()) -> Identification:
+    """Fit F_s, F_c, v_s, σ2 (each direction), σ0 and σ1 from the runs' steady segments and
+    presliding steps; IdentificationError names what is missing."""
+    sliding, rests, skipped, names = [], [], [], []
+    for run in runs:
+        names.append(run.name)
+        if run.state.empty or run.sample.empty:
+            skipped.append(f"{run.name}: no controller state or no bench samples")
+            continue
+        sig = friction_signals(run.sample, run.state, valve)
+        got, why = sliding_segments(sig, run.name, valve, opts)
+        sliding += got
+        skipped += why
+        rests += holds(sig, run.name, valve, opts)
+    if not sliding:
+        raise IdentificationError(
+            "no steady constant-velocity segment in " + (", ".join(names) or "no runs")
+            + (f" ({len(skipped)} left out: {skipped[0]}…)" if skipped else "")
+            + ": run the identification sweep (controller profile identify_sweep)")
+    fits = fit_both(sliding)
+    pre = fit_sigma0(rests, fits, opts)
+    s1 = {d: sigma1_eq36(pre.sigma0, f.sigma2, valve) for d, f in fits.items()}
+    s1_ci = {d: sigma1_ci(pre.sigma0, pre.sigma0_ci, f.ci["sigma2"], valve)
+             for d, f in fits.items()}
+    for d, v in s1.items():
+        if v <= 0.0:
+            raise IdentificationError(
+                f"{d} direction: eq. (36) gives sigma1 = {v:.3g} N*s/m <= 0 (sigma2 "
+                f"{fits[d].sigma2:.3g} N*s/m exceeds 2*xi*sqrt(m_m*(k_mk + sigma0))): check "
+                "m_m in the tuning's [model]")
+    return Identification(fits, pre, s1, s1_ci, valve, names, sliding, rests, skipped)

@@ -1,0 +1,93 @@
+"""Friction identification on the simulated bench (offline, the daq's frame and command path,
+1 µm LVDT noise, 1 kHz): identified parameters against the bench's true ones, for the paper's
+parameters and random sets within ±40 % (``daq.sim.params.random_friction``).
+
+    python bench/identification_study.py [--seeds 20] [--speeds] [--tuning FILE.toml]
+
+``--speeds`` also prints, per reference speed, the bias of the steady-segment friction against
+the true steady friction F_ss(v) and how many segments were steady: how the gains in the
+tuning's ``[identification]`` were chosen (try other gains with ``--tuning``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import tempfile
+import time
+from collections import defaultdict
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from analysis.identification.errors import IdentificationError
+from analysis.identification.experiment import read_runs, run_offline
+from analysis.identification.fit import identify
+from analysis.identification.valve import valve_from
+from controller.tuning import load_tuning
+from daq.config import load_bench_config
+from daq.sim.lugre import stribeck_force
+from daq.sim.params import load_params, random_friction
+
+TOLERANCE = {"F_s": 2, "F_c": 2, "v_s": 10, "sigma2": 10, "sigma0": 10, "sigma1": 20}  # %
+
+
+def study(case: int | None, tuning: str | None) -> tuple[str, dict]:
+    params = load_params() if case is None else random_friction(load_params(), case)
+    with tempfile.TemporaryDirectory() as tmp:
+        runs, _ = read_runs(run_offline(Path(tmp), random_friction=case, tuning=tuning))
+    valve = valve_from(load_tuning(tuning), load_bench_config().command.current_limit_a)
+    name = "paper" if case is None else f"random {case}"
+    try:
+        ident = identify(runs, valve)
+    except IdentificationError as err:
+        return f"{name:10} refused: {err}", {}
+    cells, bias = [], defaultdict(list)
+    for d in ("positive", "negative"):
+        r, f = getattr(params.friction, d), ident.stribeck[d]
+        true = {"F_s": abs(r.fs_n), "F_c": abs(r.fc_n), "v_s": abs(r.vs_m_s),
+                "sigma2": r.sigma2_n_s_m, "sigma0": r.sigma0_n_m, "sigma1": r.sigma1_n_s_m}
+        got = {"F_s": f.F_s, "F_c": f.F_c, "v_s": f.v_s, "sigma2": f.sigma2,
+               "sigma0": ident.presliding.sigma0, "sigma1": ident.sigma1[d]}
+        err = {k: (got[k] / true[k] - 1) * 100 for k in true}
+        bad = [k for k in err if abs(err[k]) > TOLERANCE[k]]
+        cells.append(f"{d[:3]} " + " ".join(f"{k} {err[k]:+5.1f}" for k in err)
+                     + (f"  OUT {','.join(bad)}" if bad else ""))
+    for s in ident.sliding:
+        r = params.friction.positive if s.v > 0 else params.friction.negative
+        ss = stribeck_force(s.v, r.fs_n, r.fc_n, r.vs_m_s, r.sigma2_n_s_m)
+        bias[round(s.v_ref * 1e3, 2)].append((s.F / ss - 1) * 100)
+    return f"{name:10} " + " | ".join(cells), bias
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=20, help="random sets 1..N besides the paper's")
+    ap.add_argument("--speeds", action="store_true", help="per-speed bias of the segments")
+    ap.add_argument("--tuning", help="controller tuning file (default: packaged)")
+    args = ap.parse_args()
+    print(f"# machine: {platform.machine()}, {os.cpu_count()} cores, Python "
+          f"{platform.python_version()}; errors in % of the bench's true values "
+          f"(tolerances {TOLERANCE})")
+    t0 = time.perf_counter()
+    cases = [None, *range(1, args.seeds + 1)]
+    per_speed = defaultdict(list)
+    ok = 0
+    with ProcessPoolExecutor(os.cpu_count()) as pool:
+        for line, bias in pool.map(study, cases, [args.tuning] * len(cases)):
+            print(line, flush=True)
+            ok += bool(bias) and "OUT" not in line
+            for v, b in bias.items():
+                per_speed[v] += b
+    print(f"# {ok} of {len(cases)} within all tolerances; {time.perf_counter() - t0:.0f} s")
+    if args.speeds:
+        print("# steady segments: speed (mm/s), count, friction bias mean / worst (%)")
+        for v in sorted(per_speed):
+            b = np.array(per_speed[v])
+            print(f"{v:+7.2f} {len(b):4d} {b.mean():+6.2f} {b[np.argmax(abs(b))]:+6.2f}")
+
+
+if __name__ == "__main__":
+    main()

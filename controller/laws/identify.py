@@ -1,0 +1,58 @@
+"""The friction identification's law: the PID of eq. (1) with its own gains, letting go of the
+spool at rest so that the presliding steps are made in open loop.
+
+While the reference moves it is the PID (``controller.laws.pid``). Once the reference has been
+at rest for ``hold_after_s`` the command is frozen at its recent mean (τ = 0.1 s): closed loop
+at rest, the LVDT noise the PID feeds back makes the spool reverse in presliding and the
+bristle creep to z = 0, so the rest force would not be the friction. A reference step of up to
+``open_band_m`` from there is an open-loop force step u = u_hold + k_step·(x_d − x_hold);
+further away, or if the spool breaks away (|x̂ − x_d| > ``open_band_m``), the PID takes over
+again, bumplessly (integral set to give the same u).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+from controller.laws import pid
+from controller.laws.common import Meas
+
+AVERAGE_S = 0.1  # time constant of the mean command that is frozen (s)
+
+
+class IdentifyParams(NamedTuple):
+    pid: pid.PIDParams
+    hold_after_s: float  # rest time before the command is frozen (s)
+    k_step_n_m: float  # open-loop force per metre of reference step (N/m)
+    open_band_m: float  # steps beyond this from the frozen reference close the loop (m)
+
+
+class IdentifyState(NamedTuple):
+    pid: pid.PIDState = pid.PIDState()
+    rest_s: float = 0.0  # how long the reference has been at rest (s)
+    u_mean: float = 0.0  # running mean of the command (N)
+    x_hold: float | None = None  # reference where the command was frozen (m); None: closed
+    u: float = 0.0
+
+
+def step(t_s: float, period_s: float, m: Meas, s: IdentifyState,
+         p: IdentifyParams) -> tuple[float, IdentifyState]:
+    """One step: (force demand u (N), new state)."""
+    rest = s.rest_s + period_s if m.v_d == 0.0 else 0.0
+    if (s.x_hold is not None and abs(m.x_d - s.x_hold) <= p.open_band_m
+            and abs(m.x_hat - m.x_d) <= p.open_band_m):
+        u = s.u_mean + p.k_step_n_m * (m.x_d - s.x_hold)
+        return u, s._replace(rest_s=rest, u=u)
+    ps = s.pid
+    if s.x_hold is not None:  # closing the loop; the rest starts again
+        ps, rest = _bumpless(m, s.u, p.pid), 0.0
+    u, ps = pid.step(t_s, period_s, m, ps, p.pid)
+    u_mean = s.u_mean + min(1.0, period_s / AVERAGE_S) * (u - s.u_mean)
+    x_hold = m.x_d if rest >= p.hold_after_s else None
+    return u, IdentifyState(ps, rest, u_mean, x_hold, u)
+
+
+def _bumpless(m: Meas, u: float, p: pid.PIDParams) -> pid.PIDState:
+    """A PID state whose next output is about ``u`` (N)."""
+    e = m.x_d - m.x_hat
+    return pid.PIDState(p.T_i * (u / p.k_p - e), u)

@@ -1,0 +1,97 @@
+"""``valvebench identify`` as a user runs it: offline experiments → friction file, JSON and
+report; refitting the recorded runs with ``--from`` gives the same values; bad inputs are
+reported by name; through the pipeline (four processes over zenoh, lock-step) it gives the
+offline result."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from controller.laws.friction import load_friction
+
+
+def identify(*args: str, timeout: float = 280) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "daq.cli", "identify", *args],
+                          capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.fixture(scope="module")
+def offline(tmp_path_factory) -> tuple[Path, dict]:
+    out = tmp_path_factory.mktemp("offline")
+    proc = identify("--offline", "--json", "--out", str(out))
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    (folder,) = out.iterdir()
+    return folder, json.loads(proc.stdout)
+
+
+def test_offline_run_writes_friction_file_json_and_report(offline) -> None:
+    folder, result = offline
+    names = {p.name for p in folder.iterdir()}
+    assert {"friction.toml", "identification.json", "identification.md", "presliding.png",
+            "stribeck_positive.png", "stribeck_negative.png", "experiments"} <= names
+    assert sorted(p.name for p in (folder / "experiments").iterdir()) == [
+        "identify_steps_seed0.mcap", "identify_sweep_seed0.mcap"]
+    friction = load_friction(folder / "friction.toml")  # the controller's loader
+    for direction in ("positive", "negative"):
+        row = getattr(friction, direction)
+        for key in ("F_s", "F_c", "v_s", "sigma0", "sigma1", "sigma2"):
+            assert getattr(row, key) == pytest.approx(result[direction][key], rel=1e-6)
+    assert json.loads((folder / "identification.json").read_text())["positive"]["F_s"] == \
+        result["positive"]["F_s"]
+    report = (folder / "identification.md").read_text()
+    assert "Table 1" in report and "F_s (N)" in report and "σ0 (N/mm)" in report
+
+
+def test_refit_from_the_archives_gives_the_same_values(offline, tmp_path) -> None:
+    folder, result = offline
+    proc = identify("--from", str(folder / "experiments"), "--json", "--out", str(tmp_path))
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    again = json.loads(proc.stdout)
+    for direction in ("positive", "negative"):
+        for key in ("F_s", "F_c", "v_s", "sigma0", "sigma1", "sigma2"):
+            assert again[direction][key] == result[direction][key]
+
+
+def test_the_controller_runs_with_the_identified_file(offline) -> None:
+    folder, _ = offline
+    proc = subprocess.run([sys.executable, "-m", "daq.cli", "simulate", "--laws", "feedforward",
+                           "--duration", "3", "--friction", str(folder / "friction.toml"),
+                           "--json"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert json.loads(proc.stdout)["feedforward"]["error_max_abs_m"]["max"] < 1e-3
+
+
+def test_a_file_that_is_not_mcap_is_named(tmp_path) -> None:
+    bad = tmp_path / "notes.mcap"
+    bad.write_text("not an archive")
+    proc = identify("--from", str(bad), "--out", str(tmp_path / "out"))
+    assert proc.returncode == 2
+    assert str(bad) in proc.stderr and "no readable run" in proc.stderr
+
+
+def test_runs_without_identification_experiments_are_refused(tmp_path) -> None:
+    runs = tmp_path / "runs"
+    proc = subprocess.run([sys.executable, "-m", "daq.cli", "simulate", "--laws", "pid",
+                           "--duration", "3", "--out", str(runs)], capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    proc = identify("--from", str(runs), "--out", str(tmp_path / "out"))
+    assert proc.returncode == 2 and "no steady constant-velocity segment" in proc.stderr
+
+
+@pytest.mark.timeout(900)
+def test_pipeline_run_equals_offline(offline, tmp_path) -> None:
+    """daq, recorder, live analysis and controller as processes over zenoh (lock-step): the
+    recorded experiments fit to the offline run's values."""
+    _, result = offline
+    proc = identify("--json", "--out", str(tmp_path), timeout=880)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    piped = json.loads(proc.stdout)
+    for direction in ("positive", "negative"):
+        for key in ("F_s", "F_c", "v_s", "sigma0", "sigma1", "sigma2"):
+            assert piped[direction][key] == pytest.approx(result[direction][key], rel=1e-9)

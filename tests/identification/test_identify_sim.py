@@ -1,0 +1,127 @@
+"""Friction identification on the simulated bench (offline, the daq's own frames and command
+gate; 1 µm LVDT noise): the paper's parameters and random sets within ±40 % are recovered to the
+issue's tolerances, and bad or insufficient data gives an error naming what is missing."""
+
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import pytest
+
+from analysis.identification.errors import IdentificationError
+from analysis.identification.experiment import read_runs, run_offline
+from analysis.identification.fit import identify
+from analysis.identification.valve import valve_from
+from controller.compare import Scenario, run_tables
+from controller.tuning import load_tuning
+from daq.config import load_bench_config
+from daq.sim.params import DEFAULT_FILE, load_params, random_friction
+
+TOLERANCE = {"F_s": 0.02, "F_c": 0.02, "v_s": 0.10, "sigma2": 0.10, "sigma0": 0.10,
+             "sigma1": 0.20}
+RANDOM = [1, 2, 3, 4, 5]  # random_friction seeds, within ±40 % of the paper's
+CASES = [None, *RANDOM]  # None: the paper's parameters
+VALVE = valve_from(load_tuning(), load_bench_config().command.current_limit_a)
+SIM = Path(__file__).parents[2] / "daq" / "sim"
+
+
+def _identify(case, folder: str):
+    """(identification or the IdentificationError that refused it, reader notes)."""
+    runs, notes = read_runs(run_offline(Path(folder), seed=0, random_friction=case))
+    try:
+        return identify(runs, VALVE), notes
+    except IdentificationError as err:
+        return err, notes
+
+
+@pytest.fixture(scope="module")
+def identified(tmp_path_factory):
+    folders = [str(tmp_path_factory.mktemp(f"case{c}")) for c in CASES]
+    with ProcessPoolExecutor(2) as pool:
+        return dict(zip(CASES, pool.map(_identify, CASES, folders)))
+
+
+def truth(case, direction: str) -> dict[str, float]:
+    params = load_params() if case is None else random_friction(load_params(), case)
+    r = getattr(params.friction, direction)
+    return {"F_s": abs(r.fs_n), "F_c": abs(r.fc_n), "v_s": abs(r.vs_m_s),
+            "sigma2": r.sigma2_n_s_m, "sigma0": r.sigma0_n_m, "sigma1": r.sigma1_n_s_m}
+
+
+@pytest.mark.parametrize("case", CASES, ids=lambda c: "paper" if c is None else f"random{c}")
+@pytest.mark.parametrize("direction", ["positive", "negative"])
+def test_parameters_are_recovered_or_refused(identified, case, direction: str) -> None:
+    """Within the issue's tolerances, or a refusal naming what is missing: never a silent
+    poor fit. (Refusals: a bench whose Stribeck minimum the stroke cannot reach in steady
+    sliding, docs/identification.md.)"""
+    ident, notes = identified[case]
+    assert notes == []
+    if isinstance(ident, IdentificationError):
+        assert case is not None, f"the paper's bench was refused: {ident}"
+        assert "steady" in str(ident) and "mm/s" in str(ident)
+        return
+    fit = ident.stribeck[direction]
+    got = {"F_s": fit.F_s, "F_c": fit.F_c, "v_s": fit.v_s, "sigma2": fit.sigma2,
+           "sigma0": ident.presliding.sigma0, "sigma1": ident.sigma1[direction]}
+    true = truth(case, direction)
+    errors = {k: got[k] / true[k] - 1.0 for k in true}
+    assert all(abs(errors[k]) <= TOLERANCE[k] for k in true), errors
+    assert len(ident.presliding.steps) >= 6
+
+
+def test_most_random_benches_are_identified(identified) -> None:
+    refused = [c for c in RANDOM if isinstance(identified[c][0], IdentificationError)]
+    assert len(refused) <= 1, {c: str(identified[c][0]) for c in refused}
+
+
+def _write_profile(tmp_path: Path, speeds: list[float]) -> str:
+    path = tmp_path / "sweep.toml"
+    path.write_text(f"""[profile]
+kind = "sweep"
+speeds_m_s = {speeds}
+low_m = 0.5e-3
+high_m = 7.0e-3
+accel_m_s2 = 0.5
+cruise_s = 0.6
+""")
+    return str(path)
+
+
+def _fit_one(profile: str, law: str = "identify", bench_config: str | None = None,
+             bench_params: str | None = None, duration_s: float | None = None):
+    tables = run_tables(Scenario(laws=(law,), profile=profile, bench_config=bench_config,
+                                 bench_params=bench_params, duration_s=duration_s), law, 0)
+    valve = valve_from(load_tuning(), load_bench_config(bench_config).command.current_limit_a)
+    from analysis.identification.fit import RunData
+    return identify([RunData(profile, tables.sample, tables.state)], valve)
+
+
+def test_a_run_without_constant_velocity_is_an_error() -> None:
+    with pytest.raises(IdentificationError, match="no steady constant-velocity segment"):
+        _fit_one("paper_sine", law="pid", duration_s=3.0)
+
+
+def test_too_few_speeds_is_an_error(tmp_path: Path) -> None:
+    with pytest.raises(IdentificationError, match=r"speed\(s\).*needs at least 5"):
+        _fit_one(_write_profile(tmp_path, [0.5e-3, 0.8e-3, 32e-3]))
+
+
+def test_a_saturated_command_is_an_error(tmp_path: Path) -> None:
+    cfg = tmp_path / "bench.toml"
+    cfg.write_text((Path(__file__).parents[2] / "daq" / "default_bench.toml").read_text()
+                   .replace("current_limit_a = 2.0", "current_limit_a = 0.6"))
+    with pytest.raises(IdentificationError, match=r"saturates .*limit 0.6 A.*mm/s segment"):
+        _fit_one(_write_profile(tmp_path, [0.5e-3, 32e-3]), bench_config=str(cfg))
+
+
+def test_a_stribeck_minimum_beyond_the_fastest_speed_is_reported(tmp_path: Path) -> None:
+    """F_s twice F_c and little viscous friction: at every speed the stroke allows (<= 40 mm/s)
+    the spool stick-slips, so F_c and σ2 cannot come from steady runs; the fit must say so."""
+    text = (SIM / DEFAULT_FILE).read_text()
+    for old, new in (("fs_n = 151.0767", "fs_n = 169.3"), ("fc_n = 122.1845", "fc_n = 80.4"),
+                     ("fs_n = -141.0647", "fs_n = -125.9"), ("fc_n = -102.6461", "fc_n = -66.4")):
+        text = text.replace(old, new)
+    text = text.replace("sigma2_n_s_m = 547.5", "sigma2_n_s_m = 394.6")
+    params = tmp_path / "bench_params.toml"
+    params.write_text(text)
+    with pytest.raises(IdentificationError, match="not determined|not inside|at least 5"):
+        _fit_one("identify_sweep", bench_params=str(params))
