@@ -41,13 +41,13 @@ class Scenario:
     fidelity: str = "main_stage"
     friction_scale: float = 1.0  # bench friction F_s, F_c, σ0, σ1, σ2 × this (v_s kept)
     drift: tuple[float, float, float] | None = None  # (scale, t_start_s, t_end_s)
-    random_friction: int | None = None  # seed: bench friction drawn within ±40 % of the file's
     start_scale: float = 1.0  # adaptive estimates start at × this
     tuning: str | None = None
     friction: str | None = None
     options: MetricOptions = field(default_factory=MetricOptions)
     out: str | None = None  # folder for one MCAP archive per run
     run_name: str | None = None  # archive name stem (default: the law)
+    random_friction: int | None = None  # seed: bench friction drawn within ±40 % of the file's
 
 
 def run_tables(sc: Scenario, law: str, seed: int) -> RunTables:
@@ -123,10 +123,12 @@ def run_simulate(args: argparse.Namespace) -> int:
         if law not in LAWS:
             raise ValueError(f"--laws: unknown law {law!r}; expected {', '.join(LAWS)}")
     sc = Scenario(laws, tuple(range(args.first_seed, args.first_seed + args.seeds)),
-                  args.profile, args.duration, args.bench_params, args.bench_config,
-                  args.fidelity, args.friction_scale,
-                  tuple(args.drift) if args.drift else None, args.start_scale, args.tuning,
-                  args.friction, out=args.out)
+                  profile=args.profile, duration_s=args.duration,
+                  bench_params=args.bench_params, bench_config=args.bench_config,
+                  fidelity=args.fidelity, friction_scale=args.friction_scale,
+                  drift=tuple(args.drift) if args.drift else None,
+                  start_scale=args.start_scale, tuning=args.tuning, friction=args.friction,
+                  out=args.out)
     result = compare(sc, args.workers)
     print(json.dumps(result, indent=1) if args.json else format_table(result))
     return 0

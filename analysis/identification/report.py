@@ -40,14 +40,13 @@ def stribeck_figure(ident: Identification, direction: str):
 
 
 def presliding_figure(ident: Identification):
-    """Rest friction against rest position over the presliding steps (µm, N)."""
+    """Rest friction against displacement over the presliding steps used (µm, N)."""
     fig, ax = plt.subplots(figsize=(7, 4.2))
-    runs = sorted({h.run for h in ident.holds})
-    for run in runs:
-        hs = [h for h in ident.holds if h.run == run]
-        x0 = hs[0].x
-        ax.plot([(h.x - x0) * 1e6 for h in hs], [h.F for h in hs], "o-", ms=4, label=run)
-    ax.set_xlabel("x_m − first rest position (µm)")
+    for run in sorted({s.run for s in ident.presliding.steps}):
+        steps = [s for s in ident.presliding.steps if s.run == run]
+        x = np.concatenate([[0.0], np.cumsum([s.dx for s in steps])]) * 1e6
+        ax.plot(x, [steps[0].F1] + [s.F2 for s in steps], "o-", ms=4, label=Path(run).name)
+    ax.set_xlabel("x_m − position before the first step (µm)")
     ax.set_ylabel("F_f at rest (N)")
     ax.set_title(f"Presliding steps: σ0 = {ident.presliding.sigma0 * 1e-3:.1f} N/mm")
     ax.grid(True, alpha=0.3)
@@ -95,6 +94,7 @@ def write_report(ident: Identification, out_dir: str | os.PathLike,
             f"σ1 from eq. (36), ξ = {ident.xi}, m_m = {v.m_m} kg, k_mk = {v.k_mk:g} N/m; "
             f"F_f = p_L·A_m − k_mk·x_m − F_mk0·sign(x_m) (eq. 30) with A_m = {v.A_m:g} m², "
             f"F_mk0 = {v.F_mk0:g} N.", "",
+            _step_response_note(ident), "",
             f"Steady segments used: {len(ident.sliding)}; presliding steps used: "
             f"{len(ident.presliding.steps)}.", "",
             "![positive](stribeck_positive.png)", "", "![negative](stribeck_negative.png)", "",
@@ -104,6 +104,20 @@ def write_report(ident: Identification, out_dir: str | os.PathLike,
     path = out / "identification.md"
     path.write_text("\n".join(text) + "\n")
     return path
+
+
+def _step_response_note(ident: Identification) -> str:
+    """Whether the step response could cross-check σ1: its presliding mode against the rate."""
+    v, s0 = ident.valve, ident.presliding.sigma0
+    w_n = float(np.sqrt((v.k_mk + s0) / v.m_m))
+    f_n, settle = w_n / (2 * np.pi), 1.0 / (ident.xi * w_n)
+    nyquist = 0.5 / v.period_s
+    verdict = ("cannot be resolved from these runs" if f_n >= nyquist or settle < v.period_s
+               else "is resolvable at this rate (not fitted here)")
+    return (f"σ1 from the step response: the presliding mode √((k_mk + σ0)/m_m) is at "
+            f"{f_n:.0f} Hz and settles in 1/(ξ·ω_n) = {settle * 1e3:.2f} ms; sampled at "
+            f"{1 / v.period_s:.0f} Hz (Nyquist {nyquist:.0f} Hz) it {verdict}, so σ1 rests on "
+            "eq. (36) alone.")
 
 
 def _save(fig, path: Path) -> None:

@@ -181,6 +181,8 @@ def holds(sig: pd.DataFrame, run: str, valve: Valve,
         if len(moving) and moving[-1] >= len(moving):  # moves inside, not just arriving
             continue
         a += len(moving)
+        if b - a < 3:
+            continue
         w = _window(sig, a, b, opts)
         w = w[w["t"] >= w["t"].iloc[-1] - opts.hold_window_s] if len(w) else w
         if len(w) < 3 or w["t"].iloc[-1] - w["t"].iloc[0] < opts.min_steady_s:

@@ -63,7 +63,7 @@ def test_the_controller_runs_with_the_identified_file(offline) -> None:
                            "--duration", "3", "--friction", str(folder / "friction.toml"),
                            "--json"], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr[-2000:]
-    assert json.loads(proc.stdout)["feedforward"]["error_max_abs_m"]["max"] < 1e-3
+    assert json.loads(proc.stdout)["feedforward"]["error_max_abs_m"] < 1e-3
 
 
 def test_a_file_that_is_not_mcap_is_named(tmp_path) -> None:

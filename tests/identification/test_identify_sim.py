@@ -16,6 +16,7 @@ from controller.tuning import load_tuning
 from daq.config import load_bench_config
 from daq.sim.params import DEFAULT_FILE, load_params, random_friction
 
+pytestmark = pytest.mark.timeout(900)  # the module's fixture: 6 identifications, 2 processes
 TOLERANCE = {"F_s": 0.02, "F_c": 0.02, "v_s": 0.10, "sigma2": 0.10, "sigma0": 0.10,
              "sigma1": 0.20}
 RANDOM = [1, 2, 3, 4, 5]  # random_friction seeds, within ±40 % of the paper's
