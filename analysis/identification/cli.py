@@ -76,11 +76,11 @@ def run(args: argparse.Namespace) -> int:
         raise IdentificationError(f"no readable run in {', '.join(map(str, paths))}")
     ident = identify(runs, valve)
     friction = write_friction_file(ident, folder / "friction.toml")
-    (folder / "identification.json").write_text(json.dumps(
-        {**as_json(ident), "friction_file": str(friction)}, indent=1))
+    result = json.dumps({**as_json(ident), "friction_file": str(friction)}, indent=1)
+    (folder / "identification.json").write_text(result)
     report = write_report(ident, folder, str(friction))
     if args.json:
-        print(json.dumps({**as_json(ident), "friction_file": str(friction)}, indent=1))
+        print(result)
     else:
         print(tables(ident))
         print(f"\n{len(ident.sliding)} steady segments, {len(ident.skipped)} left out (see the "
