@@ -15,11 +15,12 @@ import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Iterator
+from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
 import pandas as pd
 
-from analysis.archive import ArchiveError, peek_metadata, read_run
+from analysis.archive import (DEFAULT_CHANNELS, ArchiveError, RunArchive, peek_metadata,
+                              read_run)
 from analysis.metrics import summarise_health
 from analysis.run import MetricOptions, run_metrics, run_tables_to_signals
 from daq.wire import ControlLaw
@@ -107,21 +108,30 @@ def group_runs(files: list[str]) -> tuple[list[list[str]], list[RunResult]]:
     return runs, failed
 
 
+def read_parts(files: list[str], warnings: list[str],
+               channels: Sequence[str] = DEFAULT_CHANNELS,
+               fields: Mapping[str, Sequence[str]] | None = None
+               ) -> tuple[RunArchive, dict[str, pd.DataFrame]]:
+    """Read the archive files of one run (in order), adding their warnings to ``warnings``:
+    the first file's archive and the tables of all files concatenated."""
+    parts = []
+    for path in files:
+        archive = read_run(path, channels, fields)
+        warnings += archive.warnings
+        parts.append(archive)
+    tables = {n: pd.concat([a.tables[n] for a in parts], ignore_index=True)
+              if len(parts) > 1 else parts[0].tables[n] for n in parts[0].tables}
+    return parts[0], tables
+
+
 def analyse_run(files: list[str], options: MetricOptions = MetricOptions(),
                 figures_dir: str | os.PathLike | None = None) -> RunResult:
     """Read, concatenate and analyse the archive files of one run."""
     fields = dict(FIELDS, state=FIELDS["state"] + (ESTIMATES if figures_dir else []))
     warnings: list[str] = []
-    parts = []
     try:
-        for path in files:
-            archive = read_run(path, fields=fields)
-            warnings += archive.warnings
-            parts.append(archive)
-        tables = {n: pd.concat([a.tables[n] for a in parts], ignore_index=True)
-                  if len(parts) > 1 else parts[0].tables[n] for n in parts[0].tables}
-        del parts[1:]
-        result = _analyse_tables(files, parts[0], tables, options, figures_dir)
+        first, tables = read_parts(files, warnings, fields=fields)
+        result = _analyse_tables(files, first, tables, options, figures_dir)
     except ArchiveError as err:
         return _failed(files, str(err), warnings)
     except Exception as err:  # a bad file never stops the batch  # noqa: BLE001

@@ -13,10 +13,8 @@ import argparse
 from pathlib import Path
 from typing import Iterable
 
-import pandas as pd
-
-from analysis.archive import ArchiveError, read_run
-from analysis.batch import find_archives, group_runs
+from analysis.archive import ArchiveError
+from analysis.batch import find_archives, group_runs, read_parts
 
 from .fit import RunData
 
@@ -62,12 +60,9 @@ def read_runs(paths: Iterable[str | Path]) -> tuple[list[RunData], list[str]]:
     runs = []
     for group in groups:
         try:
-            parts = [read_run(f, channels=("sample", "state"), fields=FIELDS) for f in group]
+            _, tables = read_parts(group, notes, ("sample", "state"), FIELDS)
         except ArchiveError as err:
             notes.append(str(err))
             continue
-        notes += [w for p in parts for w in p.warnings]
-        runs.append(RunData(";".join(group), *(pd.concat([p.tables[n] for p in parts],
-                                                         ignore_index=True)
-                                               for n in ("sample", "state"))))
+        runs.append(RunData(";".join(group), tables["sample"], tables["state"]))
     return runs, notes
