@@ -66,7 +66,7 @@ def test_a_recorded_can_log_replays_as_the_input_bus(zenoh_pair, channel, tmp_pa
     cfg = load_bench_config(None, **{"bus.channel": channel, "can_log": str(log_file)})
     with DaqService(cfg, service_session) as daq:
         wait_subscribed(service_session, KEYS.sample)
-        assert wait_for(lambda: daq.acquisition.samples >= 300, timeout=10)
+        assert wait_for(lambda: daq.acquisition.samples >= 300, timeout=30)  # 0.3 s normally; a fresh-clone CI run once stalled past 10 s
     live = {s.seq: s for s in recorded.drain(0.2)}
     assert len(live) >= 300
 
