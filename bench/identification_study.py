@@ -1,12 +1,19 @@
 """Friction identification on the simulated bench (offline, the daq's frame and command path,
 1 µm LVDT noise, 1 kHz): identified parameters against the bench's true ones, for the paper's
-parameters and random sets within ±40 % (``daq.sim.params.random_friction``).
+parameters and random sets within ±40 % (``daq.sim.params.random_friction``). Each bench
+gets its own LVDT and pressure noise (seed = its number, the paper's 0), so that the errors of
+different benches are independent draws: with one noise realisation for all, the σ1 of the step
+response moved by the same −10 % on every bench.
 
     python bench/identification_study.py [--seeds 20] [--speeds] [--tuning FILE.toml]
+                                         [--rate-hz 100000]
 
 ``--speeds`` also prints, per reference speed, the bias of the steady-segment friction against
 the true steady friction F_ss(v) and how many segments were steady: how the gains in the
-tuning's ``[identification]`` were chosen (try other gains with ``--tuning``).
+tuning's ``[identification]`` were chosen (try other gains with ``--tuning``). ``--rate-hz``
+integrates the bench at another rate than its file's 10 kHz: at 100 kHz its backward Euler
+adds almost no numerical damping, so σ1 from the step response can be judged against the
+bench's σ1 (docs/identification.md).
 """
 
 from __future__ import annotations
@@ -34,10 +41,11 @@ from daq.sim.params import load_params, random_friction
 TOLERANCE = {"F_s": 2, "F_c": 2, "v_s": 10, "sigma2": 10, "sigma0": 10, "sigma1": 20}  # %
 
 
-def study(case: int | None, tuning: str | None) -> tuple[str, dict]:
+def study(case: int | None, tuning: str | None, rate_hz: float | None) -> tuple[str, dict]:
     params = load_params() if case is None else random_friction(load_params(), case)
     with tempfile.TemporaryDirectory() as tmp:
-        runs, _ = read_runs(run_offline(Path(tmp), random_friction=case, tuning=tuning))
+        runs, _ = read_runs(run_offline(Path(tmp), seed=case or 0, random_friction=case,
+                                        tuning=tuning, rate_hz=rate_hz))
     valve = valve_from(load_tuning(tuning), load_bench_config().command.current_limit_a)
     name = "paper" if case is None else f"random {case}"
     try:
@@ -55,6 +63,7 @@ def study(case: int | None, tuning: str | None) -> tuple[str, dict]:
         bad = [k for k in err if abs(err[k]) > TOLERANCE[k]]
         cells.append(f"{d[:3]} " + " ".join(f"{k} {err[k]:+5.1f}" for k in err)
                      + (f"  OUT {','.join(bad)}" if bad else ""))
+    cells.append(_step_cell(ident, params.friction.positive.sigma1_n_s_m))
     for s in ident.sliding:
         r = params.friction.positive if s.v > 0 else params.friction.negative
         ss = stribeck_force(s.v, r.fs_n, r.fc_n, r.vs_m_s, r.sigma2_n_s_m)
@@ -62,21 +71,34 @@ def study(case: int | None, tuning: str | None) -> tuple[str, dict]:
     return f"{name:10} " + " | ".join(cells), bias
 
 
+def _step_cell(ident, sigma1_true: float) -> str:
+    """The σ1 cross-check from the step response: error and 95 % half-width (% of the truth)."""
+    step = ident.step_response
+    if isinstance(step, str):
+        return f"step: none ({step})"
+    err, half = (step.sigma1 / sigma1_true - 1) * 100, step.sigma1_ci / sigma1_true * 100
+    return (f"step sigma1 {err:+5.1f} +- {half:4.1f}" + ("" if abs(err) <= half else "  MISS")
+            + f" tau {step.tau_s * 1e3:.3f} ms, {step.kicks} kicks")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20, help="random sets 1..N besides the paper's")
     ap.add_argument("--speeds", action="store_true", help="per-speed bias of the segments")
     ap.add_argument("--tuning", help="controller tuning file (default: packaged)")
+    ap.add_argument("--rate-hz", type=float, help="bench integration rate (default: its file's)")
     args = ap.parse_args()
     print(f"# machine: {platform.machine()}, {os.cpu_count()} cores, Python "
           f"{platform.python_version()}; errors in % of the bench's true values "
-          f"(tolerances {TOLERANCE})")
+          f"(tolerances {TOLERANCE}); bench integrated at "
+          f"{args.rate_hz or load_params().model.rate_hz:g} Hz")
     t0 = time.perf_counter()
     cases = [None, *range(1, args.seeds + 1)]
     per_speed = defaultdict(list)
     ok = 0
     with ProcessPoolExecutor(os.cpu_count()) as pool:
-        for line, bias in pool.map(study, cases, [args.tuning] * len(cases)):
+        for line, bias in pool.map(study, cases, [args.tuning] * len(cases),
+                                   [args.rate_hz] * len(cases)):
             print(line, flush=True)
             ok += bool(bias) and "OUT" not in line
             for v, b in bias.items():

@@ -19,7 +19,8 @@ from analysis.comparison import aggregate, format_table
 from analysis.run import MetricOptions, run_metrics, run_tables_to_signals
 from daq.config import load_bench_config
 from daq.recorder.writer import ArchiveWriter
-from daq.sim.params import load_params, random_friction, scaled_friction, with_drift
+from daq.sim.params import (at_rate, load_params, random_friction, scaled_friction,
+                            with_drift)
 from daq.sim.plant import make_plant
 
 from controller.cli import add_law_arguments, tuning_from
@@ -48,6 +49,7 @@ class Scenario:
     out: str | None = None  # folder for one MCAP archive per run
     run_name: str | None = None  # archive name stem (default: the law)
     random_friction: int | None = None  # seed: bench friction drawn within ±40 % of the file's
+    rate_hz: float | None = None  # bench integration rate (None: the file's)
 
 
 def run_tables(sc: Scenario, law: str, seed: int) -> RunTables:
@@ -58,6 +60,8 @@ def run_tables(sc: Scenario, law: str, seed: int) -> RunTables:
         params = scaled_friction(params, fs=f, fc=f, sigma0=f, sigma1=f, sigma2=f)
     if sc.random_friction is not None:
         params = random_friction(params, sc.random_friction)
+    if sc.rate_hz is not None:
+        params = at_rate(params, sc.rate_hz)
     if sc.drift is not None:
         scale, t0, t1 = sc.drift
         params = with_drift(params, fs_scale=scale, fc_scale=scale, t_start_s=t0, t_end_s=t1)

@@ -18,7 +18,7 @@ import bisect
 import math
 import random
 from pathlib import Path
-from typing import Callable, NamedTuple
+from typing import Any, Callable, NamedTuple
 
 from controller.laws.common import ConfigError, number, read_toml, table
 
@@ -109,18 +109,19 @@ def back_and_forth(amplitude_m: float, speed_m_s: float, accel_m_s2: float) -> S
     return f
 
 
-def steps(levels: list[tuple[float, float]], rise_s: float) -> Shape:
-    """Steps to level (m) at time (s), each a quintic transition lasting rise_s (s)."""
-    pts = sorted(levels)
+def steps(levels: list[tuple[float, ...]], rise_s: float) -> Shape:
+    """Steps (time s, level m[, rise s]): each a quintic transition lasting its own rise time
+    or ``rise_s`` (s); a rise time of 0 is a jump."""
+    pts = sorted((row[0], row[1], row[2] if len(row) > 2 else rise_s) for row in levels)
 
     def f(t: float) -> tuple[float, float, float]:
         x, v, a, prev = 0.0, 0.0, 0.0, 0.0
-        for t0, lvl in pts:
+        for t0, lvl, rise in pts:
             if t < t0:
                 break
-            w, dw, ddw = smoothstep((t - t0) / rise_s) if rise_s > 0 else (1.0, 0.0, 0.0)
+            w, dw, ddw = smoothstep((t - t0) / rise) if rise > 0 else (1.0, 0.0, 0.0)
             d = lvl - prev
-            x, v, a = prev + d * w, d * dw / max(rise_s, 1e-12), d * ddw / max(rise_s, 1e-12) ** 2
+            x, v, a = prev + d * w, d * dw / max(rise, 1e-12), d * ddw / max(rise, 1e-12) ** 2
             prev = lvl
         return x, v, a
     return f
@@ -196,18 +197,37 @@ def _sweep(tab: dict, src: str) -> tuple[Shape, float]:
                        n("cruise_s", lo=1e-3), n("dwell_s", lo=0.0, default=0.3))
 
 
-def _pairs(tab: dict, key: str, src: str, width: int) -> list[tuple[float, ...]]:
+def _pairs(tab: dict, key: str, src: str, width: int,
+           optional: int = 0) -> list[tuple[float, ...]]:
+    """tab[key] as rows of ``width`` finite numbers (or up to ``optional`` more)."""
     rows = tab.get(key)
     if not isinstance(rows, list) or not rows:
         raise ProfileError(f"{src}: key profile.{key} must be a non-empty list")
     out = []
     for i, row in enumerate(rows):
-        if (not isinstance(row, list) or len(row) != width
+        if (not isinstance(row, list) or not width <= len(row) <= width + optional
                 or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
                            and math.isfinite(v) for v in row)):
-            raise ProfileError(f"{src}: key profile.{key}[{i}] must be {width} finite numbers")
+            count = f"{width} to {width + optional}" if optional else str(width)
+            raise ProfileError(f"{src}: key profile.{key}[{i}] must be {count} finite numbers")
         out.append(tuple(float(v) for v in row))
     return out
+
+
+def _kicks(tab: Any, levels: list[tuple[float, ...]], src: str) -> list[tuple[float, ...]]:
+    """``[profile.kicks]`` as step rows: ``count`` jumps (rise 0) alternately to the level
+    in force at ``start_s`` + and − ``size_m``, one every ``hold_s``, then back to it."""
+    if not isinstance(tab, dict):
+        raise ProfileError(f"{src}: key profile.kicks must be a table")
+    n = lambda k, **kw: number(tab, k, src, **kw)  # noqa: E731
+    try:
+        start, hold, size = n("start_s", lo=0.0), n("hold_s", lo=1e-6), n("size_m", lo=0.0)
+        count = int(n("count", lo=1, hi=100_000))
+    except ConfigError as err:
+        raise ProfileError(str(err).replace("key '", "key 'profile.kicks.")) from err
+    base = max(((row[0], row[1]) for row in levels if row[0] <= start), default=(0.0, 0.0))[1]
+    rows = [(start + k * hold, base + (size if k % 2 == 0 else -size), 0.0) for k in range(count)]
+    return rows + [(start + count * hold, base, 0.0)]
 
 
 def _phase(tab: dict, src: str, seed: int | None) -> float:
@@ -236,7 +256,12 @@ def _shape(kind: str, tab: dict, src: str, seed: int | None) -> Shape:
             raise ProfileError(f"{src}: key profile.accel_m_s2 too low for amplitude and speed")
         return back_and_forth(amp, speed, acc)
     if kind == "steps":
-        return steps(_pairs(tab, "levels", src, 2), n("rise_s", lo=0, default=0.0))
+        levels = _pairs(tab, "levels", src, 2, optional=1)
+        if any(row[2] < 0.0 for row in levels if len(row) > 2):
+            raise ProfileError(f"{src}: key profile.levels: a rise time is negative")
+        if "kicks" in tab:
+            levels += _kicks(tab["kicks"], levels, src)
+        return steps(levels, n("rise_s", lo=0, default=0.0))
     raise ProfileError(f"{src}: key profile.kind = {kind!r} unknown")
 
 

@@ -3,10 +3,11 @@ controller's friction file.
 
 Without ``--from`` it runs the experiments first — the ``identify`` law on the profiles
 ``identify_sweep`` (constant-velocity runs at 17 speeds, each direction) and
-``identify_steps`` (presliding steps) — through the whole pipeline (simulated bench on the
+``identify_steps`` (sharp kicks, then slow presliding steps) — through the whole pipeline (simulated bench on the
 embedded default; ``--offline``: in this process, no zenoh), recording each as MCAP. It then
 fits, writes ``friction.toml`` (the controller's ``--friction``), ``identification.json`` and
-``identification.md`` with the Stribeck curves into the run folder, and prints Tables 1 and 2.
+``identification.md`` with the Stribeck curves into the run folder, and prints Tables 1 and 2
+and σ1 from the step response beside eq. (36)'s.
 ``--compare`` goes on with the controller comparison using the identified parameters: a lab's
 day on the bench in one command.
 """
@@ -23,7 +24,7 @@ from pathlib import Path
 from .errors import IdentificationError
 from .experiment import read_runs, run_offline, run_pipeline
 from .fit import identify
-from .report import tables, write_report
+from .report import step_response_note, tables, write_report
 from .result import as_json, write_friction_file
 from .valve import valve_from
 
@@ -83,6 +84,7 @@ def run(args: argparse.Namespace) -> int:
         print(result)
     else:
         print(tables(ident))
+        print(f"\n{step_response_note(ident)}")
         print(f"\n{len(ident.sliding)} steady segments, {len(ident.skipped)} left out (see the "
               f"report), {len(ident.presliding.steps)} presliding steps")
         print(f"friction file: {friction}\nreport: {report}  "

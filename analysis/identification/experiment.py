@@ -21,13 +21,14 @@ from .fit import RunData
 LAW = "identify"
 PROFILES = ("identify_sweep", "identify_steps")
 FIELDS = {"sample": ["seq", "stamp_ns", "position_m", "p_a_pa", "p_b_pa", "pilot_current_a"],
-          "state": ["sample_seq", "stamp_ns", "x_ref_m", "v_ref_m_s"]}
+          "state": ["sample_seq", "stamp_ns", "x_ref_m", "v_ref_m_s", "force_n"]}
 
 
 def run_offline(folder: Path, seed: int = 0, bench_params: str | None = None,
                 bench_config: str | None = None, tuning: str | None = None,
-                random_friction: int | None = None) -> list[Path]:
-    """Both experiments on the simulated bench in this process; the MCAP files written."""
+                random_friction: int | None = None, rate_hz: float | None = None) -> list[Path]:
+    """Both experiments on the simulated bench in this process (``rate_hz``: integrated at
+    another rate than its file's); the MCAP files written."""
     from controller.compare import Scenario, run_tables
 
     folder.mkdir(parents=True, exist_ok=True)
@@ -35,7 +36,7 @@ def run_offline(folder: Path, seed: int = 0, bench_params: str | None = None,
         run_tables(Scenario(laws=(LAW,), seeds=(seed,), profile=profile,
                             bench_params=bench_params, bench_config=bench_config,
                             tuning=tuning, random_friction=random_friction, out=str(folder),
-                            run_name=profile), LAW, seed)
+                            run_name=profile, rate_hz=rate_hz), LAW, seed)
     return [folder / f"{p}_seed{seed}.mcap" for p in PROFILES]
 
 

@@ -10,6 +10,7 @@ import pandas as pd
 from .errors import IdentificationError
 from .presliding import Presliding, XI, fit_sigma0, sigma1_ci, sigma1_eq36
 from .segments import Hold, SegmentOptions, Sliding, friction_signals, holds, sliding_segments
+from .step_response import StepResponse, find_kicks, fit_sigma1, join
 from .stribeck import StribeckFit, fit_both
 from .valve import Valve
 
@@ -35,6 +36,7 @@ class Identification:
     sliding: list[Sliding]
     holds: list[Hold]
     skipped: list[str] = field(default_factory=list)  # segments left out, and why
+    step_response: StepResponse | str = "not fitted"  # σ1 cross-check, or why there is none
     xi: float = XI
 
     def x_s(self, direction: str) -> float:
@@ -46,7 +48,7 @@ def identify(runs: Iterable[RunData], valve: Valve,
              opts: SegmentOptions = SegmentOptions()) -> Identification:
     """Fit F_s, F_c, v_s, σ2 (each direction), σ0 and σ1 from the runs' steady segments and
     presliding steps; IdentificationError names what is missing."""
-    sliding, rests, skipped, names = [], [], [], []
+    sliding, rests, skipped, names, kicks = [], [], [], [], []
     for run in runs:
         names.append(run.name)
         if run.state.empty or run.sample.empty:
@@ -57,6 +59,7 @@ def identify(runs: Iterable[RunData], valve: Valve,
         sliding += got
         skipped += why
         rests += holds(sig, run.name, valve, opts)
+        kicks.append(find_kicks(sig, opts))
     if not sliding:
         raise IdentificationError(
             "no steady constant-velocity segment in " + (", ".join(names) or "no runs")
@@ -73,4 +76,5 @@ def identify(runs: Iterable[RunData], valve: Valve,
                 f"{d} direction: eq. (36) gives sigma1 = {v:.3g} N*s/m <= 0 (sigma2 "
                 f"{fits[d].sigma2:.3g} N*s/m exceeds 2*xi*sqrt(m_m*(k_mk + sigma0))): check "
                 "m_m in the tuning's [model]")
-    return Identification(fits, pre, s1, s1_ci, valve, names, sliding, rests, skipped)
+    step = fit_sigma1(join(kicks), fits, pre.sigma0, valve, sum(s1.values()) / len(s1))
+    return Identification(fits, pre, s1, s1_ci, valve, names, sliding, rests, skipped, step)

@@ -94,7 +94,7 @@ def write_report(ident: Identification, out_dir: str | os.PathLike,
             f"σ1 from eq. (36), ξ = {ident.xi}, m_m = {v.m_m} kg, k_mk = {v.k_mk:g} N/m; "
             f"F_f = p_L·A_m − k_mk·x_m − F_mk0·sign(x_m) (eq. 30) with A_m = {v.A_m:g} m², "
             f"F_mk0 = {v.F_mk0:g} N.", "",
-            _step_response_note(ident), "",
+            step_response_note(ident), "",
             f"Steady segments used: {len(ident.sliding)}; presliding steps used: "
             f"{len(ident.presliding.steps)}.", "",
             "![positive](stribeck_positive.png)", "", "![negative](stribeck_negative.png)", "",
@@ -106,18 +106,18 @@ def write_report(ident: Identification, out_dir: str | os.PathLike,
     return path
 
 
-def _step_response_note(ident: Identification) -> str:
-    """Whether the step response could cross-check σ1: its presliding mode against the rate."""
-    v, s0 = ident.valve, ident.presliding.sigma0
-    w_n = float(np.sqrt((v.k_mk + s0) / v.m_m))
-    f_n, settle = w_n / (2 * np.pi), 1.0 / (ident.xi * w_n)
-    nyquist = 0.5 / v.period_s
-    verdict = ("cannot be resolved from these runs" if f_n >= nyquist or settle < v.period_s
-               else "is resolvable at this rate (not fitted here)")
-    return (f"σ1 from the step response: the presliding mode √((k_mk + σ0)/m_m) is at "
-            f"{f_n:.0f} Hz and settles in 1/(ξ·ω_n) = {settle * 1e3:.2f} ms; sampled at "
-            f"{1 / v.period_s:.0f} Hz (Nyquist {nyquist:.0f} Hz) it {verdict}, so σ1 rests on "
-            "eq. (36) alone.")
+def step_response_note(ident: Identification) -> str:
+    """σ1 from the step response beside eq. (36)'s, with the damping ratio it implies."""
+    step, v, s0 = ident.step_response, ident.valve, ident.presliding.sigma0
+    if isinstance(step, str):
+        return f"σ1 from the step response: none ({step}); σ1 rests on eq. (36) alone."
+    crit = 2.0 * float(np.sqrt(v.m_m * (v.k_mk + s0)))
+    xi = {d: (step.sigma1 + f.sigma2) / crit for d, f in ident.stribeck.items()}
+    return (f"σ1 from the step response ({step.kicks} open-loop kicks, cross-check): "
+            f"{_pm(step.sigma1, step.sigma1_ci, 1e-3, '.4f')} N/(mm/s), i.e. ξ = "
+            f"{xi['positive']:.3f} (positive) / {xi['negative']:.3f} (negative) in eq. (36); "
+            f"amplifier lag τ = {_pm(step.tau_s, step.tau_ci, 1e3, '.3f')} ms; residual RMS "
+            f"{step.rms_residual:.2f}× the noise.")
 
 
 def _save(fig, path: Path) -> None:

@@ -66,10 +66,21 @@ def friction_toml(ident: Identification, created: datetime.datetime | None = Non
               f"segments_used = {len(ident.sliding)}", f"segments_left_out = {len(ident.skipped)}",
               f"presliding_steps = {len(ident.presliding.steps)}",
               f"x_s_m = {_num(ident.x_s('positive'))}          # F_c/sigma0 (eq. 32), positive row",
-              f"xi = {ident.xi}",
+              f"xi = {ident.xi}", *_step_lines(ident),
               f"model = {{ m_m = {_num(v.m_m)}, k_mk = {_num(v.k_mk)}, F_mk0 = {_num(v.F_mk0)}, "
               f"A_m = {_num(v.A_m)} }}   # kg, N/m, N, m^2 used in eq. (30)/(36)", ""]
     return "\n".join(lines)
+
+
+def _step_lines(ident: Identification) -> list[str]:
+    """The σ1 cross-check from the step response (or why there is none), as TOML lines."""
+    step = ident.step_response
+    if isinstance(step, str):
+        return [f'sigma1_step_response_missing = "{_escape(step)}"']
+    return [f"sigma1_step_response = {_num(step.sigma1)}   # N*s/m, cross-check of eq. (36) "
+            f"from {step.kicks} kicks",
+            f"sigma1_step_response_ci95 = {_num(step.sigma1_ci)}",
+            f"amplifier_lag_s = {_num(step.tau_s)}   # fitted with it"]
 
 
 def _escape(s: str) -> str:
@@ -96,5 +107,7 @@ def as_json(ident: Identification) -> dict[str, Any]:
     out["runs"] = ident.runs
     out["left_out"] = ident.skipped
     out["xi"] = ident.xi
+    step = ident.step_response
+    out["step_response"] = {"reason": step} if isinstance(step, str) else step._asdict()
     out["model"] = ident.valve._asdict()
     return out

@@ -68,8 +68,10 @@ class Hold(NamedTuple):
 
 
 def friction_signals(sample: pd.DataFrame, state: pd.DataFrame, valve: Valve) -> pd.DataFrame:
-    """One row per answered sample: run time t (s), x (m), F_f (N), x_ref, v_ref, current (A)."""
-    st = state.drop_duplicates("sample_seq")[["sample_seq", "stamp_ns", "x_ref_m", "v_ref_m_s"]]
+    """One row per answered sample: run time t (s), x (m), F_f (N), drive p_L·A_m (N), x_ref,
+    v_ref, the force demand u answering it (N), current (A)."""
+    st = state.drop_duplicates("sample_seq")[["sample_seq", "stamp_ns", "x_ref_m", "v_ref_m_s",
+                                              "force_n"]]
     sa = sample.drop_duplicates("seq")[["seq", "position_m", "p_a_pa", "p_b_pa",
                                         "pilot_current_a"]]
     j = st.merge(sa, left_on="sample_seq", right_on="seq").sort_values("stamp_ns")
@@ -81,7 +83,8 @@ def friction_signals(sample: pd.DataFrame, state: pd.DataFrame, valve: Valve) ->
     return pd.DataFrame({
         "t": (j["stamp_ns"].to_numpy() - j["stamp_ns"].iloc[0]) * 1e-9, "x": x,
         "F": p_l * valve.A_m - valve.k_mk * x - valve.F_mk0 * np.sign(x),
-        "x_ref": j["x_ref_m"].to_numpy(), "v_ref": j["v_ref_m_s"].to_numpy(),
+        "drive": p_l * valve.A_m, "x_ref": j["x_ref_m"].to_numpy(),
+        "v_ref": j["v_ref_m_s"].to_numpy(), "u": j["force_n"].to_numpy(),
         "current": j["pilot_current_a"].to_numpy()})
 
 

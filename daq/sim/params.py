@@ -243,6 +243,14 @@ def with_drift(params: BenchParams, fs_scale: float = 1.0, fc_scale: float = 1.0
     return check_params(dataclasses.replace(params, drift=drift))
 
 
+def at_rate(params: BenchParams, rate_hz: float) -> BenchParams:
+    """The same bench integrated at ``rate_hz`` (Hz): backward Euler at the file's 10 kHz damps
+    the 555 Hz presliding mode a little more than σ1 does (docs/identification.md)."""
+    model = dataclasses.replace(params.model, rate_hz=float(rate_hz))
+    return check_params(dataclasses.replace(params, model=model,
+                                            source=f"{params.source} (at {rate_hz:g} Hz)"))
+
+
 def random_friction(params: BenchParams, seed: int, spread: float = 0.4,
                     xi: float = 0.7) -> BenchParams:
     """Friction drawn uniformly within ±``spread`` of the file's, for identification studies.

@@ -21,8 +21,8 @@ def test_derivatives_are_consistent(path: Path) -> None:
     p, h = load_profile(path, seed=4), 1e-5
     for t in [0.3, 0.77, 1.3, 2.9, 4.1, 7.7, 10.1, 11.9]:
         (x0, v0, a0), (x1, v1, a1) = p.sample(t - h), p.sample(t + h)
-        if abs(a1 - a0) > 1e-3:  # a jump (steps, ramps' reversal start): skip this point
-            continue
+        if abs(a1 - a0) > 1e-3 or abs(x1 - x0) > 2e-6:  # a jump (steps, kicks, ramps'
+            continue  # reversal start): skip this point; 2e-6 m is 100 m/s over 2h
         assert (x1 - x0) / (2 * h) == pytest.approx(p.sample(t)[1], abs=1e-8)
         assert (v1 - v0) / (2 * h) == pytest.approx(p.sample(t)[2], abs=1e-5)
     assert p.sample(0.0) == pytest.approx((0.0, 0.0, 0.0), abs=1e-12)  # smooth start at rest
@@ -62,6 +62,27 @@ def test_sweep_runs_each_speed_both_ways_on_one_side(tmp_path) -> None:
     assert {5e-4, -5e-4, 4e-2, -4e-2} <= speeds
     xs = [p.sample(i * 1e-2)[0] for i in range(300, int(p.duration_s * 100))]
     assert min(xs) >= 0.5e-3 - 1e-12 and max(xs) <= 7e-3 + 1e-12
+
+
+def test_steps_with_their_own_rise_and_kicks(tmp_path) -> None:
+    path = tmp_path / "k.toml"
+    path.write_text('[profile]\nkind = "steps"\nduration_s = 3.0\nrise_s = 0.5\n'
+                    'levels = [[0.0, 1e-3], [2.0, 2e-3, 0.0]]\n'
+                    '[profile.kicks]\nstart_s = 1.0\ncount = 3\nhold_s = 0.1\nsize_m = 5e-6\n')
+    p = load_profile(path)
+    assert 0.0 < p.sample(0.25)[0] < 1e-3 and p.sample(0.25)[1] > 0.0  # the 0.5 s rise
+    kicks = [p.sample(t) for t in (1.05, 1.15, 1.25, 1.35)]
+    assert [x for x, _, _ in kicks] == pytest.approx([1.005e-3, 0.995e-3, 1.005e-3, 1e-3])
+    assert all(v == 0.0 and a == 0.0 for _, v, a in kicks)  # jumps: the reference rests
+    assert p.sample(1.999)[0] == pytest.approx(1e-3) and p.sample(2.0) == (2e-3, 0.0, 0.0)
+
+
+def test_kicks_errors_name_the_key(tmp_path) -> None:
+    path = tmp_path / "k.toml"
+    path.write_text('[profile]\nkind = "steps"\nduration_s = 3.0\nlevels = [[0.0, 1e-3]]\n'
+                    '[profile.kicks]\nstart_s = 1.0\nhold_s = 0.1\nsize_m = 5e-6\n')
+    with pytest.raises(ProfileError, match=r"k\.toml.*profile\.kicks\.count"):
+        load_profile(path)
 
 
 def test_sweep_profile_errors(tmp_path) -> None:

@@ -106,7 +106,7 @@ def tables(t, x, v_ref, x_ref, friction, current=0.5):
                            "p_a_pa": 2.5e6 + p_l / 2, "p_b_pa": 2.5e6 - p_l / 2,
                            "pilot_current_a": np.full(len(t), current)})
     state = pd.DataFrame({"sample_seq": seq, "stamp_ns": sample["stamp_ns"], "x_ref_m": x_ref,
-                          "v_ref_m_s": v_ref})
+                          "v_ref_m_s": v_ref, "force_n": force})
     return sample, state
 
 

@@ -1,6 +1,7 @@
 """Friction identification on the simulated bench (offline, the daq's own frames and command
 gate; 1 µm LVDT noise): the paper's parameters and random sets within ±40 % are recovered to the
-issue's tolerances, and bad or insufficient data gives an error naming what is missing."""
+issue's tolerances, σ1 from the step response agrees with the bench's, and bad or insufficient
+data gives an error naming what is missing."""
 
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -10,24 +11,29 @@ import pytest
 from analysis.identification.errors import IdentificationError
 from analysis.identification.experiment import read_runs, run_offline
 from analysis.identification.fit import identify
+from analysis.identification.step_response import StepResponse
 from analysis.identification.valve import valve_from
 from controller.compare import Scenario, run_tables
 from controller.tuning import load_tuning
 from daq.config import load_bench_config
 from daq.sim.params import DEFAULT_FILE, load_params, random_friction
 
-pytestmark = pytest.mark.timeout(900)  # the module's fixture: 6 identifications, 2 processes
+pytestmark = pytest.mark.timeout(900)  # the module's fixture: 8 identifications, 2 processes
 TOLERANCE = {"F_s": 0.02, "F_c": 0.02, "v_s": 0.10, "sigma2": 0.10, "sigma0": 0.10,
              "sigma1": 0.20}
 RANDOM = [1, 2, 3, 4, 5]  # random_friction seeds, within ±40 % of the paper's
 CASES = [None, *RANDOM]  # None: the paper's parameters
+FINE_HZ = 100_000.0  # a bench integrated this finely damps its presliding mode by its own σ1
+FINE = [None, 2]  # (the packaged 10 kHz backward Euler adds up to +45 %: docs/identification.md)
 VALVE = valve_from(load_tuning(), load_bench_config().command.current_limit_a)
 SIM = Path(__file__).parents[2] / "daq" / "sim"
 
 
-def _identify(case, folder: str):
-    """(identification or the IdentificationError that refused it, reader notes)."""
-    runs, notes = read_runs(run_offline(Path(folder), seed=0, random_friction=case))
+def _identify(case, folder: str, rate_hz: float | None = None):
+    """(identification or the IdentificationError that refused it, reader notes); each bench
+    with its own noise (seed = its number), as bench/identification_study.py."""
+    runs, notes = read_runs(run_offline(Path(folder), seed=case or 0, random_friction=case,
+                                        rate_hz=rate_hz))
     try:
         return identify(runs, VALVE), notes
     except IdentificationError as err:
@@ -36,9 +42,11 @@ def _identify(case, folder: str):
 
 @pytest.fixture(scope="module")
 def identified(tmp_path_factory):
-    folders = [str(tmp_path_factory.mktemp(f"case{c}")) for c in CASES]
+    jobs = [(c, None) for c in CASES] + [(c, FINE_HZ) for c in FINE]
+    folders = [str(tmp_path_factory.mktemp(f"case{c}_{r}")) for c, r in jobs]
     with ProcessPoolExecutor(2) as pool:
-        return dict(zip(CASES, pool.map(_identify, CASES, folders)))
+        found = pool.map(_identify, [c for c, _ in jobs], folders, [r for _, r in jobs])
+        return dict(zip(jobs, found))
 
 
 def truth(case, direction: str) -> dict[str, float]:
@@ -54,7 +62,7 @@ def test_parameters_are_recovered_or_refused(identified, case, direction: str) -
     """Within the issue's tolerances, or a refusal naming what is missing: never a silent
     poor fit. (Refusals: a bench whose Stribeck minimum the stroke cannot reach in steady
     sliding, docs/identification.md.)"""
-    ident, notes = identified[case]
+    ident, notes = identified[case, None]
     assert notes == []
     if isinstance(ident, IdentificationError):
         assert case is not None, f"the paper's bench was refused: {ident}"
@@ -70,8 +78,33 @@ def test_parameters_are_recovered_or_refused(identified, case, direction: str) -
 
 
 def test_most_random_benches_are_identified(identified) -> None:
-    refused = [c for c in RANDOM if isinstance(identified[c][0], IdentificationError)]
-    assert len(refused) <= 1, {c: str(identified[c][0]) for c in refused}
+    refused = [c for c in RANDOM if isinstance(identified[c, None][0], IdentificationError)]
+    assert len(refused) <= 1, {c: str(identified[c, None][0]) for c in refused}
+
+
+@pytest.mark.parametrize("case", FINE, ids=lambda c: "paper" if c is None else f"random{c}")
+def test_sigma1_from_the_step_response_matches_the_bench(identified, case) -> None:
+    """The cross-check of eq. (36): within its 95 % interval of the bench's σ1, the interval
+    within 25 %, and the LuGre model explains the kicks to the noise (RMS of the scaled
+    residuals about 1)."""
+    ident, _ = identified[case, FINE_HZ]
+    step = ident.step_response
+    assert isinstance(step, StepResponse), step
+    true = truth(case, "positive")["sigma1"]
+    assert abs(step.sigma1 - true) <= step.sigma1_ci, (step, true)
+    assert step.sigma1_ci <= 0.25 * true and step.kicks >= 100
+    assert step.rms_residual <= 1.1
+    assert step.tau_s == pytest.approx(load_params().actuator.lag_s, rel=0.15)
+
+
+@pytest.mark.parametrize("case", CASES, ids=lambda c: "paper" if c is None else f"random{c}")
+def test_every_identified_bench_gets_the_step_response_cross_check(identified, case) -> None:
+    ident, _ = identified[case, None]
+    if isinstance(ident, IdentificationError):
+        return
+    step = ident.step_response
+    assert isinstance(step, StepResponse), step
+    assert step.kicks >= 100 and step.rms_residual <= 1.1
 
 
 def _write_profile(tmp_path: Path, speeds: list[float]) -> str:
