@@ -9,11 +9,13 @@ e = x̂ − x_d, ε = ė + λ·e, v_r = desired velocity at t_k + lead, h = |v_r
 Discrete-loop measures: small γ (γ = 1 diverges at 1 kHz), v_r instead of v̂ in the observers,
 h and the σ̂ regressor, a dead band on ε and leakage towards the start values in the
 adaptation, adaptation and observer injection frozen while |x_d| < freeze_band_m, F_mk0·sign
-flipped preload_delay_s after the reference's zero crossing.
+flipped preload_delay_s after the reference's zero crossing, the flip put through the inverse
+of the actuator lag (``preload_lag_s``, :func:`preload_lead`).
 """
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 from controller.laws.common import Meas, ModelParams, observer_step, preload_sign, smooth_abs
@@ -44,6 +46,7 @@ class AdaptiveParams(NamedTuple):
     v_eps: float = 0.0  # smoothing of |v| in h (m/s)
     preload_margin_m: float = 4e-6  # flip only once s·x̂ >= −margin (m); inf: no check
     preload_ramp_m: float = 0.0  # > 0: ramp F_mk0 over |x_d| < ramp instead of flipping (m)
+    preload_lag_s: float = 0.0  # > 0: F_mk0 term through the inverse of this actuator lag (s)
 
 
 class AdaptiveState(NamedTuple):
@@ -59,6 +62,7 @@ class AdaptiveState(NamedTuple):
     s: float = 0.0  # σ̂ (N·s/m)
     u: float = 0.0  # force demand (N)
     preload: float = 0.0  # sign of F_mk0 in force (±1; 0 before the reference first leaves 0)
+    pre_f: float = 0.0  # preload factor of the last period (before the lag inversion)
 
 
 def initial_state(p: AdaptiveParams) -> AdaptiveState:
@@ -82,6 +86,21 @@ def _adapt(st: AdaptiveState, eps: float, h: float, vr: float, dt: float,
     return _clip(s0, p.s0_bounds), _clip(s1, p.s1_bounds), _clip(s, p.s_bounds)
 
 
+def preload_lead(pre: float, pre_last: float, lag_s: float, period_s: float) -> float:
+    """Extra preload factor that puts the F_mk0 step through the inverse of the actuator lag.
+
+    The bench force follows the held command through a first-order lag τ: over one period
+    F_end = a·F_start + (1 − a)·c, a = exp(−T/τ). Commanding c = f + a/(1 − a)·(f − f_last)
+    makes the preload part of the force reach f at the end of the period in which f is
+    commanded (deadbeat) instead of ~3τ later. Only the preload gets this: it is the one term of
+    u that steps (2·F_mk0 at the zero crossing); τ = 0 gives 0.
+    """
+    if lag_s <= 0.0:
+        return 0.0
+    a = math.exp(-period_s / lag_s)
+    return a / (1.0 - a) * (pre - pre_last)
+
+
 def step(t_s: float, period_s: float, m: Meas, st: AdaptiveState,
          p: AdaptiveParams) -> tuple[float, AdaptiveState]:
     """One step: (force demand u (N), new state)."""
@@ -97,10 +116,11 @@ def step(t_s: float, period_s: float, m: Meas, st: AdaptiveState,
     s0, s1, s = _adapt(st, eps, h, vr, period_s, p) if active else (st.s0, st.s1, st.s)
     pre, held = preload_sign(m, st.preload, p.lead_s, p.preload_delay_s, period_s,
                              p.preload_margin_m, p.preload_ramp_m)
+    cmd = pre + preload_lead(pre, st.pre_f, p.preload_lag_s, period_s)
     mod = p.model
     u = (-p.k * eps + mod.m_m * (m.a_ahead - p.lam * de) + mod.k_mk * m.x_hat
-         + mod.F_mk0 * pre + s0 * z0 - s1 * h * z1 + s * vr)
-    return u, AdaptiveState(m.x_hat, m.v_hat, eps, z0, z1, s0, s1, s, u, held)
+         + mod.F_mk0 * cmd + s0 * z0 - s1 * h * z1 + s * vr)
+    return u, AdaptiveState(m.x_hat, m.v_hat, eps, z0, z1, s0, s1, s, u, held, pre)
 
 
 def scaled_start(p: AdaptiveParams, scale: float) -> AdaptiveParams:

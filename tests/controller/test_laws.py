@@ -77,6 +77,22 @@ def test_preload_flips_after_the_crossing_never_before() -> None:
     assert mid == pytest.approx(-0.1)  # 0.45 ms of +1, 0.55 ms of -1
 
 
+def test_adaptive_preload_step_through_inverse_lag_is_deadbeat() -> None:
+    """The F_mk0 factor sequence, lag-inverted, then through the bench's first-order lag (exact
+    over each held period) reaches every commanded factor at the end of its period."""
+    tau = TUNING.adaptive.preload_lag_s
+    assert tau > 0
+    a = math.exp(-T / tau)
+    seq = [1.0, 1.0, 0.415, -1.0, -1.0, -1.0, 0.3, 1.0]
+    force, last = 1.0, 1.0
+    for f in seq:
+        c = f + adaptive.preload_lead(f, last, tau, T)
+        force = a * force + (1 - a) * c
+        last = f
+        assert force == pytest.approx(f, abs=1e-12)
+    assert adaptive.preload_lead(-1.0, 1.0, 0.0, T) == 0.0  # no lag: plain flip
+
+
 def test_feedforward_matches_lugre_steady_state() -> None:
     z, v = 0.0, 2e-3
     for _ in range(2000):
