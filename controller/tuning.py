@@ -78,7 +78,8 @@ def _adaptive(tab: dict, src: str, common: dict, fr: Friction) -> adaptive.Adapt
         n("r1", lo=0), n("r2", lo=0), b0, b1, b2, start, common["model"], fr,
         n("eps_deadband", lo=0, default=0), n("leakage", lo=0, default=0),
         common["freeze"], common["lead"], common["delay"], n("v_eps", lo=0, default=0),
-        common["margin"], preload_lag_s=n("preload_lag_s", lo=0, default=0.0))
+        common["margin"], preload_lag_s=n("preload_lag_s", lo=0, default=0.0),
+        inject_v_ref=n("inject_v_ref_m_s", lo=0, default=0.0))
 
 
 def _common(doc: dict, src: str) -> dict[str, Any]:

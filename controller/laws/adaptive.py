@@ -10,7 +10,8 @@ Discrete-loop measures: small γ (γ = 1 diverges at 1 kHz), v_r instead of v̂ 
 h and the σ̂ regressor, a dead band on ε and leakage towards the start values in the
 adaptation, adaptation and observer injection frozen while |x_d| < freeze_band_m, F_mk0·sign
 flipped preload_delay_s after the reference's zero crossing, the flip put through the inverse
-of the actuator lag (``preload_lag_s``, :func:`preload_lead`).
+of the actuator lag (``preload_lag_s``, :func:`preload_lead`); above ``inject_v_ref`` γ0 grows
+with |v_r| so that the injection's equivalent velocity gain F·γ0/|v_r| does not fall.
 """
 
 from __future__ import annotations
@@ -47,6 +48,7 @@ class AdaptiveParams(NamedTuple):
     preload_margin_m: float = 4e-6  # flip only once s·x̂ >= −margin (m); inf: no check
     preload_ramp_m: float = 0.0  # > 0: ramp F_mk0 over |x_d| < ramp instead of flipping (m)
     preload_lag_s: float = 0.0  # > 0: F_mk0 term through the inverse of this actuator lag (s)
+    inject_v_ref: float = 0.0  # > 0: γ0 × max(1, |v_r|/this): injection gain kept above this speed (m/s)
 
 
 class AdaptiveState(NamedTuple):
@@ -111,7 +113,8 @@ def step(t_s: float, period_s: float, m: Meas, st: AdaptiveState,
     h = smooth_abs(vr, p.v_eps) / g(p.friction, vr)
     active = abs(m.x_d) >= p.freeze_band_m
     inj = eps if active else 0.0
-    z0 = observer_step(st.z0, vr - p.gamma0 * inj, h, period_s)
+    g0 = p.gamma0 * max(1.0, abs(vr) / p.inject_v_ref) if p.inject_v_ref > 0.0 else p.gamma0
+    z0 = observer_step(st.z0, vr - g0 * inj, h, period_s)
     z1 = observer_step(st.z1, vr + p.gamma1 * h * inj, h, period_s)
     s0, s1, s = _adapt(st, eps, h, vr, period_s, p) if active else (st.s0, st.s1, st.s)
     pre, held = preload_sign(m, st.preload, p.lead_s, p.preload_delay_s, period_s,
