@@ -1,7 +1,9 @@
 """The controller comparison over seeds and benches (offline, through the daq's frame and
 command path), as ``valvebench simulate`` runs it, one table per bench scenario.
 
-    python bench/controller_study.py [--seeds 12] [--duration 40] [--scenarios nominal drift …]
+    python bench/controller_study.py [--seeds 12] [--first-seed 0] [--duration 40]
+                                     [--scenarios nominal drift …] [--laws adaptive …]
+                                     [--tuning FILE.toml]
 
 Drift: bench F_s, F_c +30 % over 10..15 s, adaptive estimates start 30 % low, feed-forward
 keeps the identified values. ±30 %: every friction parameter but v_s scaled.
@@ -16,6 +18,7 @@ import time
 
 from analysis.comparison import format_table
 from controller.compare import Scenario, compare
+from controller.tuning import LAWS
 
 SCENARIOS = {
     "nominal": {},
@@ -28,21 +31,26 @@ SCENARIOS = {
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, default=12)
+    ap.add_argument("--seeds", type=int, default=12, help="how many seeds")
+    ap.add_argument("--first-seed", type=int, default=0, help="seeds FIRST..FIRST+N-1 (hold-out)")
+    ap.add_argument("--laws", nargs="+", default=list(LAWS), choices=LAWS)
+    ap.add_argument("--tuning", help="controller tuning file (default: packaged)")
     ap.add_argument("--duration", type=float, default=40.0)
     ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=SCENARIOS)
     args = ap.parse_args()
     print(f"# machine: {platform.machine()}, {os.cpu_count()} cores, Python "
-          f"{platform.python_version()}; {args.seeds} seeds x {args.duration:g} s, paper sine "
+          f"{platform.python_version()}; seeds {args.first_seed}..{args.first_seed + args.seeds - 1}"
+          f" x {args.duration:g} s, paper sine "
           "with random phase, 1 kHz, 1 µm LVDT noise")
     for name in args.scenarios:
         t0 = time.perf_counter()
-        sc = Scenario(seeds=tuple(range(args.seeds)), duration_s=args.duration,
-                      **SCENARIOS[name])
+        seeds = tuple(range(args.first_seed, args.first_seed + args.seeds))
+        sc = Scenario(laws=tuple(args.laws), seeds=seeds, duration_s=args.duration,
+                      tuning=args.tuning, **SCENARIOS[name])
         result = compare(sc)
         print(f"\n## {name} ({time.perf_counter() - t0:.0f} s)")
         print(format_table(result))
-        if name == "drift":
+        if name == "drift" and {"feedforward", "adaptive"} <= set(args.laws):
             ratio = result["feedforward"]["error_max_abs_m"] / result["adaptive"]["error_max_abs_m"]
             print(f"feed-forward / adaptive worst max|e| = {ratio:.2f} (target >= 3)")
 
