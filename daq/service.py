@@ -22,6 +22,7 @@ from . import frames
 from .acquisition import Acquisition
 from .actuation import CommandGate, Output
 from .buses import open_input_bus, open_sim_bus
+from .can_log import CanLog
 from .config import BenchConfig
 from .errors import FrameError
 from .events import EventSink
@@ -40,7 +41,6 @@ class DaqService:
         self.gate = CommandGate(cfg.command, dataclasses.replace(
             cfg.watchdog, wall_timeout_s=cfg.wall_timeout_s), cfg.period_s)
         self._lock = threading.Lock()  # the gate and bus sends
-        self._log_lock = threading.Lock()  # python-can log writers are not thread-safe
         self._stop = threading.Event()
         self._counter = 0  # AmplifierCommand.CommandCounter
         self._last_safe_sample = -1
@@ -69,7 +69,7 @@ class DaqService:
 
     def _start(self) -> None:
         if self.cfg.can_log:
-            self.can_log = can.Logger(self.cfg.can_log)
+            self.can_log = CanLog(self.cfg.can_log)
         s, k = self.session, self.keys
         # BLOCK, not DROP: the real-time queue holds one express batch, and DROP loses samples
         # whenever a subscriber's thread waits for the GIL for a millisecond (measured).
@@ -134,8 +134,7 @@ class DaqService:
         self._event_pub = None
         self.bus.shutdown()
         if self.can_log is not None:
-            with self._log_lock:
-                self.can_log.stop()
+            self.can_log.stop()
 
     def __enter__(self) -> "DaqService":
         return self.start()
@@ -168,8 +167,7 @@ class DaqService:
                          sample_seq=self.gate.latest_sample)
 
     def _log_frame(self, msg: can.Message) -> None:
-        with self._log_lock:
-            self.can_log.on_message_received(msg)
+        self.can_log.write(msg)
 
     def _send(self, out: Output) -> None:
         """Encode and send one command frame; caller holds the lock."""

@@ -61,12 +61,13 @@ def test_a_stuck_alive_counter_is_a_bad_frame(zenoh_pair, channel):
 @pytest.mark.parametrize("suffix", [".blf", ".asc", ".log"])
 def test_a_recorded_can_log_replays_as_the_input_bus(zenoh_pair, channel, tmp_path, suffix):
     service_session, client = zenoh_pair
+    channel += "-123456"  # a channel number BLF cannot store (daq/can_log.py): once a CI flake
     log_file = tmp_path / f"bench{suffix}"
     recorded = Collector(client, KEYS.sample, SAMPLE)
     cfg = load_bench_config(None, **{"bus.channel": channel, "can_log": str(log_file)})
     with DaqService(cfg, service_session) as daq:
         wait_subscribed(service_session, KEYS.sample)
-        assert wait_for(lambda: daq.acquisition.samples >= 300, timeout=30)  # 0.3 s normally; a fresh-clone CI run once stalled past 10 s
+        assert wait_for(lambda: daq.acquisition.samples >= 300, timeout=10)  # 0.3 s normally
     live = {s.seq: s for s in recorded.drain(0.2)}
     assert len(live) >= 300
 
