@@ -31,7 +31,7 @@ import numpy as np
 
 from analysis.identification.errors import IdentificationError
 from analysis.identification.experiment import read_runs, run_offline
-from analysis.identification.fit import identify
+from analysis.identification.fit import Identification, identify
 from analysis.identification.valve import valve_from
 from controller.tuning import load_tuning
 from daq.config import load_bench_config
@@ -71,7 +71,7 @@ def study(case: int | None, tuning: str | None, rate_hz: float | None) -> tuple[
     return f"{name:10} " + " | ".join(cells), bias
 
 
-def _step_cell(ident, sigma1_true: float) -> str:
+def _step_cell(ident: Identification, sigma1_true: float) -> str:
     """The σ1 cross-check from the step response: error and 95 % half-width (% of the truth)."""
     step = ident.step_response
     if isinstance(step, str):

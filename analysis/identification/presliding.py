@@ -75,9 +75,14 @@ def fit_sigma0(holds: Sequence[Hold], fits: dict[str, StribeckFit],
     return Presliding(float(np.median(vals)), half, steps)
 
 
+def critical_damping(sigma0: float, valve: Valve) -> float:
+    """2·√(m_m·(k_mk + σ0)) (N·s/m): σ1 + σ2 at ξ = 1 in eq. (36)."""
+    return 2.0 * math.sqrt(valve.m_m * (valve.k_mk + sigma0))
+
+
 def sigma1_eq36(sigma0: float, sigma2: float, valve: Valve, xi: float = XI) -> float:
     """σ1 = 2ξ·√(m_m·(k_mk + σ0)) − σ2 (N·s/m), eq. (36)."""
-    return 2.0 * xi * math.sqrt(valve.m_m * (valve.k_mk + sigma0)) - sigma2
+    return xi * critical_damping(sigma0, valve) - sigma2
 
 
 def sigma1_ci(sigma0: float, sigma0_ci: float, sigma2_ci: float, valve: Valve,

@@ -14,6 +14,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from .fit import Identification  # noqa: E402
+from .presliding import critical_damping  # noqa: E402
 from .result import ci95, row  # noqa: E402
 from .stribeck import stribeck  # noqa: E402
 
@@ -108,10 +109,10 @@ def write_report(ident: Identification, out_dir: str | os.PathLike,
 
 def step_response_note(ident: Identification) -> str:
     """σ1 from the step response beside eq. (36)'s, with the damping ratio it implies."""
-    step, v, s0 = ident.step_response, ident.valve, ident.presliding.sigma0
+    step = ident.step_response
     if isinstance(step, str):
         return f"σ1 from the step response: none ({step}); σ1 rests on eq. (36) alone."
-    crit = 2.0 * float(np.sqrt(v.m_m * (v.k_mk + s0)))
+    crit = critical_damping(ident.presliding.sigma0, ident.valve)
     xi = {d: (step.sigma1 + f.sigma2) / crit for d, f in ident.stribeck.items()}
     return (f"σ1 from the step response ({step.kicks} open-loop kicks, cross-check): "
             f"{_pm(step.sigma1, step.sigma1_ci, 1e-3, '.4f')} N/(mm/s), i.e. ξ = "

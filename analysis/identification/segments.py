@@ -79,11 +79,11 @@ def friction_signals(sample: pd.DataFrame, state: pd.DataFrame, valve: Valve) ->
         raise IdentificationError("no controller state matches a bench sample: not a "
                                   "closed-loop run")
     x = j["position_m"].to_numpy()
-    p_l = (j["p_a_pa"] - j["p_b_pa"]).to_numpy()
+    drive = (j["p_a_pa"] - j["p_b_pa"]).to_numpy() * valve.A_m
     return pd.DataFrame({
         "t": (j["stamp_ns"].to_numpy() - j["stamp_ns"].iloc[0]) * 1e-9, "x": x,
-        "F": p_l * valve.A_m - valve.k_mk * x - valve.F_mk0 * np.sign(x),
-        "drive": p_l * valve.A_m, "x_ref": j["x_ref_m"].to_numpy(),
+        "F": drive - valve.k_mk * x - valve.F_mk0 * np.sign(x),
+        "drive": drive, "x_ref": j["x_ref_m"].to_numpy(),
         "v_ref": j["v_ref_m_s"].to_numpy(), "u": j["force_n"].to_numpy(),
         "current": j["pilot_current_a"].to_numpy()})
 

@@ -48,7 +48,7 @@ class AdaptiveParams(NamedTuple):
     preload_margin_m: float = 4e-6  # flip only once s·x̂ >= −margin (m); inf: no check
     preload_ramp_m: float = 0.0  # > 0: ramp F_mk0 over |x_d| < ramp instead of flipping (m)
     preload_lag_s: float = 0.0  # > 0: F_mk0 term through the inverse of this actuator lag (s)
-    inject_v_ref: float = 0.0  # > 0: γ0 × max(1, |v_r|/this): injection gain kept above this speed (m/s)
+    inject_v_ref: float = 0.0  # > 0: γ0 × max(1, |v_r|/this) above this speed (m/s)
 
 
 class AdaptiveState(NamedTuple):
