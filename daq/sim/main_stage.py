@@ -2,7 +2,9 @@
 
 m_m·ẍ = F_act − k_mk·x − F_mk0·sign(x) − F_f − B_mp·ẋ, with F_act a first-order lag of
 k_f·deadzone(i) (the pilot overlap expressed in current), saturated at ±A_m·p_s. The lag is
-integrated exactly (exponential), the spool + LuGre part by :func:`lugre.spool_step` (BE).
+integrated exactly (exponential), the spool + LuGre part by :func:`lugre.spool_step` with the
+trapezoidal rule (θ = ½: no numerical damping of the presliding mode). The spool step takes
+the lag's exact mean over the substep as its drive.
 Reported pressures satisfy eq. (30): p_L = F_act/A_m, p_A = (p_s + p_L)/2, p_B = (p_s − p_L)/2.
 """
 
@@ -20,6 +22,7 @@ from .params import BenchParams
 from .sensor import Sensors
 
 KF, LAG, IDZ, ILIM, FMAX = range(lugre.N_SPOOL, lugre.N_SPOOL + 5)
+THETA = 0.5  # trapezoidal spool step (lugre.py: backward Euler would add ~17 % damping at 10 kHz)
 # state vector: time, position, velocity, bristle, friction force, actuator force
 T, X, V, Z, FF, FACT = range(6)
 
@@ -40,10 +43,12 @@ def run(st: np.ndarray, p: np.ndarray, current: float, n: int, h: float) -> None
     i = min(p[ILIM], max(-p[ILIM], current))
     target = min(p[FMAX], max(-p[FMAX], p[KF] * dead_zone(i, p[IDZ])))
     alpha = math.exp(-h / p[LAG]) if p[LAG] > 0.0 else 0.0
+    mean = p[LAG] / h * (1.0 - alpha)  # the lag's mean over a substep, per unit of its start
     t, x, v, z, ff, f = st[T], st[X], st[V], st[Z], st[FF], st[FACT]
     for _ in range(n):
+        f_mean = target + (f - target) * mean
         f = target + (f - target) * alpha
-        x, v, z, ff, _vm = lugre.spool_step(p, t, x, v, z, f, 0.0, h)
+        x, v, z, ff, _vm = lugre.spool_step(p, t, x, v, z, f_mean, 0.0, h)
         t += h
     st[T], st[X], st[V], st[Z], st[FF], st[FACT] = t, x, v, z, ff, f
 
@@ -89,7 +94,7 @@ class MainStagePlant(KernelPlant):
 
     def __init__(self, params: BenchParams, seed: int = 0) -> None:
         a = params.actuator
-        p = lugre.spool_vector(params, 5)
+        p = lugre.spool_vector(params, 5, THETA)
         p[KF:FMAX + 1] = (a.force_per_amp_n_a, a.lag_s, a.dead_zone_a, a.current_limit_a,
                           params.main_stage.area_m2 * params.hydraulics.supply_pa)
         super().__init__(params, seed, p, 6, run)

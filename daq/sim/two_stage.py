@@ -32,6 +32,7 @@ from .params import BenchParams
 (KE, MP, BPP, K2P, KPF, FPC, VPE, XPIV, XPS, KQ, KCE, CH, PS,
  ILIM) = range(lugre.N_SPOOL, lugre.N_SPOOL + 14)
 N_EXTRA = 14
+THETA = 1.0  # backward Euler throughout: it must damp the hydraulic mode (docstring)
 # state: time, main x, v, z, friction, p_L, pilot x_p, v_p
 T, X, V, Z, FF, PL, XP, VP = range(8)
 
@@ -79,7 +80,7 @@ class TwoStagePlant(KernelPlant):
 
     def __init__(self, params: BenchParams, seed: int = 0) -> None:
         pi, hy = params.pilot, params.hydraulics
-        p = lugre.spool_vector(params, N_EXTRA)
+        p = lugre.spool_vector(params, N_EXTRA, THETA)
         p[KE:ILIM + 1] = (
             pi.ke_n_a, pi.mass_kg, pi.damping_n_s_m, 2.0 * pi.spring_n_m, pi.flow_force_n_m,
             pi.friction_n, pi.friction_v_m_s, pi.overlap_m, pi.stroke_m, hy.kq_m2_s,
