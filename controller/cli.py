@@ -8,7 +8,7 @@ import logging
 import zenoh
 
 from daq.config import load_bench_config
-from daq.realtime import tune_for_realtime
+from daq.realtime import freeze_startup_heap, tune_for_realtime
 from daq.service_cli import add_bench_arguments
 from daq.shutdown import stop_on_signals
 from daq.zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, zenoh_config
@@ -67,6 +67,7 @@ def run_controller(args: argparse.Namespace) -> int:
             ControllerService(loop, session, bench.bench_id, tuning.period_s,
                               descriptor) as ctl:
         daq = _colocated_daq(bench, session, args.arm) if args.with_daq else None
+        freeze_startup_heap()
         try:
             log.info("controller running", extra={"law": args.law, "profile": args.profile,
                                                    "bench_id": bench.bench_id,

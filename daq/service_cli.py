@@ -9,7 +9,7 @@ import time
 import zenoh
 
 from .config import load_bench_config
-from .realtime import tune_for_realtime
+from .realtime import freeze_startup_heap, tune_for_realtime
 from .service import DaqService
 from .shutdown import stop_on_signals
 from .zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, zenoh_config
@@ -74,6 +74,7 @@ def run(args: argparse.Namespace) -> int:
     with zenoh.open(conf) as session, DaqService(cfg, session) as daq:
         log.info("daq running", extra={"bench_id": cfg.bench_id, "bus": daq.bus.channel_info,
                                        "sim": cfg.sim.mode if daq.sim else "off"})
+        freeze_startup_heap()
         end = None if args.duration is None else time.monotonic() + args.duration
         while not stop.wait(1.0):
             if daq.wait(0) or (end is not None and time.monotonic() >= end):
