@@ -108,4 +108,4 @@ def _colocated_daq(bench, session, arm: bool):
     if arm:
         bench = dataclasses.replace(bench, watchdog=dataclasses.replace(bench.watchdog,
                                                                         arm_on_start=True))
-    return DaqService(bench, session).start()
+    return DaqService(bench, session, inline=True).start()  # commands in the controller's thread

@@ -3,6 +3,14 @@
 Threads: the acquisition thread (bus → samples → zenoh, and the sample-count watchdog), zenoh's
 callback thread (commands → gate → bus), and a timer thread at the bench period (the wall-clock
 watchdog, and the safe command while disarmed). One lock guards the gate and the bus sends.
+
+``inline`` (the co-located controller, on this service's session): commands are handled in the
+thread that publishes them. zenoh delivers a put to a subscriber of the same session inside
+``put()`` when the subscriber's callback is not ``indirect``; zenoh-python's default callbacks
+are, and hop to a thread of their own: one more thread to wake and GIL hand-over per period,
+which took milliseconds now and then on a loaded machine (late commands, watchdog trips).
+Commands from other processes then run in zenoh's network thread. The acquisition thread
+stays apart from the controller's, so that a late command is still seen after the next sample.
 """
 
 from __future__ import annotations
@@ -33,10 +41,11 @@ log = logging.getLogger(__name__)
 
 
 class DaqService:
-    """One bench's acquisition service on an open zenoh ``session`` (context manager)."""
+    """One bench's acquisition service on an open zenoh ``session`` (context manager);
+    ``inline``: handle commands in the publisher's thread (see the module docstring)."""
 
-    def __init__(self, cfg: BenchConfig, session: zenoh.Session):
-        self.cfg, self.session = cfg, session
+    def __init__(self, cfg: BenchConfig, session: zenoh.Session, inline: bool = False):
+        self.cfg, self.session, self.inline = cfg, session, inline
         self.keys = BenchKeys(cfg.bench_id)
         self.gate = CommandGate(cfg.command, dataclasses.replace(
             cfg.watchdog, wall_timeout_s=cfg.wall_timeout_s), cfg.period_s)
@@ -78,7 +87,8 @@ class DaqService:
                                             congestion_control=zenoh.CongestionControl.BLOCK)
         self._event_pub = s.declare_publisher(k.event)
         self._declared += [self._samples, self._event_pub,
-                           s.declare_subscriber(k.command, self._on_command_sample),
+                           s.declare_subscriber(k.command, zenoh.handlers.Callback(
+                               self._on_command_sample, indirect=not self.inline)),
                            s.declare_queryable(k.status, self._on_status),
                            s.declare_queryable(k.arm, self._on_arm),
                            s.liveliness().declare_token(k.alive("daq"))]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import threading
 import time
 
 import pytest
@@ -66,6 +67,38 @@ def test_command_reaches_the_bus_as_the_right_frame(scripted):
     (frame,) = bench.commands()
     assert frame["CurrentDemand"] == pytest.approx(0.5, abs=1e-4)
     assert frame["Enable"] == 1 and frame["AnswersAlive"] == seq
+
+
+@pytest.mark.parametrize("inline", [False, True])
+def test_a_same_session_command_is_handled_in_the_publishers_thread_only_inline(
+        zenoh_pair, channel, inline):
+    """Co-located (``inline``): the command reaches the gate and the bus in the publishing
+    thread, before ``put()`` returns; otherwise in a zenoh callback thread of its own."""
+    service_session, _ = zenoh_pair
+    cfg = scripted_config(channel, **{"watchdog.arm_on_start": True, "watchdog.periods": 1000,
+                                      "watchdog.wall_timeout_s": 30.0})
+    bench = ScriptedBench(channel)
+    daq = DaqService(cfg, service_session, inline=inline)
+    handled_in = []
+    handle = daq._on_command_sample
+    daq._on_command_sample = lambda s: (handled_in.append(threading.current_thread()), handle(s))
+    try:
+        with daq:
+            seq = bench.send_cycle()
+            assert wait_for(lambda: daq.gate.latest_sample == seq)
+            pub = service_session.declare_publisher(KEYS.command)
+            pub.put(command(1, seq, current=0.5))
+            handled_when_put_returned = list(handled_in)
+            assert wait_for(lambda: handled_in)
+            (frame,) = bench.commands()
+            pub.undeclare()
+    finally:
+        bench.close()
+    assert frame["AnswersAlive"] == seq and daq.gate.rejected.total() == 0
+    if inline:
+        assert handled_when_put_returned == [threading.current_thread()]
+    else:
+        assert handled_in[0] is not threading.current_thread()
 
 
 def test_command_is_clamped_in_magnitude_and_slew(scripted):
