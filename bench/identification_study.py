@@ -6,7 +6,7 @@ different benches are independent draws: with one noise realisation for all, the
 response moved by the same −10 % on every bench.
 
     python bench/identification_study.py [--seeds 20] [--speeds] [--tuning FILE.toml]
-                                         [--rate-hz 100000]
+                                         [--rate-hz 100000] [--jobs N]
 
 ``--speeds`` also prints, per reference speed, the bias of the steady-segment friction against
 the true steady friction F_ss(v) and how many segments were steady: how the gains in the
@@ -87,6 +87,8 @@ def main() -> None:
     ap.add_argument("--speeds", action="store_true", help="per-speed bias of the segments")
     ap.add_argument("--tuning", help="controller tuning file (default: packaged)")
     ap.add_argument("--rate-hz", type=float, help="bench integration rate (default: its file's)")
+    ap.add_argument("--jobs", type=int, default=os.cpu_count(),
+                    help="worker processes (default: one per core)")
     args = ap.parse_args()
     print(f"# machine: {platform.machine()}, {os.cpu_count()} cores, Python "
           f"{platform.python_version()}; errors in % of the bench's true values "
@@ -96,7 +98,7 @@ def main() -> None:
     cases = [None, *range(1, args.seeds + 1)]
     per_speed = defaultdict(list)
     ok = 0
-    with ProcessPoolExecutor(os.cpu_count()) as pool:
+    with ProcessPoolExecutor(max(1, args.jobs)) as pool:
         for line, bias in pool.map(study, cases, [args.tuning] * len(cases),
                                    [args.rate_hz] * len(cases)):
             print(line, flush=True)

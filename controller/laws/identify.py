@@ -8,6 +8,13 @@ bristle creep to z = 0, so the rest force would not be the friction. A reference
 ``open_band_m`` from there is an open-loop force step u = u_hold + k_step·(x_d − x_hold);
 further away, or if the spool breaks away (|x̂ − x_d| > ``open_band_m``), the PID takes over
 again, bumplessly (integral set to give the same u).
+
+In closed loop the PID's output u passes a lead against the amplifier's lag,
+u + (``lead_s``/T)·(u − u_prev) (the backward difference of 1 + lead_s·s). It fades in with
+the reference speed as the PID's derivative does (``d_speed_m_s``): the sliding equilibrium
+between about 3 and 15 mm/s is open-loop unstable (docs/identification.md) and every fraction
+of a millisecond of loop delay counts there, while at rest and at the slowest speeds the lead
+would only amplify the LVDT noise.
 """
 
 from __future__ import annotations
@@ -25,6 +32,7 @@ class IdentifyParams(NamedTuple):
     hold_after_s: float  # rest time before the command is frozen (s)
     k_step_n_m: float  # open-loop force per metre of reference step (N/m)
     open_band_m: float  # steps beyond this from the frozen reference close the loop (m)
+    lead_s: float = 0.0  # closed loop: lead against the amplifier lag (s); 0: none
 
 
 class IdentifyState(NamedTuple):
@@ -32,7 +40,8 @@ class IdentifyState(NamedTuple):
     rest_s: float = 0.0  # how long the reference has been at rest (s)
     u_mean: float = 0.0  # running mean of the command (N)
     x_hold: float | None = None  # reference where the command was frozen (m); None: closed
-    u: float = 0.0
+    u: float = 0.0  # last command (N)
+    u_pid: float = 0.0  # last PID output before the lead (N)
 
 
 def step(t_s: float, period_s: float, m: Meas, s: IdentifyState,
@@ -43,13 +52,16 @@ def step(t_s: float, period_s: float, m: Meas, s: IdentifyState,
             and abs(m.x_hat - m.x_d) <= p.open_band_m):
         u = s.u_mean + p.k_step_n_m * (m.x_d - s.x_hold)
         return u, s._replace(rest_s=rest, u=u)
-    ps = s.pid
+    ps, u_prev = s.pid, s.u_pid
     if s.x_hold is not None:  # closing the loop; the rest starts again
-        ps, rest = _bumpless(m, s.u, p.pid), 0.0
-    u, ps = pid.step(t_s, period_s, m, ps, p.pid)
-    u_mean = s.u_mean + min(1.0, period_s / AVERAGE_S) * (u - s.u_mean)
+        ps, rest, u_prev = _bumpless(m, s.u, p.pid), 0.0, s.u
+    u_pid, ps = pid.step(t_s, period_s, m, ps, p.pid)
+    lead = p.lead_s * min(1.0, abs(m.v_d) / p.pid.d_speed_m_s) if p.pid.d_speed_m_s > 0.0 \
+        else p.lead_s
+    u = u_pid + lead / period_s * (u_pid - u_prev)
+    u_mean = s.u_mean + min(1.0, period_s / AVERAGE_S) * (u_pid - s.u_mean)
     x_hold = m.x_d if rest >= p.hold_after_s else None
-    return u, IdentifyState(ps, rest, u_mean, x_hold, u)
+    return u, IdentifyState(ps, rest, u_mean, x_hold, u, u_pid)
 
 
 def _bumpless(m: Meas, u: float, p: pid.PIDParams) -> pid.PIDState:

@@ -156,3 +156,22 @@ def test_identify_law_freezes_at_rest_and_steps_in_open_loop() -> None:
     # the spool breaks away (or the reference moves on): closed loop again, bumplessly
     u_closed, s2 = identify.step(0.0, T, _at(3e-3, 3e-3 + 2 * p.open_band_m), s, p)
     assert s2.x_hold is None and abs(u_closed - frozen[0]) < p.pid.k_p * 3 * p.open_band_m
+
+
+def test_identify_lead_acts_on_the_pid_output_only_while_sliding() -> None:
+    """u = u_pid + (lead_s/T)·(u_pid − u_prev), faded in with the reference speed as T_d; at
+    rest (and in the frozen open loop) the command is the PID's / the held one."""
+    p = TUNING.identify.law
+    assert p.lead_s > 0 and p.pid.d_speed_m_s > 0
+    no_lead = p._replace(lead_s=0.0)
+    for v_d, gain in ((2 * p.pid.d_speed_m_s, p.lead_s / T),
+                      (p.pid.d_speed_m_s / 2, p.lead_s / T / 2), (0.0, 0.0)):
+        s = r = identify.IdentifyState()
+        for x_hat in (1e-3, 1e-3 + 2e-6, 1e-3 - 3e-6):
+            m = common.Meas(x_hat, x_hat, 0.0, 1e-3, v_d, 0.0, 1e-3, v_d, 0.0)
+            u, s = identify.step(0.0, T, m, s, p)
+            u_pid, r = identify.step(0.0, T, m, r, no_lead)
+            assert s.u_pid == pytest.approx(u_pid)  # the lead does not feed back into the PID
+            assert u - u_pid == pytest.approx(gain * (u_pid - prev) if x_hat != 1e-3 else
+                                              gain * u_pid)
+            prev = u_pid
