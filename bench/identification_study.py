@@ -11,9 +11,8 @@ response moved by the same −10 % on every bench.
 ``--speeds`` also prints, per reference speed, the bias of the steady-segment friction against
 the true steady friction F_ss(v) and how many segments were steady: how the gains in the
 tuning's ``[identification]`` were chosen (try other gains with ``--tuning``). ``--rate-hz``
-integrates the bench at another rate than its file's 10 kHz: at 100 kHz its backward Euler
-adds almost no numerical damping, so σ1 from the step response can be judged against the
-bench's σ1 (docs/identification.md).
+integrates the bench at another rate than its file's 10 kHz, to check that a result does not
+depend on the integration step (daq/sim/lugre.py).
 """
 
 from __future__ import annotations

@@ -244,8 +244,8 @@ def with_drift(params: BenchParams, fs_scale: float = 1.0, fc_scale: float = 1.0
 
 
 def at_rate(params: BenchParams, rate_hz: float) -> BenchParams:
-    """The same bench integrated at ``rate_hz`` (Hz): backward Euler at the file's 10 kHz damps
-    the 555 Hz presliding mode a little more than σ1 does (docs/identification.md)."""
+    """The same bench integrated at ``rate_hz`` (Hz), e.g. to check that a result does not
+    depend on the integration step (daq/sim/lugre.py)."""
     model = dataclasses.replace(params.model, rate_hz=float(rate_hz))
     return check_params(dataclasses.replace(params, model=model,
                                             source=f"{params.source} (at {rate_hz:g} Hz)"))
