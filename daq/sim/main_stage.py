@@ -22,7 +22,7 @@ from .params import BenchParams
 from .sensor import Sensors
 
 KF, LAG, IDZ, ILIM, FMAX = range(lugre.N_SPOOL, lugre.N_SPOOL + 5)
-THETA = 0.5  # trapezoidal spool step (lugre.py: backward Euler would add ~17 % damping at 10 kHz)
+THETA = 0.5  # trapezoidal spool step (lugre.py: backward Euler adds xi ~ 0.17 of damping at 10 kHz)
 # state vector: time, position, velocity, bristle, friction force, actuator force
 T, X, V, Z, FF, FACT = range(6)
 
