@@ -56,9 +56,7 @@ def step(t_s: float, period_s: float, m: Meas, s: IdentifyState,
     if s.x_hold is not None:  # closing the loop; the rest starts again
         ps, rest, u_prev = _bumpless(m, s.u, p.pid), 0.0, s.u
     u_pid, ps = pid.step(t_s, period_s, m, ps, p.pid)
-    lead = p.lead_s * min(1.0, abs(m.v_d) / p.pid.d_speed_m_s) if p.pid.d_speed_m_s > 0.0 \
-        else p.lead_s
-    u = u_pid + lead / period_s * (u_pid - u_prev)
+    u = u_pid + p.lead_s * pid.speed_fade(m.v_d, p.pid) / period_s * (u_pid - u_prev)
     u_mean = s.u_mean + min(1.0, period_s / AVERAGE_S) * (u_pid - s.u_mean)
     x_hold = m.x_d if rest >= p.hold_after_s else None
     return u, IdentifyState(ps, rest, u_mean, x_hold, u, u_pid)

@@ -40,6 +40,11 @@ class PIDState(NamedTuple):
     u: float = 0.0
 
 
+def speed_fade(v_d: float, p: PIDParams) -> float:
+    """The derivative's share at reference speed ``v_d`` (m/s): min(1, |v_d|/d_speed_m_s), or 1."""
+    return min(1.0, abs(v_d) / p.d_speed_m_s) if p.d_speed_m_s > 0.0 else 1.0
+
+
 def pid_force(t_s: float, period_s: float, m: Meas, integral: float,
               p: PIDParams) -> tuple[float, float]:
     """(u, new integral): the PID force (N) for this sample and the updated ∫e dt (m·s)."""
@@ -49,8 +54,7 @@ def pid_force(t_s: float, period_s: float, m: Meas, integral: float,
         lim = p.i_max_n * p.T_i / p.k_p
         integral = min(max(integral + e * period_s, -lim), lim)
     i_term = integral / p.T_i if math.isfinite(p.T_i) else 0.0
-    t_d = p.T_d * min(1.0, abs(m.v_d) / p.d_speed_m_s) if p.d_speed_m_s > 0.0 else p.T_d
-    u = p.k_p * (e + i_term + t_d * de) + p.u_i
+    u = p.k_p * (e + i_term + p.T_d * speed_fade(m.v_d, p) * de) + p.u_i
     if p.u_d:
         u += p.u_d * math.sin(2.0 * math.pi * p.f_d * t_s)
     return u, integral
