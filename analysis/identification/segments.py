@@ -9,6 +9,7 @@ archived runs need nothing else.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -19,6 +20,7 @@ from .errors import IdentificationError
 from .valve import Valve
 
 RIPPLE_SAMPLES = 10  # velocity over 10 samples: 1 um LVDT noise gives 0.11 mm/s RMS at 1 kHz
+_SEGMENT = re.compile(r"the ([+-][0-9.e+-]+) mm/s segment")  # as sliding_segments names them
 
 
 @dataclass(frozen=True)
@@ -35,6 +37,8 @@ class SegmentOptions:
     ripple_floor: float = 1.8  # and above this multiple of what the LVDT noise alone gives
     #                            (0.11 mm/s for 1 um at 1 kHz; steady segments on the simulated
     #                            bench: 0.15-0.18 mm/s; 0.22+ came with -0.4..-1.2 % bias)
+    jitter_z: float = 4.0  # the RMS second difference of x_m may exceed what the LVDT noise alone
+    #                        gives by this many of its standard errors (second_difference_limit)
     max_speed_change: float = 0.05  # the two halves' velocities may differ by this fraction
     max_step_m: float = 100e-6  # a hold-to-hold step larger than this is not presliding (m)
     hold_window_s: float = 0.3  # a hold's rest force and position: mean over its last 0.3 s
@@ -141,6 +145,12 @@ def sliding_segments(sig: pd.DataFrame, run: str, valve: Valve,
     return out, skipped
 
 
+def unsteady_speeds(skipped: list[str]) -> list[float]:
+    """The reference speeds (mm/s, signed) of the segments that :func:`sliding_segments` left
+    out, from its reasons."""
+    return sorted({float(m.group(1)) for s in skipped if (m := _SEGMENT.search(s))})
+
+
 def velocity_ripple(t: np.ndarray, x: np.ndarray, n: int = RIPPLE_SAMPLES) -> float:
     """RMS deviation of the n-sample least-squares velocity of x(t) from its mean (m/s)."""
     if len(x) <= n:
@@ -156,6 +166,24 @@ def noise_ripple(noise_m: float, period_s: float, n: int = RIPPLE_SAMPLES) -> fl
     return noise_m * math.sqrt(12.0 / (n**3 - n)) / period_s
 
 
+def second_difference(x: np.ndarray) -> float:
+    """RMS of the second difference x[k+1] − 2·x[k] + x[k−1] of the samples x (m): zero for
+    motion at constant velocity, √6·σ for white position noise of RMS σ."""
+    return float(np.sqrt(np.mean(np.diff(x, 2) ** 2))) if len(x) > 2 else 0.0
+
+
+def second_difference_limit(noise_m: float, n: int, z: float) -> float:
+    """Largest :func:`second_difference` (m) of n samples that white position noise of RMS
+    ``noise_m`` explains, z standard errors above its mean √6·σ.
+
+    The second difference of white noise is a moving average with autocorrelations −2/3 and 1/6
+    at lags 1 and 2, so its mean square over n samples has a relative variance of
+    2·(1 + 2·(4/9 + 1/36))/n = 35/(9·n), and its RMS a relative standard error of
+    √(35/(36·n)).
+    """
+    return math.sqrt(6.0) * noise_m * (1.0 + z * math.sqrt(35.0 / (36.0 * max(n, 1))))
+
+
 def _unsteady(t: np.ndarray, x: np.ndarray, speed: float, valve: Valve,
               opts: SegmentOptions) -> str:
     """Why the motion over the window is not steady sliding ("" if it is)."""
@@ -165,6 +193,12 @@ def _unsteady(t: np.ndarray, x: np.ndarray, speed: float, valve: Valve,
     if ripple > limit:
         return (f"velocity ripple {ripple * 1e3:.2g} mm/s RMS, limit {limit * 1e3:.2g} mm/s: "
                 "stick-slip")
+    jitter = second_difference(x)
+    jitter_limit = second_difference_limit(valve.lvdt_noise_m, len(x) - 2, opts.jitter_z)
+    if jitter > jitter_limit:
+        return (f"second difference of the position {jitter * 1e6:.3g} um RMS, limit "
+                f"{jitter_limit * 1e6:.3g} um from the LVDT noise: the spool oscillates at the "
+                "sample rate, which 10-sample velocities average out")
     half = len(t) // 2
     v1, v2 = (np.polyfit(t[s], x[s], 1)[0] for s in (slice(0, half), slice(half, None)))
     change = abs(v2 - v1) / max(abs(v1), abs(v2))

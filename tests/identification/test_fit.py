@@ -10,7 +10,9 @@ import pytest
 from analysis.identification.errors import IdentificationError
 from analysis.identification.presliding import fit_sigma0, sigma1_eq36, step_sigma0
 from analysis.identification.segments import (Hold, Sliding, friction_signals, holds,
-                                              noise_ripple, sliding_segments, velocity_ripple)
+                                              noise_ripple, second_difference,
+                                              second_difference_limit, sliding_segments,
+                                              velocity_ripple)
 from analysis.identification.stribeck import fit_direction, stribeck
 from analysis.identification.valve import Valve
 
@@ -90,6 +92,17 @@ def test_sigma1_from_eq36() -> None:
         2 * 0.7 * math.sqrt(0.25 * (2e4 + 3.035e6)) - 547.5)
 
 
+def test_second_difference_of_white_noise_matches_its_limit() -> None:
+    """Its RMS is sqrt(6)·sigma, and the standard error that second_difference_limit assumes
+    matches the spread over many windows."""
+    rng = np.random.default_rng(4)
+    n = 100
+    got = [second_difference(3e-3 + 1e-6 * rng.normal(size=n + 2)) for _ in range(4000)]
+    assert np.mean(got) == pytest.approx(math.sqrt(6.0) * 1e-6, rel=0.01)
+    se = (second_difference_limit(1e-6, n, 1.0) - second_difference_limit(1e-6, n, 0.0))
+    assert np.std(got) == pytest.approx(se, rel=0.1)
+
+
 def test_velocity_ripple_of_white_noise_matches_its_formula() -> None:
     rng = np.random.default_rng(1)
     t = np.arange(20_000) * 1e-3
@@ -136,6 +149,18 @@ def test_stick_slip_segment_is_left_out_with_its_reason() -> None:
     got, skipped = sliding_segments(friction_signals(*ramp_run(wobble=20e-6), VALVE), "run",
                                     VALVE)
     assert got == [] and "+2 mm/s segment" in skipped[0] and "stick-slip" in skipped[0]
+
+
+def test_an_oscillation_at_the_sample_rate_is_left_out_with_its_reason() -> None:
+    """±2 µm alternating every sample: invisible to 10-sample velocities (the ripple test
+    passes), not to the second difference."""
+    sample, state = ramp_run()
+    sample["position_m"] += 2e-6 * (-1.0) ** np.arange(len(sample)) * (state["v_ref_m_s"] != 0)
+    sig = friction_signals(sample, state, VALVE)
+    w = sig[(sig["t"] > 1.2) & (sig["t"] < 2.4)]
+    assert velocity_ripple(w["t"].to_numpy(), w["x"].to_numpy()) < 0.1 * 2e-3
+    got, skipped = sliding_segments(sig, "run", VALVE)
+    assert got == [] and "second difference" in skipped[0] and "sample rate" in skipped[0]
 
 
 def test_saturated_command_is_an_error_naming_the_segment() -> None:
