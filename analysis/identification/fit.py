@@ -9,9 +9,10 @@ import pandas as pd
 
 from .errors import IdentificationError
 from .presliding import Presliding, XI, fit_sigma0, sigma1_ci, sigma1_eq36
-from .segments import Hold, SegmentOptions, Sliding, friction_signals, holds, sliding_segments
+from .segments import (Hold, SegmentOptions, Sliding, friction_signals, holds, sliding_segments,
+                       unsteady_speeds)
 from .step_response import StepResponse, find_kicks, fit_sigma1, join
-from .stribeck import StribeckFit, fit_both
+from .stribeck import StribeckFit, fit_both, speed_of
 from .valve import Valve
 
 
@@ -65,7 +66,14 @@ def identify(runs: Iterable[RunData], valve: Valve,
             "no steady constant-velocity segment in " + (", ".join(names) or "no runs")
             + (f" ({len(skipped)} left out: {skipped[0]}…)" if skipped else "")
             + ": run the identification sweep (controller profile identify_sweep)")
-    fits = fit_both(sliding)
+    try:
+        fits = fit_both(sliding)
+    except IdentificationError as err:
+        raise IdentificationError(f"{err}{_no_steady(str(err), sliding, skipped)}") from None
+    for f in fits.values():
+        skipped += f.left_out
+    sliding = [p for p in sliding
+               if speed_of(p) not in fits["positive" if p.v > 0 else "negative"].left_out_speeds]
     pre = fit_sigma0(rests, fits, opts)
     s1 = {d: sigma1_eq36(pre.sigma0, f.sigma2, valve) for d, f in fits.items()}
     s1_ci = {d: sigma1_ci(pre.sigma0, pre.sigma0_ci, f.ci["sigma2"], valve)
@@ -78,3 +86,18 @@ def identify(runs: Iterable[RunData], valve: Valve,
                 "m_m in the tuning's [model]")
     step = fit_sigma1(join(kicks), fits, pre.sigma0, valve, sum(s1.values()) / len(s1))
     return Identification(fits, pre, s1, s1_ci, valve, names, sliding, rests, skipped, step)
+
+
+def _no_steady(error: str, sliding: list[Sliding], skipped: list[str]) -> str:
+    """For the error message of a refused direction: its speeds without any steady segment
+    (mm/s) and why the fastest of them is not; "" if there are none."""
+    sign = -1.0 if error.startswith("negative") else 1.0
+    steady = {round(p.v_ref * 1e3, 6) for p in sliding}
+    speeds = [v for v in unsteady_speeds(skipped)
+              if v * sign > 0 and round(v, 6) not in steady]
+    if not speeds:
+        return ""
+    fastest = max(speeds, key=abs)
+    why = next(s for s in skipped if f"the {fastest:+.4g} mm/s segment" in s)
+    return (f"; no segment at {', '.join(f'{v:+.3g}' for v in speeds)} mm/s is steady (at the "
+            f"fastest: {why})")

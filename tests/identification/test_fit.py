@@ -9,11 +9,12 @@ import pytest
 
 from analysis.identification.errors import IdentificationError
 from analysis.identification.presliding import fit_sigma0, sigma1_eq36, step_sigma0
+from analysis.identification.fit import RunData, identify
 from analysis.identification.segments import (Hold, Sliding, friction_signals, holds,
                                               noise_ripple, second_difference,
                                               second_difference_limit, sliding_segments,
                                               velocity_ripple)
-from analysis.identification.stribeck import fit_direction, stribeck
+from analysis.identification.stribeck import MAX_REL_CI, fit_direction, stribeck
 from analysis.identification.valve import Valve
 
 VALVE = Valve(m_m=0.25, k_mk=2e4, F_mk0=50.0, A_m=4.909e-4, current_limit_a=2.0)
@@ -25,7 +26,7 @@ def points(params, speeds, sign=1.0, noise=0.0, seed=0):
     rng = np.random.default_rng(seed)
     return [Sliding("r", sign * v, 0.0, 1.0, sign * v,
                     sign * float(stribeck(np.array([v]), *params)[0]) + rng.normal(0, noise),
-                    0.01, 1000, 1e-4) for v in speeds for _ in range(3)]
+                    noise or 0.01, 1000, 1e-4) for v in speeds for _ in range(3)]
 
 
 @pytest.mark.parametrize("sign", [1.0, -1.0])
@@ -48,6 +49,38 @@ def test_too_few_speeds_is_an_error_naming_them() -> None:
 def test_speeds_that_miss_the_transition_are_an_error() -> None:
     with pytest.raises(IdentificationError, match="v_s|not determined"):
         fit_direction(points(POS, SPEEDS[:5]), "positive")  # all below v_s / 3
+
+
+def test_dithered_slow_speeds_are_left_out_with_their_reason() -> None:
+    """The slowest two speeds read 2 % low (the command noise reverses the spool there): the
+    friction rises towards 0.8 mm/s faster than sigma2 allows, so they are left out, named, and
+    the fit recovers F_s from the others."""
+    pts = [p._replace(F=p.F * 0.98) if abs(p.v_ref) < 0.7e-3 else p
+           for p in points(POS, [0.5e-3, 0.65e-3, *SPEEDS[1:]])]
+    fit = fit_direction(pts, "positive")
+    assert fit.left_out_speeds == (0.5e-3, 0.65e-3)
+    assert "0.5 mm/s segments are left out as dithered" in fit.left_out[0]
+    assert "below that at 0.8 mm/s" in fit.left_out[0]
+    assert fit.F_s == pytest.approx(POS[0], rel=1e-4)
+    assert fit_direction(points(POS, SPEEDS), "positive").left_out == ()  # clean data: none
+
+
+def test_dithered_speeds_that_leave_too_few_are_an_error_naming_them() -> None:
+    low = {0.5e-3: 0.96, 0.8e-3: 0.98}  # the slower, the lower
+    pts = [p._replace(F=p.F * low.get(p.v_ref, 1.0))
+           for p in points(POS, [0.5e-3, 0.8e-3, 1.3e-3, 20e-3, 25e-3, 32e-3])]
+    with pytest.raises(IdentificationError,
+                       match=r"4 speed\(s\).*left out as dithered: 0.5, 0.8 mm/s.*at least 5"):
+        fit_direction(pts, "positive")
+
+
+def test_a_loose_parameter_is_refused_naming_its_interval_and_the_gap() -> None:
+    """A noisy fit whose v_s interval exceeds the 10 % the controller needs."""
+    speeds = [0.5e-3, 0.8e-3, 1.3e-3, 25e-3, 32e-3, 40e-3]
+    with pytest.raises(IdentificationError, match=r"v_s.* not determined .*% where at most "
+                       r"10% is needed.*widest gap between steady speeds is 1.3..25 mm/s"):
+        fit_direction(points(POS, speeds, noise=1.0, seed=2), "positive")
+    assert MAX_REL_CI == {"F_s": 0.02, "F_c": 0.02, "v_s": 0.10, "sigma2": 0.10}  # issue #5
 
 
 def lugre_rest_forces(sigma0: float, F_s: float, F0: float, steps_m: list[float]) -> list[float]:
@@ -161,6 +194,26 @@ def test_an_oscillation_at_the_sample_rate_is_left_out_with_its_reason() -> None
     assert velocity_ripple(w["t"].to_numpy(), w["x"].to_numpy()) < 0.1 * 2e-3
     got, skipped = sliding_segments(sig, "run", VALVE)
     assert got == [] and "second difference" in skipped[0] and "sample rate" in skipped[0]
+
+
+def test_a_refusal_names_the_speeds_without_steady_sliding() -> None:
+    """Constant-velocity pieces at 4 clean speeds and one oscillating at the sample rate: the fit
+    is refused for too few speeds, and the error names the one that is not steady and why."""
+    speeds = [0.5e-3, 1e-3, 2e-3, 25e-3, 40e-3]
+    pieces, t0, x0 = [], 0.0, 1e-3
+    for i, v in enumerate([s * d for s in speeds for d in (1.0, -1.0)]):
+        dur = 0.35 if abs(v) > 10e-3 else 1.0
+        t = t0 + np.arange(round(dur * 1e3)) * 1e-3
+        x = x0 + v * (t - t0)
+        if v == 40e-3:
+            x = x + 2e-6 * (-1.0) ** np.arange(len(t))
+        f = np.sign(v) * float(stribeck(np.array([abs(v)]), *POS)[0])
+        pieces.append((t, x, np.full(len(t), v), x, np.full(len(t), f)))
+        t0, x0 = t[-1] + 1e-3, float(x[-1])
+    t, x, v_ref, x_ref, friction = (np.concatenate(c) for c in zip(*pieces))
+    with pytest.raises(IdentificationError, match=r"positive direction: steady segments at 4 "
+                       r"speed.*no segment at \+40 mm/s is steady.*second difference"):
+        identify([RunData("run", *tables(t, x, v_ref, x_ref, friction))], VALVE)
 
 
 def test_saturated_command_is_an_error_naming_the_segment() -> None:

@@ -3,6 +3,7 @@ gate; 1 µm LVDT noise): the paper's parameters and random sets within ±40 % ar
 issue's tolerances, σ1 from the step response agrees with the bench's, and bad or insufficient
 data gives an error naming what is missing."""
 
+import re
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -24,12 +25,14 @@ TOLERANCE = {"F_s": 0.02, "F_c": 0.02, "v_s": 0.10, "sigma2": 0.10, "sigma0": 0.
 RANDOM = [1, 2, 3, 4, 5]  # random_friction seeds, within ±40 % of the paper's
 CASES = [None, *RANDOM]  # None: the paper's parameters
 STEP_CASES = [None, 2]  # σ1 from the step response checked against the bench's
-# random bench 4 is fitted but out of tolerance (a silent misfit, issue #5 open): F_s −2.6 %,
-# v_s +12.9 % (positive), F_c +3.2 %, σ2 −20 % (negative), with 95 % intervals of only
-# ±0.3–13 %: its slow segments read the friction low and no speed between 0.8 and 12.5 mm/s
-# (positive) or 1 and 20 mm/s (negative) slides steadily (docs/identification.md)
-MISFIT = pytest.mark.xfail(strict=True, reason="random bench 4: fitted out of tolerance (#5)")
-PARAM_CASES = [pytest.param(c, marks=MISFIT) if c == 4 else c for c in CASES]
+# random bench 4 is refused, not fitted out of tolerance (issue #5): its slow segments (0.5-0.8
+# mm/s) read the friction 1.7-3.1 % low and no speed between 0.8 and 20 mm/s (positive; 12.5 and
+# 16 oscillate at the sample rate) or 1 and 32 mm/s (negative) slides steadily. Before the
+# second-difference test and the tolerance-wide interval limits it was fitted: F_s -2.6 %,
+# v_s +12.9 % (positive), F_c +3.2 %, sigma2 -20 % (negative)
+REFUSED = {4: r"positive direction: v_s not determined .* where at most 10% is needed.*widest "
+              r"gap between steady speeds is 0.8..20 mm/s \(left out as dithered: 0.5, 0.65 "
+              r"mm/s\).*no segment at \+1, .*\+16 mm/s is steady"}
 VALVE = valve_from(load_tuning(), load_bench_config().command.current_limit_a)
 SIM = Path(__file__).parents[2] / "daq" / "sim"
 
@@ -58,7 +61,7 @@ def truth(case, direction: str) -> dict[str, float]:
             "sigma2": r.sigma2_n_s_m, "sigma0": r.sigma0_n_m, "sigma1": r.sigma1_n_s_m}
 
 
-@pytest.mark.parametrize("case", PARAM_CASES,
+@pytest.mark.parametrize("case", CASES,
                          ids=lambda c: "paper" if c is None else f"random{c}")
 @pytest.mark.parametrize("direction", ["positive", "negative"])
 def test_parameters_are_recovered_or_refused(identified, case, direction: str) -> None:
@@ -67,6 +70,10 @@ def test_parameters_are_recovered_or_refused(identified, case, direction: str) -
     sliding, docs/identification.md.)"""
     ident, notes = identified[case]
     assert notes == []
+    if case in REFUSED:
+        assert isinstance(ident, IdentificationError), ident
+        assert re.search(REFUSED[case], str(ident)), str(ident)
+        return
     if isinstance(ident, IdentificationError):
         assert case is not None, f"the paper's bench was refused: {ident}"
         assert "steady" in str(ident) and "mm/s" in str(ident)
