@@ -3,10 +3,13 @@ command path), as ``valvebench simulate`` runs it, one table per bench scenario.
 
     python bench/controller_study.py [--seeds 12] [--first-seed 0] [--duration 40]
                                      [--scenarios nominal drift …] [--laws adaptive …]
-                                     [--tuning FILE.toml]
+                                     [--tuning FILE.toml] [--loop-rate-hz 4000]
 
 Drift: bench F_s, F_c +30 % over 10..15 s, adaptive estimates start 30 % low, feed-forward
 keeps the identified values. ±30 %: every friction parameter but v_s scaled.
+``--loop-rate-hz`` samples and controls at another rate than the bench config's 1 kHz (the bench
+integrating at 10x it), the gains unchanged: what the loop delay costs (docs/controller-tuning.md
+section 9).
 """
 
 from __future__ import annotations
@@ -37,16 +40,17 @@ def main() -> None:
     ap.add_argument("--tuning", help="controller tuning file (default: packaged)")
     ap.add_argument("--duration", type=float, default=40.0)
     ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=SCENARIOS)
+    ap.add_argument("--loop-rate-hz", type=float, help="sample and control rate (default: 1 kHz)")
     args = ap.parse_args()
     print(f"# machine: {platform.machine()}, {os.cpu_count()} cores, Python "
           f"{platform.python_version()}; seeds {args.first_seed}..{args.first_seed + args.seeds - 1}"
           f" x {args.duration:g} s, paper sine "
-          "with random phase, 1 kHz, 1 µm LVDT noise")
+          f"with random phase, {args.loop_rate_hz or 1000:g} Hz loop, 1 µm LVDT noise")
     for name in args.scenarios:
         t0 = time.perf_counter()
         seeds = tuple(range(args.first_seed, args.first_seed + args.seeds))
         sc = Scenario(laws=tuple(args.laws), seeds=seeds, duration_s=args.duration,
-                      tuning=args.tuning, **SCENARIOS[name])
+                      tuning=args.tuning, loop_rate_hz=args.loop_rate_hz, **SCENARIOS[name])
         result = compare(sc)
         print(f"\n## {name} ({time.perf_counter() - t0:.0f} s)")
         print(format_table(result))

@@ -11,7 +11,7 @@ import argparse
 import json
 import os
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -27,7 +27,7 @@ from controller.cli import add_law_arguments, tuning_from
 from controller.laws.adaptive import scaled_start
 from controller.setup import load_named_profile, make_loop
 from controller.simulate import RunTables, run_offline
-from controller.tuning import LAWS
+from controller.tuning import LAWS, at_loop_rate
 
 @dataclass(frozen=True)
 class Scenario:
@@ -50,6 +50,8 @@ class Scenario:
     run_name: str | None = None  # archive name stem (default: the law)
     random_friction: int | None = None  # seed: bench friction drawn within ±40 % of the file's
     rate_hz: float | None = None  # bench integration rate (None: the file's)
+    loop_rate_hz: float | None = None  # sample and control rate (None: the bench config's);
+    # the bench then integrates at 10x it unless rate_hz is given
 
 
 def run_tables(sc: Scenario, law: str, seed: int) -> RunTables:
@@ -60,17 +62,21 @@ def run_tables(sc: Scenario, law: str, seed: int) -> RunTables:
         params = scaled_friction(params, fs=f, fc=f, sigma0=f, sigma1=f, sigma2=f)
     if sc.random_friction is not None:
         params = random_friction(params, sc.random_friction)
-    if sc.rate_hz is not None:
-        params = at_rate(params, sc.rate_hz)
+    rate_hz = sc.rate_hz or (10.0 * sc.loop_rate_hz if sc.loop_rate_hz else None)
+    if rate_hz is not None:
+        params = at_rate(params, rate_hz)
     if sc.drift is not None:
         scale, t0, t1 = sc.drift
         params = with_drift(params, fs_scale=scale, fc_scale=scale, t_start_s=t0, t_end_s=t1)
     tuning = tuning_from(argparse.Namespace(tuning=sc.tuning, friction=sc.friction))
     if sc.start_scale != 1.0:
         tuning = tuning._replace(adaptive=scaled_start(tuning.adaptive, sc.start_scale))
+    bench_cfg = load_bench_config(sc.bench_config)
+    if sc.loop_rate_hz is not None:
+        tuning = at_loop_rate(tuning, sc.loop_rate_hz)
+        bench_cfg = replace(bench_cfg, rate_hz=sc.loop_rate_hz)
     loop = make_loop(law, load_named_profile(sc.profile, seed, sc.duration_s), tuning,
                      sc.fidelity)
-    bench_cfg = load_bench_config(sc.bench_config)
     plant = make_plant(params, seed=seed, fidelity=sc.fidelity)
     if sc.out is None:
         return run_offline(loop, plant, bench_cfg)

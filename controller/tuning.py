@@ -79,7 +79,9 @@ def _adaptive(tab: dict, src: str, common: dict, fr: Friction) -> adaptive.Adapt
         n("eps_deadband", lo=0, default=0), n("leakage", lo=0, default=0),
         common["freeze"], common["lead"], common["delay"], n("v_eps", lo=0, default=0),
         common["margin"], preload_lag_s=n("preload_lag_s", lo=0, default=0.0),
-        inject_v_ref=n("inject_v_ref_m_s", lo=0, default=0.0))
+        inject_v_ref=n("inject_v_ref_m_s", lo=0, default=0.0),
+        pid=_pid(table(tab, "pid", src), src, common["freeze"]) if "pid" in tab else None,
+        ramp_s=n("ramp_s", lo=0, default=0.0))
 
 
 def _common(doc: dict, src: str) -> dict[str, Any]:
@@ -133,6 +135,16 @@ def load_tuning(path: str | Path | None = None, friction: Friction | None = None
     except ConfigError as err:
         raise TuningError(str(err)) from err
     return Tuning(c["period"], c["lead"], est, p_pid, p_ff, p_ad, ms, ts, p_id, src)
+
+
+def at_loop_rate(tuning: Tuning, rate_hz: float) -> Tuning:
+    """``tuning`` run at another loop rate (Hz): period 1/rate, and the reference lead kept at
+    the same number of periods (docs/controller-tuning.md section 9); gains unchanged."""
+    period = 1.0 / rate_hz
+    lead = tuning.lead_s / tuning.period_s * period
+    return tuning._replace(period_s=period, lead_s=lead,
+                           feedforward=tuning.feedforward._replace(lead_s=lead),
+                           adaptive=tuning.adaptive._replace(lead_s=lead))
 
 
 def make_law(name: str, tuning: Tuning) -> Law:

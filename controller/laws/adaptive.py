@@ -2,7 +2,7 @@
 
 e = x̂ − x_d, ε = ė + λ·e, v_r = desired velocity at t_k + lead, h = |v_r|/g(v_r):
 
-- u = −k·ε + m_m·(ẍ_d − λ·ė) + k_mk·x̂ + F_mk0·sign(x_d) + σ̂0·ẑ0 − σ̂1·h·ẑ1 + σ̂·v_r
+- u = −k·ε + m_m·(ẍ_d − λ·ė) + k_mk·x̂ + F_mk0·sign(x_d) + w(t)·(σ̂0·ẑ0 − σ̂1·h·ẑ1 + σ̂·v_r)
 - ẑ0' = v_r − h·ẑ0 − γ0·ε,  ẑ1' = v_r − h·ẑ1 + γ1·h·ε   (exact exponential update)
 - σ̂0' = −r0·ε·ẑ0,  σ̂1' = r1·ε·h·ẑ1,  σ̂' = −r2·ε·v_r       (projected onto bounds)
 
@@ -12,6 +12,15 @@ adaptation, adaptation and observer injection frozen while |x_d| < freeze_band_m
 flipped preload_delay_s after the reference's zero crossing, the flip put through the inverse
 of the actuator lag (``preload_lag_s``, :func:`preload_lead`); above ``inject_v_ref`` γ0 grows
 with |v_r| so that the injection's equivalent velocity gain F·γ0/|v_r| does not fall.
+
+Two further measures (docs/controller-tuning.md section 9):
+- ``pid`` set: the first three terms are replaced by the feed-forward baseline's
+  PID(e) + m_m·ẍ_d + k_mk·x_d. At 1 kHz with ~2 ms of loop delay −k·ε is either soft (the
+  spool's creep-speed slips run ~250 µm) or, made as stiff as the PID (λ = 500 /s), hands the
+  adaptation a 17× larger ε and runs away; the PID makes the loop stiff while ε keeps λ.
+- w(t) = min(1, t/``ramp_s``): the friction estimate fades in from the run's start, while the
+  adaptation moves the estimates off their start values. Over-compensated friction (estimates
+  43 % above a −30 % bench) puts a stiff loop into a ±2.5 A limit cycle before they get there.
 """
 
 from __future__ import annotations
@@ -20,7 +29,9 @@ import math
 from typing import NamedTuple
 
 from controller.laws.common import Meas, ModelParams, observer_step, preload_sign, smooth_abs
+from controller.laws.feedforward import pid_with_model
 from controller.laws.friction import Friction, g
+from controller.laws.pid import PIDParams
 
 
 class AdaptiveParams(NamedTuple):
@@ -49,6 +60,8 @@ class AdaptiveParams(NamedTuple):
     preload_ramp_m: float = 0.0  # > 0: ramp F_mk0 over |x_d| < ramp instead of flipping (m)
     preload_lag_s: float = 0.0  # > 0: F_mk0 term through the inverse of this actuator lag (s)
     inject_v_ref: float = 0.0  # > 0: γ0 × max(1, |v_r|/this) above this speed (m/s)
+    pid: PIDParams | None = None  # set: PID(e) + m_m·ẍ_d + k_mk·x_d instead of the k·ε terms
+    ramp_s: float = 0.0  # > 0: friction estimate weighted min(1, t/ramp_s) (s)
 
 
 class AdaptiveState(NamedTuple):
@@ -65,6 +78,7 @@ class AdaptiveState(NamedTuple):
     u: float = 0.0  # force demand (N)
     preload: float = 0.0  # sign of F_mk0 in force (±1; 0 before the reference first leaves 0)
     pre_f: float = 0.0  # preload factor of the last period (before the lag inversion)
+    integral: float = 0.0  # ∫e dt of ``AdaptiveParams.pid`` (m·s)
 
 
 def initial_state(p: AdaptiveParams) -> AdaptiveState:
@@ -120,10 +134,14 @@ def step(t_s: float, period_s: float, m: Meas, st: AdaptiveState,
     pre, held = preload_sign(m, st.preload, p.lead_s, p.preload_delay_s, period_s,
                              p.preload_margin_m, p.preload_ramp_m)
     cmd = pre + preload_lead(pre, st.pre_f, p.preload_lag_s, period_s)
-    mod = p.model
-    u = (-p.k * eps + mod.m_m * (m.a_ahead - p.lam * de) + mod.k_mk * m.x_hat
-         + mod.F_mk0 * cmd + s0 * z0 - s1 * h * z1 + s * vr)
-    return u, AdaptiveState(m.x_hat, m.v_hat, eps, z0, z1, s0, s1, s, u, held, pre)
+    mod, integral = p.model, st.integral
+    if p.pid is None:
+        u_fb = -p.k * eps + mod.m_m * (m.a_ahead - p.lam * de) + mod.k_mk * m.x_hat
+    else:
+        u_fb, integral = pid_with_model(t_s, period_s, m, integral, p.pid, mod)
+    w = min(1.0, t_s / p.ramp_s) if p.ramp_s > 0.0 else 1.0
+    u = u_fb + mod.F_mk0 * cmd + w * (s0 * z0 - s1 * h * z1 + s * vr)
+    return u, AdaptiveState(m.x_hat, m.v_hat, eps, z0, z1, s0, s1, s, u, held, pre, integral)
 
 
 def scaled_start(p: AdaptiveParams, scale: float) -> AdaptiveParams:

@@ -45,13 +45,20 @@ def lugre_ff(z: float, v: float, fr: Friction, v_eps: float, dt_s: float) -> tup
     return d.sigma0 * z + d.sigma1 * (v - h * z) + d.sigma2 * v, z
 
 
+def pid_with_model(t_s: float, period_s: float, m: Meas, integral: float, p: pid.PIDParams,
+                   mod: ModelParams) -> tuple[float, float]:
+    """(PID(e) + m_m·ẍ_d + k_mk·x_d (N), new ∫e dt (m·s)): the feedback and the model's
+    inertia and spring feed-forward, reference taken ahead; preload and friction excluded."""
+    u_pid, integral = pid.pid_force(t_s, period_s, m, integral, p)
+    return u_pid + mod.m_m * m.a_ahead + mod.k_mk * m.x_ahead, integral
+
+
 def step(t_s: float, period_s: float, m: Meas, s: FFState,
          p: FFParams) -> tuple[float, FFState]:
     """One step: (force demand u (N), new state)."""
-    u_pid, integral = pid.pid_force(t_s, period_s, m, s.integral, p.pid)
+    u_fb, integral = pid_with_model(t_s, period_s, m, s.integral, p.pid, p.model)
     f_f, z = lugre_ff(s.z, m.v_ahead, p.friction, p.v_eps, period_s)
     pre, held = preload_sign(m, s.preload, p.lead_s, p.preload_delay_s, period_s,
                              p.preload_margin_m, p.preload_ramp_m)
-    mod = p.model
-    u = u_pid + mod.m_m * m.a_ahead + mod.k_mk * m.x_ahead + mod.F_mk0 * pre + f_f
+    u = u_fb + p.model.F_mk0 * pre + f_f
     return u, FFState(integral, z, held, u)

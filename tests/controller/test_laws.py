@@ -63,6 +63,37 @@ def test_adaptive_projection_holds_bounds() -> None:
         assert p.s_bounds[0] <= st.s <= p.s_bounds[1]
 
 
+def test_adaptive_friction_estimate_fades_in_over_ramp_s() -> None:
+    """w(t) = min(1, t/ramp_s) weights σ̂0·ẑ0 − σ̂1·h·ẑ1 + σ̂·v_r; nothing else depends on t."""
+    p = TUNING.adaptive
+    assert p.ramp_s > 0
+    m = common.Meas(1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 0.0, 1e-3, 1e-3, 0.0)
+    st = adaptive.initial_state(p)._replace(z0=2e-5, z1=1e-5)
+    u = lambda t, q: adaptive.step(t, T, m, st, q)[0]  # noqa: E731
+    full = lambda t: u(t, p._replace(ramp_s=0.0))  # noqa: E731
+    d0 = full(0.0) - u(0.0, p)
+    assert abs(d0) > 10.0  # the whole estimate (N) is missing at t = 0
+    assert full(p.ramp_s / 2) - u(p.ramp_s / 2, p) == pytest.approx(d0 / 2)
+    assert u(p.ramp_s, p) == full(p.ramp_s) and u(3 * p.ramp_s, p) == full(3 * p.ramp_s)
+
+
+def test_adaptive_stiffness_comes_from_its_pid_or_from_k_lambda() -> None:
+    """With [adaptive.pid] the position gain is the PID's k_p·(1 + T/T_i); without it, the
+    paper's k·λ − k_mk (on x̂). Observer injection off, so ε enters only through the law."""
+    p = TUNING.adaptive._replace(gamma0=0.0, gamma1=0.0, freeze_band_m=0.0)
+    assert p.pid is not None
+    m = common.Meas(1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 0.0, 1e-3, 1e-3, 0.0)
+    st, dx = adaptive.initial_state(p), 1e-6
+
+    def gain(q: adaptive.AdaptiveParams) -> float:
+        up = adaptive.step(0.0, T, m._replace(x_hat=m.x_hat + dx), st, q)[0]
+        return -(up - adaptive.step(0.0, T, m, st, q)[0]) / dx
+
+    assert gain(p) == pytest.approx(p.pid.k_p * (1 + T / p.pid.T_i), rel=1e-6)
+    paper = p._replace(pid=None)
+    assert gain(paper) == pytest.approx(p.k * p.lam - p.model.k_mk, rel=1e-6)
+
+
 def test_preload_flips_after_the_crossing_never_before() -> None:
     v, lead, delay = -2e-3, 1.5e-3, 0.2e-3
 

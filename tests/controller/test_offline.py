@@ -68,12 +68,12 @@ def test_no_divergence_over_20_seeds_and_four_benches():
 
 
 # Targets of issue #3 that the adaptive law misses on the trapezoidal bench (daq/sim/lugre.py):
-# the backward-Euler bench they were tuned on damped the spool's creep-speed stick-slip. On the
-# accurate bench the paper sine's 0.2-2.4 mm/s slide in the Stribeck region stick-slips; the
-# adaptive law's soft loop (k = 250 N*s/m, lam = 30 /s) lets a slip run ~250 um (nominal, 12
-# of 20 seeds), and stiffer tunings tried diverged at the stroke end (docs/controller-tuning.md
-# section 8). strict: when a retune meets them, these fail and must be unmarked.
-TARGET_MISSED = pytest.mark.xfail(strict=True, reason="#3: adaptive law on the trapezoidal bench")
+# the paper sine's 0.2-2.4 mm/s slide in the Stribeck region stick-slips. At 1 kHz (~2 ms of
+# loop delay) the stiffest loop that stays out of a limit cycle is the feed-forward baseline's
+# 1e6 N/m PID, which the adaptive law now shares ([adaptive.pid]); each slip then costs about
+# 40-55 um for both laws alike (docs/controller-tuning.md section 9). strict: when a change
+# meets them, these fail and must be unmarked.
+TARGET_MISSED = pytest.mark.xfail(strict=True, reason="#3: slips cost ~50 um at 1 kHz")
 
 
 @TARGET_MISSED
