@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from controller.compare import Scenario, run_one, run_tables
-from controller.tuning import load_tuning
+from controller.tuning import at_loop_rate, load_tuning
 
 TUNING = load_tuning()
 SCENARIOS = {
@@ -110,3 +110,14 @@ def test_adaptive_tracks_drift_from_30_percent_off():
 def test_two_stage_bench_runs_closed_loop(law: str):
     m = run_one(Scenario(duration_s=6.0, fidelity="two_stage"), law, 1)
     assert math.isfinite(m["error_max_abs_m"]) and m["error_max_abs_m"] < 1e-3
+
+
+def test_loop_rate_sets_the_sample_period_and_the_laws_period() -> None:
+    """``Scenario.loop_rate_hz``: the bench samples and the law steps at that rate, the
+    reference lead stays 1.5 periods (controller.tuning.at_loop_rate)."""
+    t = run_tables(Scenario(duration_s=0.5, loop_rate_hz=2000.0), "adaptive", 0)
+    dt = np.diff(t.sample["stamp_ns"].to_numpy()) * 1e-9
+    assert np.allclose(dt, 0.5e-3)
+    fast = at_loop_rate(TUNING, 2000.0)
+    assert fast.period_s == 0.5e-3 and fast.adaptive.lead_s == pytest.approx(0.75e-3)
+    assert fast.feedforward.lead_s == fast.lead_s == pytest.approx(0.75e-3)
