@@ -58,11 +58,13 @@ def _pid(tab: dict, src: str, freeze: float) -> pid.PIDParams:
                          n("d_speed_m_s", lo=0, default=0.0))
 
 
-def _friction(tab: dict, key: str, base: Path, src: str) -> Friction:
+def _friction(tab: dict, key: str, base: Path, src: str,
+              override: Friction | None = None) -> Friction:
+    """The friction file named by tab[key] (relative to the tuning file), or ``override``."""
     name = tab.get(key)
     if not isinstance(name, str):
         raise TuningError(f"{src}: key {key!r} must be a path string")
-    return load_friction(base / name)
+    return override or load_friction(base / name)
 
 
 def _adaptive(tab: dict, src: str, common: dict, fr: Friction) -> adaptive.AdaptiveParams:
@@ -104,11 +106,42 @@ def _maps(doc: dict, src: str) -> tuple[act.MainStageMap, act.TwoStageMap]:
                             n(ts, "dead_zone_a", lo=0), n(ts, "current_limit_a", lo=0)))
 
 
+class _Read(dict):
+    """A TOML table that remembers which keys the loader asked for, to name the unknown ones
+    (a misspelt key would otherwise fall back silently to its default)."""
+
+    def __init__(self, doc: dict[str, Any]) -> None:
+        super().__init__({k: _Read(v) if isinstance(v, dict) else v for k, v in doc.items()})
+        self.asked: set[str] = set()
+
+    def __getitem__(self, key: str) -> Any:
+        self.asked.add(key)
+        return super().__getitem__(key)
+
+    def get(self, key: str, default: Any = None) -> Any:
+        self.asked.add(key)
+        return super().get(key, default)
+
+    def __contains__(self, key: object) -> bool:
+        self.asked.add(str(key))
+        return super().__contains__(key)
+
+    def unread(self, prefix: str = "") -> list[str]:
+        """Dotted names of the keys never asked for, at any depth."""
+        out = []
+        for key, val in self.items():
+            if key not in self.asked:
+                out.append(prefix + key)
+            elif isinstance(val, _Read):
+                out += val.unread(f"{prefix}{key}.")
+        return out
+
+
 def load_tuning(path: str | Path | None = None, friction: Friction | None = None) -> Tuning:
     """Read a tuning file (None = the packaged one); ``friction`` overrides the friction files."""
     path = Path(path) if path is not None else DEFAULT
     src, base = str(path), path.parent
-    doc = read_toml(path, TuningError)
+    doc = _Read(read_toml(path, TuningError))
     try:
         c = _common(doc, src)
         e = table(doc, "estimator", src)
@@ -116,12 +149,12 @@ def load_tuning(path: str | Path | None = None, friction: Friction | None = None
             number(e, "noise_rms_m", src, lo=0), number(e, "lsb_m", src, lo=0)))
         p_pid = _pid(table(doc, "pid", src), src, c["freeze"])
         ff = table(doc, "feedforward", src)
-        fr_ff = friction or _friction(ff, "friction_file", base, src)
+        fr_ff = _friction(ff, "friction_file", base, src, friction)
         p_ff = feedforward.FFParams(_pid(table(ff, "pid", src), src, c["freeze"]), c["model"],
                                     fr_ff, c["lead"], c["delay"], number(ff, "v_eps", src, lo=0),
                                     c["margin"])
         ad = table(doc, "adaptive", src)
-        fr_ad = friction or _friction(ad, "friction_file", base, src)
+        fr_ad = _friction(ad, "friction_file", base, src, friction)
         p_ad = _adaptive(ad, src, c, fr_ad)
         ms, ts = _maps(doc, src)
         ident = table(doc, "identification", src)
@@ -134,6 +167,9 @@ def load_tuning(path: str | Path | None = None, friction: Friction | None = None
         raise
     except ConfigError as err:
         raise TuningError(str(err)) from err
+    unknown = doc.unread()
+    if unknown:
+        raise TuningError(f"{src}: unknown key(s) {unknown}")
     return Tuning(c["period"], c["lead"], est, p_pid, p_ff, p_ad, ms, ts, p_id, src)
 
 

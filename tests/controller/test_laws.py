@@ -2,6 +2,7 @@
 
 import math
 import random
+import re
 
 import pytest
 
@@ -155,6 +156,10 @@ def test_tuning_errors_name_file_and_key(tmp_path) -> None:
     (tmp_path / "friction_paper.toml").write_text(
         (DEFAULT.parent / "friction_paper.toml").read_text())
     with pytest.raises(TuningError, match=r"tuning\.toml.*'gamma0'"):
+        load_tuning(bad)
+    misspelt = re.sub(r"(?m)^(\[adaptive\.pid\].*)$", r"\1\nT_j = 0.1", DEFAULT.read_text())
+    bad.write_text(misspelt)  # T_i misspelt: refused, not left at the default
+    with pytest.raises(TuningError, match=r"tuning\.toml: unknown key\(s\) \['adaptive\.pid\.T_j'\]"):
         load_tuning(bad)
 
 
