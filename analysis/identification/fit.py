@@ -9,8 +9,8 @@ import pandas as pd
 
 from .errors import IdentificationError
 from .presliding import Presliding, XI, fit_sigma0, sigma1_ci, sigma1_eq36
-from .segments import (Hold, SegmentOptions, Sliding, friction_signals, holds, sliding_segments,
-                       unsteady_speeds)
+from .segments import (Hold, SegmentOptions, Sliding, Unsteady, friction_signals, holds,
+                       sliding_segments)
 from .step_response import StepResponse, find_kicks, fit_sigma1, join
 from .stribeck import StribeckFit, fit_both, speed_of
 from .valve import Valve
@@ -50,15 +50,17 @@ def identify(runs: Iterable[RunData], valve: Valve,
     """Fit F_s, F_c, v_s, σ2 (each direction), σ0 and σ1 from the runs' steady segments and
     presliding steps; IdentificationError names what is missing."""
     sliding, rests, skipped, names, kicks = [], [], [], [], []
+    unsteady: list[Unsteady] = []
     for run in runs:
         names.append(run.name)
         if run.state.empty or run.sample.empty:
             skipped.append(f"{run.name}: no controller state or no bench samples")
             continue
         sig = friction_signals(run.sample, run.state, valve)
-        got, why = sliding_segments(sig, run.name, valve, opts)
+        got, left = sliding_segments(sig, run.name, valve, opts)
         sliding += got
-        skipped += why
+        unsteady += left
+        skipped += map(str, left)
         rests += holds(sig, run.name, valve, opts)
         kicks.append(find_kicks(sig, opts))
     if not sliding:
@@ -69,7 +71,7 @@ def identify(runs: Iterable[RunData], valve: Valve,
     try:
         fits = fit_both(sliding)
     except IdentificationError as err:
-        raise IdentificationError(f"{err}{_no_steady(str(err), sliding, skipped)}") from None
+        raise IdentificationError(f"{err}{_no_steady(str(err), sliding, unsteady)}") from None
     for f in fits.values():
         skipped += f.left_out
     sliding = [p for p in sliding
@@ -88,16 +90,16 @@ def identify(runs: Iterable[RunData], valve: Valve,
     return Identification(fits, pre, s1, s1_ci, valve, names, sliding, rests, skipped, step)
 
 
-def _no_steady(error: str, sliding: list[Sliding], skipped: list[str]) -> str:
+def _no_steady(error: str, sliding: list[Sliding], unsteady: list[Unsteady]) -> str:
     """For the error message of a refused direction: its speeds without any steady segment
     (mm/s) and why the fastest of them is not; "" if there are none."""
     sign = -1.0 if error.startswith("negative") else 1.0
-    steady = {round(p.v_ref * 1e3, 6) for p in sliding}
-    speeds = [v for v in unsteady_speeds(skipped)
-              if v * sign > 0 and round(v, 6) not in steady]
-    if not speeds:
+    mm_s = lambda v: round(v * 1e3, 6)  # noqa: E731 - a speed's key across runs (mm/s)
+    steady = {mm_s(p.v_ref) for p in sliding}
+    left = [u for u in unsteady if u.v_ref * sign > 0 and mm_s(u.v_ref) not in steady]
+    if not left:
         return ""
-    fastest = max(speeds, key=abs)
-    why = next(s for s in skipped if f"the {fastest:+.4g} mm/s segment" in s)
-    return (f"; no segment at {', '.join(f'{v:+.3g}' for v in speeds)} mm/s is steady (at the "
-            f"fastest: {why})")
+    speeds = sorted({mm_s(u.v_ref) for u in left})
+    fastest = max(left, key=lambda u: abs(u.v_ref))
+    return (f"; no segment at {', '.join(f'{v:+.3g}' for v in speeds)} mm/s is steady "
+            f"(at the fastest: {fastest})")

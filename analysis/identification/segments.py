@@ -9,7 +9,6 @@ archived runs need nothing else.
 from __future__ import annotations
 
 import math
-import re
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -20,7 +19,6 @@ from .errors import IdentificationError
 from .valve import Valve
 
 RIPPLE_SAMPLES = 10  # velocity over 10 samples: 1 um LVDT noise gives 0.11 mm/s RMS at 1 kHz
-_SEGMENT = re.compile(r"the ([+-][0-9.e+-]+) mm/s segment")  # as sliding_segments names them
 
 
 @dataclass(frozen=True)
@@ -57,6 +55,19 @@ class Sliding(NamedTuple):
     F_sem: float  # its standard error (N)
     n: int
     ripple_m_s: float  # RMS velocity ripple over the window (m/s)
+
+
+class Unsteady(NamedTuple):
+    """A constant-velocity segment left out as not steady, and why."""
+
+    run: str
+    v_ref: float  # reference speed (m/s)
+    t0: float  # start of its steady window (run time, s)
+    why: str
+
+    def __str__(self) -> str:
+        return (f"{self.run}: the {self.v_ref * 1e3:+.4g} mm/s segment at t = {self.t0:.2f} s "
+                f"is not steady ({self.why})")
 
 
 class Hold(NamedTuple):
@@ -121,8 +132,9 @@ def _check_saturation(w: pd.DataFrame, run: str, valve: Valve, opts: SegmentOpti
 
 
 def sliding_segments(sig: pd.DataFrame, run: str, valve: Valve,
-                     opts: SegmentOptions = SegmentOptions()) -> tuple[list[Sliding], list[str]]:
-    """The steady constant-velocity segments of one run, and why others were left out."""
+                     opts: SegmentOptions = SegmentOptions()
+                     ) -> tuple[list[Sliding], list[Unsteady]]:
+    """The steady constant-velocity segments of one run, and those left out as not steady."""
     out, skipped = [], []
     v_ref = sig["v_ref"].to_numpy()
     for a, b in _pieces(v_ref):
@@ -136,19 +148,13 @@ def sliding_segments(sig: pd.DataFrame, run: str, valve: Valve,
         t, x, f = (w[k].to_numpy() for k in ("t", "x", "F"))
         why = _unsteady(t, x, abs(v_ref[a]), valve, opts)
         if why:
-            skipped.append(f"{run}: {what} at t = {t[0]:.2f} s is not steady ({why})")
+            skipped.append(Unsteady(run, float(v_ref[a]), float(t[0]), why))
             continue
         out.append(Sliding(run, float(v_ref[a]), float(t[0]), float(t[-1]),
                            float(np.polyfit(t - t[0], x, 1)[0]), float(f.mean()),
                            float(f.std(ddof=1) / np.sqrt(len(f))), len(f),
                            velocity_ripple(t, x)))
     return out, skipped
-
-
-def unsteady_speeds(skipped: list[str]) -> list[float]:
-    """The reference speeds (mm/s, signed) of the segments that :func:`sliding_segments` left
-    out, from its reasons."""
-    return sorted({float(m.group(1)) for s in skipped if (m := _SEGMENT.search(s))})
 
 
 def velocity_ripple(t: np.ndarray, x: np.ndarray, n: int = RIPPLE_SAMPLES) -> float:

@@ -181,7 +181,8 @@ def test_segments_of_a_clean_run() -> None:
 def test_stick_slip_segment_is_left_out_with_its_reason() -> None:
     got, skipped = sliding_segments(friction_signals(*ramp_run(wobble=20e-6), VALVE), "run",
                                     VALVE)
-    assert got == [] and "+2 mm/s segment" in skipped[0] and "stick-slip" in skipped[0]
+    assert got == [] and "+2 mm/s segment" in str(skipped[0])
+    assert "stick-slip" in str(skipped[0])
 
 
 def test_an_oscillation_at_the_sample_rate_is_left_out_with_its_reason() -> None:
@@ -193,7 +194,8 @@ def test_an_oscillation_at_the_sample_rate_is_left_out_with_its_reason() -> None
     w = sig[(sig["t"] > 1.2) & (sig["t"] < 2.4)]
     assert velocity_ripple(w["t"].to_numpy(), w["x"].to_numpy()) < 0.1 * 2e-3
     got, skipped = sliding_segments(sig, "run", VALVE)
-    assert got == [] and "second difference" in skipped[0] and "sample rate" in skipped[0]
+    assert got == [] and "second difference" in str(skipped[0])
+    assert "sample rate" in str(skipped[0]) and skipped[0].v_ref == 2e-3
 
 
 def test_a_refusal_names_the_speeds_without_steady_sliding() -> None:
