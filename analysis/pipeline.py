@@ -25,6 +25,7 @@ from typing import Iterator
 
 import zenoh
 
+from controller.cli import add_tuning_arguments
 from daq.bench_cli import query
 from daq.wire import BenchKeys
 
@@ -101,6 +102,8 @@ def run_law(law: str, args: argparse.Namespace, folder: Path,
     for option in ("tuning", "friction"):
         if getattr(args, option, None):
             law_args += [f"--{option}", str(getattr(args, option))]
+    for assignment in getattr(args, "set", ()):
+        law_args += ["--set", assignment]
     cmds = {
         "daq": [*common, "daq", "--bench-id", keys.bench_id, "--listen", endpoint,
                 "--sim-mode", args.mode, "--seed", str(args.seed)],
@@ -167,9 +170,7 @@ def add_subparser(subparsers) -> None:
     p.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep")
     p.add_argument("--bench-id", default="bench0")
     p.add_argument("--out", default="runs", help="parent folder of the run folder")
-    p.add_argument("--tuning", metavar="FILE.toml", help="controller tuning (default: packaged)")
-    p.add_argument("--friction", metavar="FILE.toml",
-                   help="friction parameters, e.g. from `valvebench identify`")
+    add_tuning_arguments(p)
     p.set_defaults(func=run)
 
 

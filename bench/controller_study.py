@@ -3,7 +3,8 @@ command path), as ``valvebench simulate`` runs it, one table per bench scenario.
 
     python bench/controller_study.py [--seeds 12] [--first-seed 0] [--duration 40]
                                      [--scenarios nominal drift …] [--laws adaptive …]
-                                     [--tuning FILE.toml] [--loop-rate-hz 4000]
+                                     [--tuning FILE.toml] [--set SECTION.KEY=VALUE …]
+                                     [--loop-rate-hz 4000]
 
 Drift: bench F_s, F_c +30 % over 10..15 s, adaptive estimates start 30 % low, feed-forward
 keeps the identified values. ±30 %: every friction parameter but v_s scaled.
@@ -38,6 +39,8 @@ def main() -> None:
     ap.add_argument("--first-seed", type=int, default=0, help="seeds FIRST..FIRST+N-1 (hold-out)")
     ap.add_argument("--laws", nargs="+", default=list(LAWS), choices=LAWS)
     ap.add_argument("--tuning", help="controller tuning file (default: packaged)")
+    ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                    help="override a tuning value (repeatable), as `valvebench simulate --set`")
     ap.add_argument("--duration", type=float, default=40.0)
     ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=SCENARIOS)
     ap.add_argument("--loop-rate-hz", type=float, help="sample and control rate (default: 1 kHz)")
@@ -45,12 +48,14 @@ def main() -> None:
     print(f"# machine: {platform.machine()}, {os.cpu_count()} cores, Python "
           f"{platform.python_version()}; seeds {args.first_seed}..{args.first_seed + args.seeds - 1}"
           f" x {args.duration:g} s, paper sine "
-          f"with random phase, {args.loop_rate_hz or 1000:g} Hz loop, 1 µm LVDT noise")
+          f"with random phase, {args.loop_rate_hz or 1000:g} Hz loop, 1 µm LVDT noise"
+          + "".join(f", --set {a}" for a in args.set))
     for name in args.scenarios:
         t0 = time.perf_counter()
         seeds = tuple(range(args.first_seed, args.first_seed + args.seeds))
         sc = Scenario(laws=tuple(args.laws), seeds=seeds, duration_s=args.duration,
-                      tuning=args.tuning, loop_rate_hz=args.loop_rate_hz, **SCENARIOS[name])
+                      tuning=args.tuning, tuning_set=tuple(args.set),
+                      loop_rate_hz=args.loop_rate_hz, **SCENARIOS[name])
         result = compare(sc)
         print(f"\n## {name} ({time.perf_counter() - t0:.0f} s)")
         print(format_table(result))

@@ -20,11 +20,19 @@ from controller.tuning import ALL_LAWS, load_tuning
 log = logging.getLogger("controller")
 
 
-def add_law_arguments(p: argparse.ArgumentParser) -> None:
+def add_tuning_arguments(p: argparse.ArgumentParser) -> None:
+    """--tuning, --friction and --set: what :func:`tuning_from` reads."""
     p.add_argument("--tuning", metavar="FILE.toml", help="controller tuning (default: packaged)")
     p.add_argument("--friction", metavar="FILE.toml",
                    help="friction parameters (identification output) for feed-forward and as "
                         "the adaptive law's start")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override one value of the tuning file (repeatable), "
+                        "e.g. --set feedforward.pid.k_p=5e5")
+
+
+def add_law_arguments(p: argparse.ArgumentParser) -> None:
+    add_tuning_arguments(p)
     p.add_argument("--profile", default=DEFAULT_PROFILE,
                    help=f"test profile: packaged name or FILE.toml (default {DEFAULT_PROFILE})")
     p.add_argument("--duration", type=float, metavar="S", help="override the profile duration")
@@ -35,7 +43,8 @@ def add_law_arguments(p: argparse.ArgumentParser) -> None:
 def tuning_from(args: argparse.Namespace):
     from controller.laws.friction import load_friction
 
-    return load_tuning(args.tuning, load_friction(args.friction) if args.friction else None)
+    return load_tuning(args.tuning, load_friction(args.friction) if args.friction else None,
+                       args.set)
 
 
 def add_subparser(subparsers) -> None:

@@ -44,6 +44,7 @@ class Scenario:
     drift: tuple[float, float, float] | None = None  # (scale, t_start_s, t_end_s)
     start_scale: float = 1.0  # adaptive estimates start at × this
     tuning: str | None = None
+    tuning_set: tuple[str, ...] = ()  # section.key=value overrides of the tuning file
     friction: str | None = None
     options: MetricOptions = field(default_factory=MetricOptions)
     out: str | None = None  # folder for one MCAP archive per run
@@ -68,7 +69,8 @@ def run_tables(sc: Scenario, law: str, seed: int) -> RunTables:
     if sc.drift is not None:
         scale, t0, t1 = sc.drift
         params = with_drift(params, fs_scale=scale, fc_scale=scale, t_start_s=t0, t_end_s=t1)
-    tuning = tuning_from(argparse.Namespace(tuning=sc.tuning, friction=sc.friction))
+    tuning = tuning_from(argparse.Namespace(tuning=sc.tuning, friction=sc.friction,
+                                            set=sc.tuning_set))
     if sc.start_scale != 1.0:
         tuning = tuning._replace(adaptive=scaled_start(tuning.adaptive, sc.start_scale))
     bench_cfg = load_bench_config(sc.bench_config)
@@ -137,8 +139,8 @@ def run_simulate(args: argparse.Namespace) -> int:
                   bench_params=args.bench_params, bench_config=args.bench_config,
                   fidelity=args.fidelity, friction_scale=args.friction_scale,
                   drift=tuple(args.drift) if args.drift else None,
-                  start_scale=args.start_scale, tuning=args.tuning, friction=args.friction,
-                  out=args.out)
+                  start_scale=args.start_scale, tuning=args.tuning, tuning_set=tuple(args.set),
+                  friction=args.friction, out=args.out)
     result = compare(sc, args.workers)
     print(json.dumps(result, indent=1) if args.json else format_table(result))
     return 0

@@ -3,12 +3,16 @@
 Every value in the packaged ``tuning.toml`` states its source in a comment; the derivation is
 in ``docs/controller-tuning.md``. Errors are :class:`TuningError` (a ValueError) naming the
 file and the key. Relative friction-file paths are resolved against the tuning file's folder.
+Overrides (``--set SECTION.KEY=VALUE`` on the command line) replace values of the file before it
+is checked, so a misspelt key is an error there too, and are recorded in ``Tuning.source``.
 """
 
 from __future__ import annotations
 
 import math
 from pathlib import Path
+import tomllib
+from collections.abc import Sequence
 from typing import Any, NamedTuple
 
 from controller import actuator as act
@@ -82,8 +86,18 @@ def _adaptive(tab: dict, src: str, common: dict, fr: Friction) -> adaptive.Adapt
         common["freeze"], common["lead"], common["delay"], n("v_eps", lo=0, default=0),
         common["margin"], preload_lag_s=n("preload_lag_s", lo=0, default=0.0),
         inject_v_ref=n("inject_v_ref_m_s", lo=0, default=0.0),
-        pid=_pid(table(tab, "pid", src), src, common["freeze"]) if "pid" in tab else None,
-        ramp_s=n("ramp_s", lo=0, default=0.0))
+        pid=_feedback(tab, src, common["freeze"]), ramp_s=n("ramp_s", lo=0, default=0.0))
+
+
+def _feedback(tab: dict, src: str, freeze: float) -> pid.PIDParams | None:
+    """The adaptive law's stabilising feedback: ``feedback = "pid"`` (the [adaptive.pid] table,
+    the default when it is there) or ``"paper"`` (−k·ε − m_m·λ·ė + k_mk·x̂; the table, if
+    present, is still checked)."""
+    form = tab.get("feedback", "pid" if "pid" in tab else "paper")
+    if form not in ("pid", "paper"):
+        raise TuningError(f"{src}: key 'feedback' must be \"pid\" or \"paper\", got {form!r}")
+    p = _pid(table(tab, "pid", src), src, freeze) if form == "pid" or "pid" in tab else None
+    return p if form == "pid" else None
 
 
 def _common(doc: dict, src: str) -> dict[str, Any]:
@@ -137,11 +151,39 @@ class _Read(dict):
         return out
 
 
-def load_tuning(path: str | Path | None = None, friction: Friction | None = None) -> Tuning:
-    """Read a tuning file (None = the packaged one); ``friction`` overrides the friction files."""
+def _override(doc: dict[str, Any], assignment: str) -> None:
+    """Apply one ``section.key=value`` (value in TOML syntax) to the parsed file ``doc``."""
+    name, sep, text = assignment.partition("=")
+    keys = name.strip().split(".")
+    if not sep or len(keys) < 2 or not all(keys):
+        raise TuningError(f"--set {assignment!r}: expected SECTION.KEY=VALUE, "
+                          "e.g. feedforward.pid.k_p=5e5")
+    try:
+        value = tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:  # a bare word: a string, e.g. adaptive.feedback=paper
+        value = text.strip()
+    tab = doc
+    for i, key in enumerate(keys[:-1]):
+        tab = tab.get(key)
+        if not isinstance(tab, dict):
+            raise TuningError(f"--set {assignment!r}: no table [{'.'.join(keys[:i + 1])}]")
+    if isinstance(tab.get(keys[-1]), dict):
+        raise TuningError(f"--set {assignment!r}: [{name.strip()}] is a table, set its keys")
+    tab[keys[-1]] = value
+
+
+def load_tuning(path: str | Path | None = None, friction: Friction | None = None,
+                overrides: Sequence[str] = ()) -> Tuning:
+    """Read a tuning file (None = the packaged one); ``friction`` overrides the friction files,
+    ``overrides`` are ``section.key=value`` assignments applied to the file first."""
     path = Path(path) if path is not None else DEFAULT
     src, base = str(path), path.parent
-    doc = _Read(read_toml(path, TuningError))
+    raw = read_toml(path, TuningError)
+    for assignment in overrides:
+        _override(raw, assignment)
+    if overrides:
+        src += " --set " + " --set ".join(overrides)
+    doc = _Read(raw)
     try:
         c = _common(doc, src)
         e = table(doc, "estimator", src)

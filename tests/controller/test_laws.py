@@ -211,3 +211,43 @@ def test_identify_lead_acts_on_the_pid_output_only_while_sliding() -> None:
             assert u - u_pid == pytest.approx(gain * (u_pid - prev) if x_hat != 1e-3 else
                                               gain * u_pid)
             prev = u_pid
+
+
+def test_tuning_overrides_replace_values_and_are_checked_like_the_file() -> None:
+    from controller.tuning import TuningError
+    t = load_tuning(overrides=["feedforward.pid.k_p=5e5", "estimator.q = 1e-3",
+                               "adaptive.ramp_s=0"])
+    assert (t.feedforward.pid.k_p, t.estimator.q, t.adaptive.ramp_s) == (5e5, 1e-3, 0.0)
+    assert t.pid == TUNING.pid and t.adaptive.pid == TUNING.adaptive.pid
+    assert t.source.endswith("--set feedforward.pid.k_p=5e5 --set estimator.q = 1e-3 "
+                             "--set adaptive.ramp_s=0")
+    with pytest.raises(TuningError, match=r"unknown key\(s\) \['feedforward\.pid\.kp'\]"):
+        load_tuning(overrides=["feedforward.pid.kp=5e5"])
+    with pytest.raises(TuningError, match=r"--set 'nope\.pid\.k_p=1': no table \[nope\]"):
+        load_tuning(overrides=["nope.pid.k_p=1"])
+    with pytest.raises(TuningError, match=r"\[adaptive\.pid\] is a table"):
+        load_tuning(overrides=["adaptive.pid=1"])
+    for bad in ("k_p=5e5", "feedforward.pid.k_p", ".pid.k_p=1"):
+        with pytest.raises(TuningError, match="expected SECTION.KEY=VALUE"):
+            load_tuning(overrides=[bad])
+    with pytest.raises(TuningError, match=r"'k_p' must be a finite number, got 'five'"):
+        load_tuning(overrides=["feedforward.pid.k_p=five"])
+    with pytest.raises(TuningError, match=r"'k_p' = -1\.0 outside"):
+        load_tuning(overrides=["pid.k_p=-1.0"])
+
+
+def test_simulate_refuses_a_bad_override_naming_it(capsys) -> None:
+    from daq.cli import main
+    assert main(["simulate", "--set", "adaptive.gama0=0.1", "--duration", "1"]) == 2
+    assert "unknown key(s) ['adaptive.gama0']" in capsys.readouterr().err
+
+
+def test_adaptive_feedback_form_is_chosen_by_key() -> None:
+    from controller.tuning import TuningError
+    assert TUNING.adaptive.pid is not None  # packaged: the feed-forward baseline's PID
+    assert load_tuning(overrides=["adaptive.feedback=paper"]).adaptive.pid is None
+    assert load_tuning(overrides=['adaptive.feedback="pid"']).adaptive.pid == TUNING.adaptive.pid
+    with pytest.raises(TuningError, match=r"'feedback' must be \"pid\" or \"paper\", got 'pd'"):
+        load_tuning(overrides=["adaptive.feedback=pd"])
+    with pytest.raises(TuningError, match=r"unknown key\(s\) \['adaptive\.pid\.T_j'\]"):
+        load_tuning(overrides=["adaptive.feedback=paper", "adaptive.pid.T_j=1"])
