@@ -7,16 +7,17 @@
 Each combination of the ``--grid`` values (the product) is run as ``valvebench simulate
 --set …`` would run it, on the seeds and scenarios of ``bench/controller_study.py``. A row gives,
 per scenario, the worst seed's max |e| (true error after the settling window), the median
-over seeds and how many seeds went into an end-stop limit cycle (max |e| > 1 mm). With
-``--law feedforward`` on the nominal bench the feed-forward model is the bench's own friction:
-what a perfect friction estimate would give with that feedback (docs/controller-tuning.md
-section 10).
+over seeds, how many seeds went into an end-stop limit cycle (max |e| > 1 mm) and the worst
+dead-zone lag over every passage. With ``--law feedforward`` on the nominal bench the
+feed-forward model is the bench's own friction: what a perfect friction estimate would give
+with that feedback (docs/controller-tuning.md section 10).
 """
 
 from __future__ import annotations
 
 import argparse
 import itertools
+import math
 import os
 import platform
 import statistics
@@ -43,10 +44,12 @@ def row(law: str, scenario: str, assignments: tuple[str, ...], args: argparse.Na
     sc = Scenario(laws=(law,), seeds=seeds, duration_s=args.duration,
                   tuning_set=(*args.set, *assignments), loop_rate_hz=args.loop_rate_hz,
                   **SCENARIOS[scenario])
-    per_seed = [r["error_max_abs_m"] * 1e6 for r in compare(sc)[law]["runs"]]
+    result = compare(sc)[law]
+    per_seed = [r["error_max_abs_m"] * 1e6 for r in result["runs"]]
     diverged = sum(e > DIVERGED_M * 1e6 for e in per_seed)
+    lag_ms = max(result["dead_zone_lag_s"], default=math.nan) * 1e3
     return (f"{max(per_seed):9.1f} {statistics.median(per_seed):8.1f} "
-            f"{diverged:>3}/{len(per_seed)}")
+            f"{diverged:>3}/{len(per_seed)} {lag_ms:6.1f}")
 
 
 def main() -> None:
@@ -67,7 +70,8 @@ def main() -> None:
           f"{args.first_seed + args.seeds - 1} x {args.duration:g} s, paper sine with random "
           f"phase, {args.loop_rate_hz or 1000:g} Hz loop"
           + "".join(f", --set {a}" for a in args.set))
-    print("# per scenario: worst max|e| µm, median max|e| µm, seeds in an end-stop limit cycle")
+    print("# per scenario: worst max|e| µm, median max|e| µm, seeds in an end-stop limit cycle, "
+          "worst dead-zone lag ms")
     print(" | ".join(["combination", *args.scenarios]))
     t0 = time.perf_counter()
     for combo in itertools.product(*axes):
