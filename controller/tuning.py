@@ -10,9 +10,9 @@ is checked, so a misspelt key is an error there too, and are recorded in ``Tunin
 from __future__ import annotations
 
 import math
-from pathlib import Path
 import tomllib
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any, NamedTuple
 
 from controller import actuator as act
@@ -96,8 +96,8 @@ def _feedback(tab: dict, src: str, freeze: float) -> pid.PIDParams | None:
     form = tab.get("feedback", "pid" if "pid" in tab else "paper")
     if form not in ("pid", "paper"):
         raise TuningError(f"{src}: key 'feedback' must be \"pid\" or \"paper\", got {form!r}")
-    p = _pid(table(tab, "pid", src), src, freeze) if form == "pid" or "pid" in tab else None
-    return p if form == "pid" else None
+    checked = _pid(table(tab, "pid", src), src, freeze) if form == "pid" or "pid" in tab else None
+    return checked if form == "pid" else None
 
 
 def _common(doc: dict, src: str) -> dict[str, Any]:
@@ -152,7 +152,8 @@ class _Read(dict):
 
 
 def _override(doc: dict[str, Any], assignment: str) -> None:
-    """Apply one ``section.key=value`` (value in TOML syntax) to the parsed file ``doc``."""
+    """Apply one ``section.key=value`` (a TOML value, or a bare word as a string) to the parsed
+    file ``doc``."""
     name, sep, text = assignment.partition("=")
     keys = name.strip().split(".")
     if not sep or len(keys) < 2 or not all(keys):
