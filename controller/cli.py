@@ -101,7 +101,8 @@ def run_descriptor(args: argparse.Namespace, tuning, bench_id: str) -> dict:
     law_params = getattr(tuning, args.law)
     return {"bench_id": bench_id, "law": args.law, "profile": args.profile, "seed": args.seed,
             "duration_s": args.duration, "fidelity": args.fidelity,
-            "tuning_file": tuning.source, "friction_file": args.friction,
+            "tuning_file": tuning.source, "tuning_set": list(tuning.overrides),
+            "friction_file": args.friction,
             "law_params": law_params._asdict(), "estimator": tuning.estimator._asdict(),
             "period_s": tuning.period_s, "software": f"valvebench {daq.__version__}",
             "host": platform.node(),

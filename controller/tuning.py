@@ -4,7 +4,7 @@ Every value in the packaged ``tuning.toml`` states its source in a comment; the 
 in ``docs/controller-tuning.md``. Errors are :class:`TuningError` (a ValueError) naming the
 file and the key. Relative friction-file paths are resolved against the tuning file's folder.
 Overrides (``--set SECTION.KEY=VALUE`` on the command line) replace values of the file before it
-is checked, so a misspelt key is an error there too, and are recorded in ``Tuning.source``.
+is checked, so a misspelt key is an error there too, and are kept in ``Tuning.overrides``.
 """
 
 from __future__ import annotations
@@ -43,7 +43,8 @@ class Tuning(NamedTuple):
     main_stage_map: act.MainStageMap
     two_stage_map: act.TwoStageMap
     identify: "IdentifyTuning"
-    source: str
+    source: str  # the tuning file's path
+    overrides: tuple[str, ...] = ()  # the ``section.key=value`` applied to it
 
 
 class IdentifyTuning(NamedTuple):
@@ -178,12 +179,11 @@ def load_tuning(path: str | Path | None = None, friction: Friction | None = None
     """Read a tuning file (None = the packaged one); ``friction`` overrides the friction files,
     ``overrides`` are ``section.key=value`` assignments applied to the file first."""
     path = Path(path) if path is not None else DEFAULT
-    src, base = str(path), path.parent
+    base, overrides = path.parent, tuple(overrides)
     raw = read_toml(path, TuningError)
     for assignment in overrides:
         _override(raw, assignment)
-    if overrides:
-        src += " --set " + " --set ".join(overrides)
+    src = " --set ".join((str(path), *overrides))  # errors name the overrides too
     doc = _Read(raw)
     try:
         c = _common(doc, src)
@@ -213,7 +213,8 @@ def load_tuning(path: str | Path | None = None, friction: Friction | None = None
     unknown = doc.unread()
     if unknown:
         raise TuningError(f"{src}: unknown key(s) {unknown}")
-    return Tuning(c["period"], c["lead"], est, p_pid, p_ff, p_ad, ms, ts, p_id, src)
+    return Tuning(c["period"], c["lead"], est, p_pid, p_ff, p_ad, ms, ts, p_id, str(path),
+                  overrides)
 
 
 def at_loop_rate(tuning: Tuning, rate_hz: float) -> Tuning:

@@ -219,8 +219,8 @@ def test_tuning_overrides_replace_values_and_are_checked_like_the_file() -> None
                                "adaptive.ramp_s=0"])
     assert (t.feedforward.pid.k_p, t.estimator.q, t.adaptive.ramp_s) == (5e5, 1e-3, 0.0)
     assert t.pid == TUNING.pid and t.adaptive.pid == TUNING.adaptive.pid
-    assert t.source.endswith("--set feedforward.pid.k_p=5e5 --set estimator.q = 1e-3 "
-                             "--set adaptive.ramp_s=0")
+    assert t.source == TUNING.source  # the file's path: the recorder attaches that file
+    assert t.overrides == ("feedforward.pid.k_p=5e5", "estimator.q = 1e-3", "adaptive.ramp_s=0")
     with pytest.raises(TuningError, match=r"unknown key\(s\) \['feedforward\.pid\.kp'\]"):
         load_tuning(overrides=["feedforward.pid.kp=5e5"])
     with pytest.raises(TuningError, match=r"--set 'nope\.pid\.k_p=1': no table \[nope\]"):
@@ -251,3 +251,17 @@ def test_adaptive_feedback_form_is_chosen_by_key() -> None:
         load_tuning(overrides=["adaptive.feedback=pd"])
     with pytest.raises(TuningError, match=r"unknown key\(s\) \['adaptive\.pid\.T_j'\]"):
         load_tuning(overrides=["adaptive.feedback=paper", "adaptive.pid.T_j=1"])
+
+
+def test_run_descriptor_names_the_tuning_file_and_its_overrides_apart() -> None:
+    """The recorder attaches the file ``tuning_file`` names, so it must stay a path."""
+    import argparse
+    from pathlib import Path
+
+    from controller.cli import run_descriptor
+    t = load_tuning(overrides=["pid.k_p=5e5"])
+    args = argparse.Namespace(law="pid", profile="paper_sine", seed=0, duration=None,
+                              fidelity="main_stage", friction=None)
+    d = run_descriptor(args, t, "bench0")
+    assert Path(d["tuning_file"]).read_text() == Path(TUNING.source).read_text()
+    assert d["tuning_set"] == ["pid.k_p=5e5"] and d["law_params"]["k_p"] == 5e5

@@ -28,7 +28,9 @@ def test_run_descriptor_from_query_and_put_goes_into_the_metadata(zenoh_pair, tm
     rec = RecorderService(service, keys.bench_id, tmp_path / "out").start()
     try:
         wait_subscribed(client, keys.run)
-        assert list(client.liveliness().get(keys.alive("recorder"), timeout=2.0))
+        # the token is declared after the subscriber and may reach the client a moment later
+        assert wait_for(lambda: list(client.liveliness().get(keys.alive("recorder"),
+                                                             timeout=1.0)))
         assert wait_for(lambda: len(rec.attachments) == 1)
         client.put(keys.run, json.dumps({"law": "pid", "seed": 7}))
         assert wait_for(lambda: rec.messages[keys.run] == 1)
