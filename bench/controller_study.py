@@ -3,7 +3,8 @@ command path), as ``valvebench simulate`` runs it, one table per bench scenario.
 
     python bench/controller_study.py [--seeds 12] [--first-seed 0] [--duration 40]
                                      [--scenarios nominal drift …] [--laws adaptive …]
-                                     [--tuning FILE.toml] [--set SECTION.KEY=VALUE …]
+                                     [--tuning FILE.toml] [--friction FILE.toml]
+                                     [--set SECTION.KEY=VALUE …]
                                      [--loop-rate-hz 4000]
 
 Drift: bench F_s, F_c +30 % over 10..15 s, adaptive estimates start 30 % low, feed-forward
@@ -21,6 +22,7 @@ import platform
 import time
 
 from analysis.comparison import format_table
+from controller.cli import add_tuning_arguments
 from controller.compare import Scenario, compare
 from controller.tuning import LAWS
 
@@ -38,9 +40,7 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=12, help="how many seeds")
     ap.add_argument("--first-seed", type=int, default=0, help="seeds FIRST..FIRST+N-1 (hold-out)")
     ap.add_argument("--laws", nargs="+", default=list(LAWS), choices=LAWS)
-    ap.add_argument("--tuning", help="controller tuning file (default: packaged)")
-    ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                    help="override a tuning value (repeatable), as `valvebench simulate --set`")
+    add_tuning_arguments(ap)  # --tuning, --friction, --set, as `valvebench simulate`
     ap.add_argument("--duration", type=float, default=40.0)
     ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=SCENARIOS)
     ap.add_argument("--loop-rate-hz", type=float, help="sample and control rate (default: 1 kHz)")
@@ -54,7 +54,7 @@ def main() -> None:
         t0 = time.perf_counter()
         seeds = tuple(range(args.first_seed, args.first_seed + args.seeds))
         sc = Scenario(laws=tuple(args.laws), seeds=seeds, duration_s=args.duration,
-                      tuning=args.tuning, tuning_set=tuple(args.set),
+                      tuning=args.tuning, tuning_set=tuple(args.set), friction=args.friction,
                       loop_rate_hz=args.loop_rate_hz, **SCENARIOS[name])
         result = compare(sc)
         print(f"\n## {name} ({time.perf_counter() - t0:.0f} s)")

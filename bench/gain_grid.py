@@ -23,6 +23,7 @@ import platform
 import statistics
 import time
 
+from controller.cli import add_tuning_arguments
 from controller.compare import Scenario, compare
 from controller.tuning import LAWS
 
@@ -42,6 +43,7 @@ def grid_axis(text: str) -> list[str]:
 def row(law: str, scenario: str, assignments: tuple[str, ...], args: argparse.Namespace) -> str:
     seeds = tuple(range(args.first_seed, args.first_seed + args.seeds))
     sc = Scenario(laws=(law,), seeds=seeds, duration_s=args.duration,
+                  tuning=args.tuning, friction=args.friction,
                   tuning_set=(*args.set, *assignments), loop_rate_hz=args.loop_rate_hz,
                   **SCENARIOS[scenario])
     result = compare(sc)[law]
@@ -56,8 +58,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--law", choices=LAWS, default="feedforward")
     ap.add_argument("--grid", action="append", required=True, metavar="SECTION.KEY=V1,V2,...")
-    ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                    help="fixed override applied to every combination")
+    add_tuning_arguments(ap)  # --tuning, --friction, and --set for every combination
     ap.add_argument("--seeds", type=int, default=4)
     ap.add_argument("--first-seed", type=int, default=0)
     ap.add_argument("--duration", type=float, default=40.0)
