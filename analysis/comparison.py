@@ -10,13 +10,25 @@ from typing import Any
 PAPER_BANDS = {"adaptive": (-4.23e-5, 5.91e-5), "feedforward": (-1.51e-4, 0.76e-4)}
 
 
+#: sliding-quality figures aggregated as their worst seed
+SLIDING_WORST = ("sliding_velocity_error_rms_m_s", "reverse_motion_share", "chatter_amplitude_m",
+                 "current_ripple_a", "measured_sliding_velocity_error_rms_m_s")
+
+
 def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
-    """Figures over seeds: envelope of the bands, worst max |e|, RMS of RMS, all lags."""
+    """Figures over seeds: envelope of the bands, worst max |e|, RMS of RMS, all lags, the worst
+    seed's sliding quality (the chatter frequency is that of the seed with the largest line)."""
     def band(key: str) -> list[float]:
         return [min(r[key][0] for r in runs), max(r[key][1] for r in runs)]
 
     def every(key: str) -> list[float]:
         return [x for r in runs for x in r[key]]
+
+    def worst(key: str) -> float | None:
+        values = [r[key] for r in runs if r.get(key) is not None]
+        return max(values) if values else None
+
+    chatter = max(runs, key=lambda r: r.get("chatter_amplitude_m") or 0.0)
 
     return {
         "seeds": [r["seed"] for r in runs], "ground_truth": all(r["ground_truth"] for r in runs),
@@ -30,6 +42,8 @@ def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
                                           / len(runs)),
         "dead_zone_lag_s": every("dead_zone_lag_s"),
         "reversal_dwell_s": every("reversal_dwell_s"),
+        **{key: worst(key) for key in SLIDING_WORST},
+        "chatter_freq_hz": chatter.get("chatter_freq_hz"),
         "runs": runs,
     }
 
@@ -38,7 +52,7 @@ def format_table(result: dict[str, Any]) -> str:
     """A human-readable comparison (µm, ms), the paper's simulated bands beside."""
     head = (f"{'law':<12} {'true band [µm]':>18} {'max|e| µm':>9} {'rms µm':>7} "
             f"{'measured band [µm]':>20} {'dz lag max ms':>13} {'dwell max ms':>12} "
-            f"{'paper band [µm]':>17}")
+            f"{'paper band [µm]':>17} {'v err mm/s':>10} {'reverse %':>9} {'chatter':>14}")
     lines = [head, "-" * len(head)]
     for law, r in result.items():
         paper = PAPER_BANDS.get(law)
@@ -46,11 +60,23 @@ def format_table(result: dict[str, Any]) -> str:
             f"{law:<12} {_band(r['error_band_m']):>18} {r['error_max_abs_m'] * 1e6:>9.1f} "
             f"{r['error_rms_m'] * 1e6:>7.2f} {_band(r['measured_error_band_m']):>20} "
             f"{_max_ms(r['dead_zone_lag_s']):>13} {_max_ms(r['reversal_dwell_s']):>12} "
-            f"{_band(paper) if paper else '—':>17}")
+            f"{_band(paper) if paper else '—':>17} {_scaled(r.get('sliding_velocity_error_rms_m_s'), 1e3, 3):>10} "
+            f"{_scaled(r.get('reverse_motion_share'), 1e2, 1):>9} {_chatter(r):>14}")
     seeds = next(iter(result.values()))["seeds"]
     lines.append(f"seeds {seeds[0]}..{seeds[-1]} ({len(seeds)}); true error from the bench's "
-                 "ground truth after the settling window")
+                 "ground truth after the settling window; sliding (|v_ref| > 1 mm/s, outside the "
+                 "centre band): velocity error RMS, share moving against the reference, the "
+                 "position error's dominant line above 20 Hz (worst seed)")
     return "\n".join(lines)
+
+
+def _scaled(value: float | None, scale: float, digits: int) -> str:
+    return "—" if value is None else f"{value * scale:.{digits}f}"
+
+
+def _chatter(r: dict[str, Any]) -> str:
+    amp, freq = r.get("chatter_amplitude_m"), r.get("chatter_freq_hz")
+    return "—" if amp is None or freq is None else f"{amp * 1e6:.1f} µm@{freq:.0f}Hz"
 
 
 def _band(b) -> str:

@@ -27,12 +27,14 @@ class MetricOptions:
 
 def run_tables_to_signals(state: pd.DataFrame, sample: pd.DataFrame,
                           truth: pd.DataFrame | None = None) -> pd.DataFrame:
-    """One row per answered sample, indexed by run time (s): x_ref, v_ref, x_meas, v_hat and,
-    with ground truth, x_true and v_true."""
+    """One row per answered sample, indexed by run time (s): x_ref, v_ref, x_meas, v_hat, the
+    measured pilot current (A) and, with ground truth, x_true and v_true."""
     st = _unique(state, "sample_seq").set_index("stamp_ns")
     out = pd.DataFrame({"x_ref": st["x_ref_m"], "v_ref": st["v_ref_m_s"],
                         "v_hat": st["v_hat_m_s"]})
-    out["x_meas"] = _unique(sample, "seq").set_index("stamp_ns")["position_m"]
+    smp = _unique(sample, "seq").set_index("stamp_ns")
+    out["x_meas"] = smp["position_m"]
+    out["current"] = smp["pilot_current_a"]
     if truth is not None and len(truth):
         tr = _unique(truth, "stamp_ns").set_index("stamp_ns")
         out["x_true"] = tr["position_m"]
@@ -57,7 +59,7 @@ def run_metrics(signals: pd.DataFrame, opts: MetricOptions = MetricOptions()) ->
     (``error_*``, ``dead_zone_*``, ``reversal_*``), and on the measured position
     (``measured_*``). Without ground truth the unprefixed keys are the measured ones."""
     kw = dict(dead_band_m=opts.dead_band_m, dwell_threshold_m_s=opts.dwell_threshold_m_s,
-              settle_s=opts.settle_s, v_ref=signals["v_ref"])
+              settle_s=opts.settle_s, v_ref=signals["v_ref"], current_a=signals.get("current"))
     measured = summarise(signals["x_ref"], signals["x_meas"], v_hat=signals["v_hat"], **kw)
     has_truth = "x_true" in signals and signals["x_true"].notna().all()
     main = summarise(signals["x_ref"], signals["x_true"], v_hat=signals["v_true"], **kw) \

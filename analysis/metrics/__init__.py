@@ -12,6 +12,7 @@ from .dead_zone import DeadZoneLag, Passage, dead_zone_lag
 from .errors import EmptyWindowError, MetricsError, MisalignedInputError, NonFiniteInputError
 from .health import EventCounts, SampleGaps, event_counts, sample_gaps
 from .reversal import Reversal, ReversalDwell, reversal_dwell
+from .sliding import Sliding, sliding_quality
 from .summary import summarise, summarise_health
 from .velocity import estimate_velocity
 
@@ -19,5 +20,5 @@ __all__ = [
     "ErrorBand", "error_band", "DeadZoneLag", "Passage", "dead_zone_lag", "EmptyWindowError",
     "MetricsError", "MisalignedInputError", "NonFiniteInputError", "EventCounts", "SampleGaps",
     "event_counts", "sample_gaps", "Reversal", "ReversalDwell", "reversal_dwell", "summarise",
-    "summarise_health", "estimate_velocity",
+    "summarise_health", "estimate_velocity", "Sliding", "sliding_quality",
 ]

@@ -12,6 +12,7 @@ from .band import DEFAULT_SETTLE_S, error_band
 from .dead_zone import dead_zone_lag
 from .health import event_counts, sample_gaps
 from .reversal import DEFAULT_MIN_SPACING_S, reversal_dwell
+from .sliding import sliding_quality
 from .velocity import DEFAULT_SMOOTHING_S
 
 
@@ -20,8 +21,11 @@ def summarise(x_ref: pd.Series, x_m: pd.Series, *, dead_band_m: float,
               v_ref: pd.Series | None = None, settle_s: float = DEFAULT_SETTLE_S,
               window_s: tuple[float, float] | None = None,
               min_spacing_s: float = DEFAULT_MIN_SPACING_S,
-              smoothing_s: float = DEFAULT_SMOOTHING_S) -> dict[str, Any]:
-    """Error band, dead-zone lag and reversal dwell of ``x_m`` against ``x_ref`` as a flat dict.
+              smoothing_s: float = DEFAULT_SMOOTHING_S,
+              current_a: pd.Series | None = None) -> dict[str, Any]:
+    """Error band, dead-zone lag, reversal dwell and, given ``v_hat`` and ``v_ref``, the sliding
+    quality (:func:`~.sliding.sliding_quality`; ``current_a`` adds the current ripple) of ``x_m``
+    against ``x_ref`` as a flat dict.
 
     Arguments as for :func:`error_band`, :func:`dead_zone_lag` and :func:`reversal_dwell`.
     ``dead_zone_lag_s`` and ``reversal_dwell_s`` list the completed passages/reversals only
@@ -31,7 +35,7 @@ def summarise(x_ref: pd.Series, x_m: pd.Series, *, dead_band_m: float,
     dz = dead_zone_lag(x_ref, x_m, dead_band_m=dead_band_m)
     rd = reversal_dwell(x_ref, threshold_m_s=dwell_threshold_m_s, v_hat=v_hat, x_m=x_m,
                         v_ref=v_ref, min_spacing_s=min_spacing_s, smoothing_s=smoothing_s)
-    return {
+    out = {
         "error_band_m": list(band.band), "error_rms_m": band.rms, "error_mean_m": band.mean,
         "error_max_abs_m": band.max_abs, "error_p1_m": band.p1, "error_p99_m": band.p99,
         "error_n_samples": band.n_samples, "error_window_s": list(band.window),
@@ -48,6 +52,22 @@ def summarise(x_ref: pd.Series, x_m: pd.Series, *, dead_band_m: float,
         "reversal_incomplete": rd.n_incomplete,
         "reversal_incomplete_t_s": [r.t_reversal_s for r in rd.reversals if not r.completed],
     }
+    if v_hat is not None and v_ref is not None and window_s is None:
+        out.update(_sliding(x_ref, v_ref, x_m, v_hat, current_a, dead_band_m, settle_s))
+    return out
+
+
+def _sliding(x_ref: pd.Series, v_ref: pd.Series, x_m: pd.Series, v_m: pd.Series,
+             current_a: pd.Series | None, dead_band_m: float, settle_s: float) -> dict[str, Any]:
+    sq = sliding_quality(x_ref, v_ref, x_m, v_m, current_a=current_a,
+                         centre_band_m=dead_band_m, settle_s=settle_s)
+    return {"sliding_n_samples": sq.n_samples,
+            "sliding_velocity_error_rms_m_s": _json(sq.velocity_error_rms_m_s),
+            "reverse_motion_share": _json(sq.reverse_motion_share),
+            "chatter_freq_hz": _json(sq.chatter_freq_hz),
+            "chatter_amplitude_m": _json(sq.chatter_amplitude_m),
+            "chatter_rms_m": _json(sq.chatter_rms_m),
+            "current_ripple_a": _json(sq.current_ripple_a)}
 
 
 def summarise_health(samples: pd.DataFrame | None = None, events: pd.DataFrame | None = None,

@@ -1,6 +1,6 @@
 """Closed loop on the simulated bench, through the daq's own frame and command path
-(controller.compare.run_tables): no divergence, and the adaptive law beats the baselines (a
-target now missed, marked xfail below).
+(controller.compare.run_tables): no divergence, the linearised loop's verdict on smoothness
+holds on the nonlinear bench, and issue #14's targets (missed today, marked xfail below).
 
 Short runs only; the long comparison is ``valvebench simulate`` / bench/controller_study.py.
 """
@@ -67,43 +67,67 @@ def test_no_divergence_over_20_seeds_and_four_benches():
         assert all(v == 1.0 for v in r.values()), f"{where}: estimate outside its bounds {r}"
 
 
-# Targets of issue #3 that the adaptive law misses on the trapezoidal bench (daq/sim/lugre.py):
-# the paper sine's 0.2-2.4 mm/s slide in the Stribeck region stick-slips. At 1 kHz (~2 ms of
-# loop delay) the stiffest loop that stays out of a limit cycle is the feed-forward baseline's
-# 1e6 N/m PID, which the adaptive law now shares ([adaptive.pid]); each slip then costs about
-# 40-55 um for both laws alike (docs/controller-tuning.md section 9). strict: when a change
-# meets them, these fail and must be unmarked.
-TARGET_MISSED = pytest.mark.xfail(strict=True, reason="#3: slips cost ~50 um at 1 kHz")
+# Targets of issue #14, missed today (docs/controller-tuning.md section 11). At 1 kHz with ~2 ms
+# of loop delay every default loop is linearly unstable about sliding (bench/loop_linear.py:
+# spectral radius 1.4-1.9) and sits in a ~140 Hz limit cycle that re-sticks every period;
+# softer, linearly stable loops slide smoothly but slip ~230 um at the preloaded centre crossing.
+# strict: when a change meets them, these fail and must be unmarked.
+TARGET_MISSED = pytest.mark.xfail(strict=True, reason="#14: chatter / crossing slips at 1 kHz")
 
 
 @TARGET_MISSED
-def test_adaptive_beats_baselines_on_a_short_run():
-    """Paper sine, 12 s, random phase (seed 3), true error after 2 s."""
-    sc = Scenario(duration_s=12.0)
-    err = {law: run_one(sc, law, 3)["error_max_abs_m"] for law in ("pid", "feedforward",
-                                                                    "adaptive")}
-    assert err["adaptive"] < 12e-6
-    assert err["adaptive"] < 0.6 * err["feedforward"] and err["adaptive"] < 0.5 * err["pid"]
+@pytest.mark.parametrize("law", ["pid", "feedforward", "adaptive"])
+def test_every_law_slides_smoothly(law: str):
+    """Sliding (|v_ref| > 1 mm/s, outside the centre band), on the bench's true velocity: at
+    most 1 % of the samples against the reference, velocity error RMS at most 0.3 mm/s."""
+    m = run_one(Scenario(duration_s=12.0), law, 3)
+    assert m["reverse_motion_share"] <= 0.01
+    assert m["sliding_velocity_error_rms_m_s"] <= 0.3e-3
 
 
 @TARGET_MISSED
 def test_adaptive_beats_feedforward_under_drift():
     """Bench F_s, F_c +30 % over 10..15 s; feed-forward keeps the identified values, the
-    adaptive estimates start 30 % low. 3 seeds x 20 s."""
+    adaptive estimates start 30 % low. 3 seeds x 20 s: within 25 µm, 1.5x better."""
     sc = Scenario(duration_s=20.0, drift=(1.3, 10.0, 15.0), start_scale=0.7)
     worst = {law: max(run_one(sc, law, seed)["error_max_abs_m"] for seed in (1, 2, 3))
              for law in ("feedforward", "adaptive")}
     assert worst["adaptive"] < 25e-6
-    assert worst["feedforward"] > 2.0 * worst["adaptive"]
+    assert worst["feedforward"] > 1.5 * worst["adaptive"]
 
 
 @TARGET_MISSED
-def test_adaptive_tracks_drift_from_30_percent_off():
-    """Estimates start at 0.7x while the bench drifts +30 %: σ̂0 ends near 1.3x."""
-    t = run_tables(Scenario(duration_s=8.0, drift=(1.3, 2.0, 5.0), start_scale=0.7),
-                   "adaptive", 1)
-    s0 = t.state["sigma0_hat_n_m"].iloc[-1] / TUNING.adaptive.start[0]
-    assert 1.1 < s0 < 1.5
+@pytest.mark.parametrize("start", [0.7, 1.3])
+def test_adaptive_estimate_converges_and_stays_off_its_bounds(start: float):
+    """From a start 30 % off, σ̂0 moves towards the truth over 30 s and is not parked on a
+    projection bound (they scale with the start)."""
+    st = run_tables(Scenario(duration_s=30.0, start_scale=start), "adaptive", 1).state
+    truth = TUNING.adaptive.start[0]
+    s0 = st["sigma0_hat_n_m"].to_numpy()
+    lo, hi = (b * start for b in TUNING.adaptive.s0_bounds)
+    assert abs(s0[-1] / truth - 1.0) < 0.5 * abs(start - 1.0)
+    assert lo * 1.05 < s0.min() and s0.max() < hi * 0.95
+
+
+def test_linear_stability_predicts_the_simulated_smoothness():
+    """controller.linear against the nonlinear bench: the default feed-forward loop (10^6 N/m,
+    spectral radius > 1 about sliding at the paper sine's speeds) chatters, a soft one
+    (10^5 N/m, T_d = 4 ms, radius < 1) slides; 12 s, seed 3, true velocity."""
+    from controller.linear import plant_rows, sliding_radius
+    from daq.sim.params import load_params
+
+    soft = ("feedforward.pid.k_p=1e5", "feedforward.pid.T_d=4e-3")
+    rows = plant_rows(load_params()).values()
+    soft_pid = TUNING.feedforward.pid._replace(k_p=1e5, T_d=4e-3)
+    for pid, expect_stable in ((TUNING.feedforward.pid, False), (soft_pid, True)):
+        radius = max(sliding_radius(row, v, pid, TUNING.estimator, TUNING.period_s)
+                     for row in rows for v in (1e-3, 2.36e-3))
+        assert (radius < 1.0) == expect_stable
+    stiff = run_one(Scenario(duration_s=12.0), "feedforward", 3)
+    smooth = run_one(Scenario(duration_s=12.0, tuning_set=soft), "feedforward", 3)
+    assert stiff["reverse_motion_share"] > 0.2 and stiff["chatter_freq_hz"] > 100.0
+    assert smooth["reverse_motion_share"] < 0.01
+    assert smooth["chatter_rms_m"] < 0.5 * stiff["chatter_rms_m"]
 
 
 @pytest.mark.parametrize("law", ["pid", "feedforward", "adaptive"])

@@ -1,0 +1,62 @@
+"""The three laws' loops linearised about steady sliding (controller.linear): per law, direction
+and reference speed, the closed loop's spectral radius (> 1: the loop cannot slide smoothly at
+that speed, it stick-slips or chatters).
+
+    python bench/loop_linear.py [--tuning FILE.toml] [--set SECTION.KEY=VALUE …]
+                                [--friction-scale 0.7] [--rate-hz 2000]
+
+The feed-forward and adaptive laws' friction and preload terms are driven by the reference and
+do not enter the linearised loop, so each law's radius is that of its PID ([pid],
+[feedforward.pid], [adaptive.pid]) on the Kalman filter. The paper sine slides at up to
+2.36 mm/s; a slip runs through the faster speeds of the Stribeck slope (up to ~20 mm/s), so a
+loop that is stable there too does not let a perturbation grow into a slip.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from controller.cli import add_tuning_arguments, tuning_from
+from controller.linear import open_loop_growth, plant_rows, sliding_radius
+from controller.tuning import LAWS, Tuning
+from daq.sim.params import load_params, scaled_friction
+
+SPEEDS_MM_S = (0.5, 1, 1.6, 2.36, 3.2, 5, 8, 12.5, 20)
+
+
+def law_pid(tuning: Tuning, law: str):
+    return {"pid": tuning.pid, "feedforward": tuning.feedforward.pid,
+            "adaptive": tuning.adaptive.pid}[law]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_tuning_arguments(ap)
+    ap.add_argument("--friction-scale", type=float, default=1.0, help="bench friction x this")
+    ap.add_argument("--rate-hz", type=float, help="loop rate (default: the tuning's)")
+    args = ap.parse_args()
+    tuning = tuning_from(args)
+    params = load_params()
+    f = args.friction_scale
+    if f != 1.0:
+        params = scaled_friction(params, fs=f, fc=f, sigma0=f, sigma1=f, sigma2=f)
+    t = 1.0 / args.rate_hz if args.rate_hz else tuning.period_s
+    rows = plant_rows(params)
+    print(f"# loop {1 / t:g} Hz, bench friction x{f:g}; spectral radius per speed (mm/s), "
+          "* unstable; open-loop growth rate of the spool's sliding (1/s) in the first lines")
+    for name, row in rows.items():
+        print(f"{'growth ' + name:<22}", " ".join(f"{v:>5g}:{open_loop_growth(row, v * 1e-3):+5.0f}"
+                                                 for v in SPEEDS_MM_S))
+    for law in LAWS:
+        if law == "adaptive" and tuning.adaptive.pid is None:
+            print(f"{law:<12} feedback = \"paper\": not a PID, not linearised here")
+            continue
+        pid = law_pid(tuning, law)
+        for name, row in rows.items():
+            cells = [sliding_radius(row, v * 1e-3, pid, tuning.estimator, t) for v in SPEEDS_MM_S]
+            print(f"{law + ' ' + name:<22}", " ".join(
+                f"{v:>5g}:{r:.3f}{'*' if r >= 1 else ' '}" for v, r in zip(SPEEDS_MM_S, cells)))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,121 @@
+"""The control loop linearised about steady sliding: is a PID loop stable at speed v0?
+
+Plant (main stage): m_m·v̇ = F_a − k_mk·x − F_f, LuGre linearised at v0 > 0
+(ż = (v0·g'/g)·δv − (σ0·v0/g)·δz, F_f = σ0·z + σ1·ż + σ2·v), F_a the first-order amplifier
+lag of the command, held over one period and acting one period after the sample it answers.
+State (x, v, z, F_a), deviations from sliding along the reference.
+
+Controller: the steady-state constant-velocity Kalman filter on the position, then the PID of
+:mod:`controller.laws.pid` (T_d on v̂, the integrator included), optionally with the
+identification law's lead on the command. The friction and preload feed-forward terms of the
+feed-forward and adaptive laws are driven by the reference, so they do not enter the loop; the
+adaptation is slow against the loop and is left out.
+
+The closed loop's spectral radius < 1 means the sliding equilibrium at v0 is linearly stable;
+> 1 means the loop cannot hold that speed (a stick-slip or chatter limit cycle follows).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from scipy.linalg import expm, solve_discrete_are
+
+from controller.estimator import EstimatorParams
+from controller.laws.pid import PIDParams
+
+
+class SlidingPlant(NamedTuple):
+    """What the linearisation needs of a bench (SI; one friction row's magnitudes)."""
+
+    fs: float  # static friction F_s (N)
+    fc: float  # Coulomb friction F_c (N)
+    vs: float  # Stribeck speed v_s (m/s)
+    sigma0: float  # bristle stiffness (N/m)
+    sigma1: float  # bristle damping (N·s/m)
+    sigma2: float  # viscous friction (N·s/m)
+    mass: float  # main spool mass (kg)
+    spring: float  # centring spring (N/m)
+    lag: float  # amplifier lag (s)
+
+
+def plant_rows(params) -> dict[str, SlidingPlant]:
+    """The two directions of a bench's parameters (:func:`daq.sim.params.load_params`)."""
+    fr, ms = params.friction, params.main_stage
+    return {name: SlidingPlant(abs(r.fs_n), abs(r.fc_n), abs(r.vs_m_s), fr.positive.sigma0_n_m,
+                               r.sigma1_n_s_m, r.sigma2_n_s_m, ms.mass_kg, ms.spring_n_m,
+                               params.actuator.lag_s)
+            for name, r in (("positive", fr.positive), ("negative", fr.negative))}
+
+
+def continuous(p: SlidingPlant, v0: float) -> tuple[np.ndarray, np.ndarray]:
+    """Continuous (A, B) in the state (x, v, z, F_a) about sliding at speed v0 > 0 (m/s)."""
+    e = math.exp(-(v0 / p.vs) ** 2)
+    g, dg = p.fc + (p.fs - p.fc) * e, -2.0 * v0 / p.vs**2 * (p.fs - p.fc) * e
+    lam, cv = p.sigma0 * v0 / g, v0 * dg / g
+    a = np.zeros((4, 4))
+    a[0, 1] = 1.0
+    a[1] = [-p.spring / p.mass, -(p.sigma1 * cv + p.sigma2) / p.mass,
+            -(p.sigma0 - p.sigma1 * lam) / p.mass, 1.0 / p.mass]
+    a[2, 1:3] = cv, -lam
+    a[3, 3] = -1.0 / p.lag
+    return a, np.array([[0.0], [0.0], [0.0], [1.0 / p.lag]])
+
+
+def open_loop_growth(p: SlidingPlant, v0: float) -> float:
+    """Largest real part (1/s) of the spool's own dynamics at v0: > 0 on the Stribeck slope."""
+    a, _ = continuous(p, v0)
+    return float(max(np.linalg.eigvals(a[:3, :3]).real))
+
+
+def discretise(a: np.ndarray, b: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-order-hold discretisation over one period t (s)."""
+    n = len(a)
+    e = expm(np.block([[a, b], [np.zeros((1, n + 1))]]) * t)
+    return e[:n, :n], e[:n, n:]
+
+
+def pid_controller(pid: PIDParams, est: EstimatorParams, t: float, *, t_d: float | None = None,
+                   lead: float = 0.0):
+    """The PID on the steady-state Kalman filter as (Ac, Bc, Cc, Dc) from y = x_m to the command
+    u_k = Cc·c_k + Dc·y_k, c_k = Ac·c_(k−1) + Bc·y_k; state c = (x̂, v̂, ∫e, previous PID output).
+
+    ``t_d`` overrides pid.T_d (a speed fade); ``lead`` is β of u = (1 + β)·u_pid − β·u_pid,prev.
+    """
+    f = np.array([[1.0, t], [0.0, 1.0]])
+    h = np.array([[1.0, 0.0]])
+    q = est.q * np.array([[t**3 / 3, t**2 / 2], [t**2 / 2, t]])
+    pp = solve_discrete_are(f.T, h.T, q, np.array([[est.r_m2]]))
+    kg = pp @ h.T / (h @ pp @ h.T + est.r_m2)
+    akf = (np.eye(2) - kg @ h) @ f
+    ki = pid.k_p / pid.T_i if math.isfinite(pid.T_i) else 0.0
+    td = pid.T_d if t_d is None else t_d
+    # u_pid = −k_p·x̂ − k_p·T_d·v̂ + (k_p/T_i)·I, I_k = I_(k−1) − T·x̂_k
+    pid_row = np.array([-pid.k_p, -pid.k_p * td, ki, 0.0])
+    ac, bc = np.zeros((4, 4)), np.zeros((4, 1))
+    ac[:2, :2], bc[:2, 0] = akf, kg[:, 0]
+    ac[2, :2], ac[2, 2], bc[2, 0] = -t * akf[0], 1.0, -t * kg[0, 0]
+    ac[3] = pid_row
+    cc = (1.0 + lead) * pid_row - lead * np.eye(4)[3]
+    return ac, bc, cc[None, :], np.zeros((1, 1))
+
+
+def spectral_radius(ad: np.ndarray, bd: np.ndarray, ctrl) -> float:
+    """Spectral radius of plant (ad, bd) in closed loop with ``ctrl``, one period of delay."""
+    ac, bc, cc, dc = ctrl
+    n, nc = len(ad), len(ac)
+    c = np.zeros((1, n))
+    c[0, 0] = 1.0
+    m = np.zeros((n + 1 + nc, n + 1 + nc))  # plant, command acting now (w), controller
+    m[:n, :n], m[:n, n:n + 1] = ad, bd
+    m[n, :n], m[n, n + 1:] = (cc @ bc @ c + dc @ c)[0], (cc @ ac)[0]
+    m[n + 1:, :n], m[n + 1:, n + 1:] = bc @ c, ac
+    return float(max(abs(np.linalg.eigvals(m))))
+
+
+def sliding_radius(p: SlidingPlant, v0: float, pid: PIDParams, est: EstimatorParams,
+                   t: float, **kw) -> float:
+    """Closed-loop spectral radius of ``pid`` on ``p`` sliding at v0 (m/s), period t (s)."""
+    return spectral_radius(*discretise(*continuous(p, v0), t), pid_controller(pid, est, t, **kw))
