@@ -22,13 +22,11 @@ import pandas as pd
 from analysis.archive import (DEFAULT_CHANNELS, ArchiveError, RunArchive, peek_metadata,
                               read_run)
 from analysis.metrics import summarise_health
-from analysis.run import MetricOptions, run_metrics, run_tables_to_signals
+from analysis.run import SIGNAL_FIELDS, MetricOptions, run_metrics, run_tables_to_signals
 from daq.wire import ControlLaw
 
 #: the wire fields the analysis needs (estimates only for the figures)
-FIELDS = {"sample": ["seq", "stamp_ns", "position_m"],
-          "state": ["sample_seq", "stamp_ns", "x_ref_m", "v_ref_m_s", "v_hat_m_s", "law"],
-          "truth": ["stamp_ns", "position_m", "velocity_m_s"]}
+FIELDS = dict(SIGNAL_FIELDS, state=SIGNAL_FIELDS["state"] + ["law"])
 ESTIMATES = ["sigma0_hat_n_m", "sigma1_hat_n_s_m", "sigma_hat_n_s_m"]
 #: list-valued metrics kept in the row as a count (their max is a metric of its own)
 COUNTED = ("dead_zone_lag_s", "reversal_dwell_s")

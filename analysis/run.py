@@ -18,6 +18,12 @@ import pandas as pd
 from analysis.metrics import summarise
 
 
+#: the wire fields :func:`run_tables_to_signals` reads, per channel
+SIGNAL_FIELDS = {"sample": ["seq", "stamp_ns", "position_m", "pilot_current_a"],
+                 "state": ["sample_seq", "stamp_ns", "x_ref_m", "v_ref_m_s", "v_hat_m_s"],
+                 "truth": ["stamp_ns", "position_m", "velocity_m_s"]}
+
+
 @dataclass(frozen=True)
 class MetricOptions:
     dead_band_m: float = 50e-6  # centre dead band half width d (m)

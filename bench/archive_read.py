@@ -32,15 +32,13 @@ import numpy as np
 import pandas as pd
 
 from analysis.archive import read_run, record_dtype
-from analysis.run import run_metrics, run_tables_to_signals
+from analysis.run import SIGNAL_FIELDS, run_metrics, run_tables_to_signals
 from daq.wire import SAMPLE, STATE, TRUTH, BenchKeys
 from daq.wire.archive import RUN_METADATA
 
 FS = 1000  # Hz
 T0_NS = 1_797_000_000_000_000_000
-FIELDS = {"sample": ["seq", "stamp_ns", "position_m"],
-          "state": ["sample_seq", "stamp_ns", "x_ref_m", "v_ref_m_s", "v_hat_m_s"],
-          "truth": ["stamp_ns", "position_m", "velocity_m_s"]}
+FIELDS = SIGNAL_FIELDS
 
 
 def synthetic(n: int, seed: int = 0) -> dict[str, np.ndarray]:
