@@ -4,7 +4,9 @@ kernel that walks a chunk's records and copies fixed-size payload fields into co
 MCAP (https://mcap.dev/spec): magic, then records of opcode (u8) + body length (u64 LE) +
 body; a Chunk body holds message start/end times, uncompressed size and CRC, the
 compression name and the (compressed) records; a Message body is channel id (u16),
-sequence (u32), log time and publish time (u64), then the payload.
+sequence (u32), log time and publish time (u64), then the payload. Record types this reader
+does not know (opcodes 0x01–0x7F reserved for later MCAP versions, 0x80–0xFF for extensions)
+are skipped by their length, as the spec requires; only opcode 0x00 is invalid.
 """
 
 from __future__ import annotations
@@ -13,6 +15,8 @@ import json
 import struct
 import threading
 import zlib
+from bisect import bisect_right
+from dataclasses import dataclass, field
 from typing import Any, Iterable, Mapping
 
 import lz4.frame
@@ -22,7 +26,9 @@ from numba import njit
 
 MAGIC = b"\x89MCAP0\r\n"
 OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x02, 0x03, 0x04, 0x05, 0x06
-OP_MESSAGE_INDEX, OP_STATISTICS, OP_METADATA, OP_DATA_END = 0x07, 0x0B, 0x0C, 0x0F
+OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_STATISTICS, OP_METADATA = 0x07, 0x08, 0x0B, 0x0C
+OP_DATA_END = 0x0F
+KNOWN = frozenset(range(0x01, 0x10))  # the record types of MCAP version 0
 MESSAGE_HEAD = 2 + 4 + 8 + 8  # channel id, sequence, log time, publish time
 CHUNK_HEAD = 8 + 8 + 8 + 4 + 4 + 8  # times, records size and CRC, compression, records length
 SKIP, IN_PYTHON = -1, -2  # slot_of[channel id] for channels not copied by the kernel
@@ -37,10 +43,6 @@ class Damage(Exception):
         self.offset, self.reason = offset, reason
 
 
-class ChunkDamage(Damage):
-    """Damage inside a chunk (or a run of un-chunked messages) that was read in full."""
-
-
 def records(f, size: int, keep: Iterable[int]) -> Iterable[tuple[int, int, Any]]:
     """Top-level records from ``f``'s position: (opcode, offset, body bytes if opcode in
     ``keep`` else body length). Raises :class:`Damage` at a truncated or invalid record."""
@@ -53,8 +55,8 @@ def records(f, size: int, keep: Iterable[int]) -> Iterable[tuple[int, int, Any]]
         if len(head) < 9:
             raise Damage(offset, "truncated record header")
         op, length = head[0], int.from_bytes(head[1:], "little")
-        if op == 0 or 0x10 <= op < 0x80:
-            raise Damage(offset, f"invalid opcode 0x{op:02x}")
+        if op == 0:
+            raise Damage(offset, "invalid opcode 0x00")
         if length > size - offset - 9:
             raise Damage(offset, f"truncated record (opcode 0x{op:02x}, {length} bytes, "
                                  f"{size - offset - 9} left)")
@@ -70,26 +72,66 @@ def records(f, size: int, keep: Iterable[int]) -> Iterable[tuple[int, int, Any]]
         offset += 9 + length
 
 
-def message_counts(f, size: int) -> dict[int, int]:
-    """Messages per channel id from the summary's Statistics record ({} without a sound
-    footer); leaves ``f`` just after the leading magic."""
-    counts: dict[int, int] = {}
+@dataclass
+class Summary:
+    """What a sound summary section says: messages per channel id (Statistics), the Schema
+    and Channel records it repeats (so that a damaged chunk that defined them costs no later
+    messages), and the (offset, record length with its 9-byte head, start and end log time)
+    of each chunk (Chunk Index). Empty without a sound summary."""
+
+    counts: dict[int, int] = field(default_factory=dict)
+    chunks: list[tuple[int, int, int, int]] = field(default_factory=list)
+    definitions: list[tuple[int, bytes]] = field(default_factory=list)  # Schema, Channel
+
+    def chunk_at(self, offset: int) -> tuple[int, int, int, int] | None:
+        """The indexed chunk starting at ``offset``."""
+        i = bisect_right(self.chunks, (offset, 1 << 64)) - 1
+        return self.chunks[i] if i >= 0 and self.chunks[i][0] == offset else None
+
+    def inside_chunk(self, offset: int) -> bool:
+        """Whether ``offset`` lies within an indexed chunk but not at its start (a record
+        boundary there means the framing was lost)."""
+        i = bisect_right(self.chunks, (offset, 1 << 64)) - 1
+        return i >= 0 and self.chunks[i][0] < offset < self.chunks[i][0] + self.chunks[i][1]
+
+    def next_chunk(self, offset: int) -> int | None:
+        """The offset of the first indexed chunk after ``offset``."""
+        i = bisect_right(self.chunks, (offset, 1 << 64))
+        return self.chunks[i][0] if i < len(self.chunks) else None
+
+
+def read_summary(f, size: int) -> Summary:
+    """The :class:`Summary` of the file ``f`` (an empty one unless the footer and the whole
+    summary section parse); leaves ``f`` just after the leading magic."""
+    out = Summary()
     try:
         f.seek(size - 8 - 29)
         tail = f.read(37)
         if tail[-8:] == MAGIC and tail[0] == OP_FOOTER:
             f.seek(int.from_bytes(tail[9:17], "little"))
-            for op, _, body in records(f, size, keep=(OP_STATISTICS,)):
-                if op == OP_STATISTICS:
+            keep = (OP_SCHEMA, OP_CHANNEL, OP_STATISTICS, OP_CHUNK_INDEX)
+            for op, _, body in records(f, size, keep):
+                if op in (OP_SCHEMA, OP_CHANNEL):
+                    out.definitions.append((op, body))
+                elif op == OP_STATISTICS:
                     n = int.from_bytes(body[42:46], "little")
                     for pos in range(46, 46 + n, 10):
                         cid, count = struct.unpack_from("<HQ", body, pos)
-                        counts[cid] = count
-                    break
+                        out.counts[cid] = count
+                elif op == OP_CHUNK_INDEX:
+                    start, end, offset, length = struct.unpack_from("<QQQQ", body)
+                    out.chunks.append((offset, length, start, end))
+            out.chunks.sort()
+            out.definitions.sort(key=lambda d: d[0])  # schemas before channels
     except (Damage, OSError, ValueError, struct.error):
-        counts = {}
+        out = Summary()
     f.seek(8)
-    return counts
+    return out
+
+
+def chunk_times(body) -> tuple[int, int] | None:
+    """(message start, end log time) a Chunk body's header announces, if it has one."""
+    return struct.unpack_from("<QQ", body) if len(body) >= 16 else None
 
 
 def string(buf, pos: int) -> tuple[str, int]:
@@ -182,14 +224,13 @@ Decompressed = list[tuple[int, np.ndarray | ValueError]]  # (chunk offset, recor
 
 
 def decompress_all(chunks: list[tuple[int, bytes]], validate_crc: bool) -> Decompressed:
-    """:func:`decompress` of each (offset, Chunk body), up to the first error."""
+    """:func:`decompress` of each (offset, Chunk body); a damaged one gives its error."""
     out: Decompressed = []
     for offset, body in chunks:
         try:
             out.append((offset, decompress(body, validate_crc)))
         except ValueError as err:
             out.append((offset, err))
-            break
     return out
 
 

@@ -20,15 +20,20 @@ Errors::
     ValueError
      └── ArchiveError      the file cannot be opened or is not an MCAP file
 
-A damaged file (truncated, corrupt chunk, garbage record) is not an error: what precedes
-the damage is returned, and ``RunArchive.warnings`` says where the damage is.
+A damaged file (truncated, corrupt chunk, garbage record) is not an error. A damaged chunk
+is skipped and reading goes on with the next record: chunks are independent, so one flipped
+byte loses one chunk. Where the framing itself is lost (a damaged record length), reading
+resumes at the next chunk the summary's Chunk Index lists, if the file has a sound summary,
+else it stops there. ``RunArchive.damage`` lists each gap (:class:`Gap`) and
+``RunArchive.warnings`` says the same in words. Record types this reader does not know are
+skipped, as the MCAP spec requires (counted in ``RunArchive.unknown_records``).
 """
 
 from __future__ import annotations
 
 import json
 import os
-from collections import deque
+from collections import Counter, deque
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
@@ -59,6 +64,31 @@ class ArchiveError(ValueError):
     """A file that cannot be read as an MCAP archive at all."""
 
 
+@dataclass(frozen=True)
+class Gap:
+    """Damage at byte ``offset`` (``reason``) and what it cost: ``"chunk"`` (that chunk's
+    messages, logged from ``start_ns`` to ``end_ns`` if its header says), ``"resync"`` (the
+    bytes up to ``resumed_at``, the next indexed chunk) or ``"rest"`` (the rest of the
+    file: nothing to resume at)."""
+
+    offset: int
+    reason: str
+    lost: str
+    start_ns: int | None = None
+    end_ns: int | None = None
+    resumed_at: int | None = None
+
+    def describe(self) -> str:
+        text = f"damaged at byte {self.offset} ({self.reason}); "
+        if self.lost == "chunk":
+            when = (f", messages logged {self.start_ns}–{self.end_ns} ns lost"
+                    if self.start_ns is not None else "")
+            return text + f"chunk skipped{when}"
+        if self.lost == "resync":
+            return text + f"resumed at the next indexed chunk, byte {self.resumed_at}"
+        return text + "analysed up to there"
+
+
 @dataclass
 class RunArchive:
     """The tables of one archive file: ``tables[name]`` has the wire field names as columns
@@ -70,6 +100,13 @@ class RunArchive:
     warnings: list[str] = field(default_factory=list)
     recorder: dict[str, Any] = field(default_factory=dict)  # "valvebench.recorder" metadata
     bench_id: str | None = None
+    damage: list[Gap] = field(default_factory=list)  # in file order
+    unknown_records: dict[int, int] = field(default_factory=dict)  # opcode -> records skipped
+
+    @property
+    def damaged_chunks(self) -> int:
+        """Chunks skipped as damaged."""
+        return sum(g.lost == "chunk" for g in self.damage)
 
 
 def record_dtype(codec: Codec) -> np.dtype:
@@ -193,6 +230,10 @@ class _Reader:
         self.recorder: dict[str, Any] = {}
         self.bench_id: str | None = None
         self.warnings: list[str] = []
+        self.damage: list[Gap] = []
+        self.unknown: Counter[int] = Counter()  # opcode -> records skipped
+        self.summary = m.Summary()
+        self.chunk_times: dict[int, tuple[int, int] | None] = {}  # chunk offset -> log times
         self.loose = bytearray()  # un-chunked message records, walked like a chunk
 
     def read(self) -> RunArchive:
@@ -202,18 +243,32 @@ class _Reader:
             self.descriptor = {**self.run_json, **self.descriptor}
         tables = {name: self._table(name) for name in self.wanted}
         return RunArchive(self.path, tables, self.descriptor, self.warnings, self.recorder,
-                          self.bench_id)
+                          self.bench_id, self.damage, dict(self.unknown))
 
     # -- the file -------------------------------------------------------------------------
     def _read(self, f, chunks: _Chunks) -> None:
         size = os.fstat(f.fileno()).st_size
-        self.counts = m.message_counts(f, size)
+        self.summary = m.read_summary(f, size)
+        self.counts = self.summary.counts
+        for op, body in self.summary.definitions:
+            self._record(op, body)
+        pos: int | None = 8
+        while pos is not None:
+            pos = self._read_from(f, size, pos, chunks)
+
+    def _read_from(self, f, size: int, pos: int, chunks: _Chunks) -> int | None:
+        """Read the data section from byte ``pos``: None at its end, else (after damage
+        that broke the framing) the offset to resume at."""
+        f.seek(pos)
         keep = (m.OP_SCHEMA, m.OP_CHANNEL, m.OP_MESSAGE, m.OP_CHUNK, m.OP_METADATA)
         try:
             for op, offset, body in m.records(f, size, keep):
+                if self.summary.inside_chunk(offset):
+                    raise m.Damage(offset, "record boundary inside an indexed chunk")
                 if op != m.OP_MESSAGE:
                     self._flush_loose(offset)
                 if op == m.OP_CHUNK:
+                    self.chunk_times[offset] = m.chunk_times(body)
                     self._chunks(chunks.add(offset, body))
                     continue
                 if op in keep or op == m.OP_DATA_END:  # in file order with the chunks
@@ -224,28 +279,45 @@ class _Reader:
                     self._record(op, body)
                 elif op == m.OP_DATA_END:
                     break  # the summary only repeats the data section
+                elif (indexed := self.summary.chunk_at(offset)) is not None:
+                    self._gap(Gap(offset, f"opcode 0x{op:02x} where the index has a chunk",
+                                  "chunk", *indexed[2:]))
+                elif op not in m.KNOWN:
+                    self.unknown[op] += 1
             self._chunks(chunks.drain())
             self._flush_loose(f.tell())
+            return None
         except m.Damage as damage:
-            if not isinstance(damage, m.ChunkDamage):  # the chunks read before it are whole
-                try:
-                    self._chunks(chunks.drain())
-                    self._flush_loose(damage.offset)
-                except m.Damage as first:
-                    damage = first
-            self.warnings.append(f"{self.path}: damaged at byte {damage.offset} "
-                                 f"({damage.reason}); analysed up to there")
+            self._chunks(chunks.drain())  # the chunks read before it are whole
+            self._flush_loose(damage.offset)
+            resume = self.summary.next_chunk(damage.offset)
+            self._gap(Gap(damage.offset, damage.reason, "rest" if resume is None else "resync",
+                          resumed_at=resume))
+            return resume
+
+    def _gap(self, gap: Gap) -> None:
+        self.damage.append(gap)
+        self.warnings.append(f"{self.path}: {gap.describe()}")
 
     def _flush_loose(self, offset: int) -> None:
         if self.loose:
             buf, self.loose = np.frombuffer(bytes(self.loose), np.uint8), bytearray()
-            self._walk(buf, offset)
+            try:
+                self._walk(buf, offset)
+            except m.Damage as damage:
+                self._gap(Gap(damage.offset, damage.reason, "chunk"))
 
     def _chunks(self, decompressed: m.Decompressed) -> None:
+        """Walk each decompressed chunk; a damaged one is skipped (what of it was walked
+        before a malformed record stays)."""
         for offset, buf in decompressed:
-            if isinstance(buf, ValueError):
-                raise m.ChunkDamage(offset, str(buf))
-            self._walk(buf, offset)
+            times = self.chunk_times.pop(offset, None) or (None, None)
+            try:
+                if isinstance(buf, ValueError):
+                    raise m.Damage(offset, str(buf))
+                self._walk(buf, offset)
+            except m.Damage as damage:
+                self._gap(Gap(offset, damage.reason, "chunk", *times))
 
     def _walk(self, buf: np.ndarray, offset: int) -> None:
         """All records of a chunk: the kernel copies fixed-size messages, stopping for what
@@ -255,7 +327,7 @@ class _Reader:
             stop, pos, slot = m.walk(buf, pos, _HEADER, self.slot_of, *args)
             if stop == m.STOP_END:
                 if pos < buf.size:
-                    raise m.ChunkDamage(offset, f"malformed record at byte {pos} of the chunk")
+                    raise m.Damage(offset, f"malformed record at byte {pos} of the chunk")
                 return
             if stop == m.STOP_FULL:
                 self.slots.grow()
@@ -264,7 +336,7 @@ class _Reader:
                 body = buf[pos + 9:pos + 9 + length].tobytes()
                 if buf[pos] == m.OP_MESSAGE:
                     if length < m.MESSAGE_HEAD:
-                        raise m.ChunkDamage(offset, "message record shorter than its header")
+                        raise m.Damage(offset, "message record shorter than its header")
                     self._message(int.from_bytes(body[:2], "little"), body[m.MESSAGE_HEAD:])
                 else:
                     self._record(int(buf[pos]), body)
@@ -286,6 +358,8 @@ class _Reader:
                 self.descriptor = m.descriptor(meta)
             elif name == RECORDER_METADATA:
                 self.recorder = m.descriptor(meta)
+        elif op not in m.KNOWN:
+            self.unknown[op] += 1
 
     def _message(self, cid: int, payload: bytes) -> None:
         ch = self.channels.get(cid)

@@ -16,6 +16,7 @@ from mcap.writer import CompressionType, Writer
 
 from analysis import archive
 from analysis.archive import ArchiveError, peek_metadata, read_run, record_dtype
+from daq.recorder import ArchiveWriter, WriterOptions
 from daq.wire import (EVENT, SAMPLE, STATE, TRUTH, BenchEvent, BenchKeys, BenchSample,
                       ControllerState, SimTruth)
 from daq.wire.archive import JSON_SCHEMA, RECORDER_METADATA, RUN_METADATA
@@ -69,11 +70,14 @@ def write_archive(path: Path, msgs, *, compression=CompressionType.ZSTD, chunk_s
     return path
 
 
-def official(path: Path) -> dict[str, pd.DataFrame]:
-    """Tables through mcap's own reader and the codecs' decode."""
+def official(path: Path, without: tuple[int, int] | None = None) -> dict[str, pd.DataFrame]:
+    """Tables through mcap's own reader and the codecs' decode; ``without``: leave out the
+    messages logged in that (start, end) span (a chunk's: every log time here is unique)."""
     rows = {n: [] for n in NAMES.values()}
     with open(path, "rb") as f:
         for _, channel, message in make_reader(f).iter_messages():
+            if without and without[0] <= message.log_time <= without[1]:
+                continue
             if channel.topic in CODECS:
                 rows[NAMES[channel.topic]].append(CODECS[channel.topic].decode(message.data))
     by_name = {NAMES[k]: c for k, c in CODECS.items()}
@@ -147,11 +151,37 @@ def test_recorder_metadata(tmp_path):
     assert read_run(path).recorder == {"split_index": 2}
 
 
-def chunk_spans(path: Path) -> list[tuple[int, int]]:
-    """(offset, length) of each Chunk record, from the file's summary."""
+def chunk_indexes(path: Path) -> list:
+    """The Chunk Index records of the file's summary, in file order."""
     with open(path, "rb") as f:
         summary = make_reader(f).get_summary()
-    return sorted((c.chunk_start_offset, c.chunk_length) for c in summary.chunk_indexes)
+    return sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+
+
+def chunk_spans(path: Path) -> list[tuple[int, int]]:
+    """(offset, length) of each Chunk record, from the file's summary."""
+    return [(c.chunk_start_offset, c.chunk_length) for c in chunk_indexes(path)]
+
+
+def times(index) -> tuple[int, int]:
+    return index.message_start_time, index.message_end_time
+
+
+def flipped(src: Path, dst: Path, *offsets: int) -> Path:
+    """``src`` with every bit of the bytes at ``offsets`` flipped, as ``dst``."""
+    raw = bytearray(src.read_bytes())
+    for offset in offsets:
+        raw[offset] ^= 0xFF
+    dst.write_bytes(bytes(raw))
+    return dst
+
+
+def assert_lost_only(run, src: Path, index) -> None:
+    """``run`` holds every message of ``src`` except those of the chunk at ``index``."""
+    ref = official(src, without=times(index))
+    for name in ("sample", "state", "truth", "event"):
+        assert_same(run.tables[name], ref[name])
+    assert len(run.tables["sample"]) < len(official(src)["sample"])
 
 
 def truncated(src: Path, dst: Path, size: int) -> Path:
@@ -188,19 +218,17 @@ def test_truncated_file_is_read_up_to_the_damage(tmp_path, good, where):
         is_prefix(run.tables[name], ref[name])
 
 
-def test_corrupt_chunk_keeps_what_precedes_it(tmp_path, good):
-    chunks = chunk_spans(good)
-    raw = bytearray(good.read_bytes())
-    start, length = chunks[2]
-    raw[start + length - 20] ^= 0xFF  # inside the compressed records
-    path = tmp_path / "corrupt.mcap"
-    path.write_bytes(bytes(raw))
+def test_corrupt_chunk_loses_only_that_chunk(tmp_path, good):
+    index = chunk_indexes(good)[2]
+    start, length = index.chunk_start_offset, index.chunk_length
+    path = flipped(good, tmp_path / "corrupt.mcap", start + length - 20)  # compressed records
     run = read_run(path)
     assert len(run.warnings) == 1 and f"damaged at byte {start} " in run.warnings[0]
-    assert str(path) in run.warnings[0]
-    ref = official(good)
-    assert 0 < len(run.tables["sample"]) < len(ref["sample"])
-    is_prefix(run.tables["sample"], ref["sample"])
+    assert str(path) in run.warnings[0] and "chunk skipped" in run.warnings[0]
+    assert run.damaged_chunks == 1
+    (gap,) = run.damage
+    assert (gap.offset, gap.lost, gap.start_ns, gap.end_ns) == (start, "chunk", *times(index))
+    assert_lost_only(run, good, index)
 
 
 def test_crc_mismatch_of_an_uncompressed_chunk(tmp_path):
@@ -215,12 +243,9 @@ def test_crc_mismatch_of_an_uncompressed_chunk(tmp_path):
 
 
 def test_crc_of_a_compressed_chunk_is_checked_unless_skipped(tmp_path, good):
-    chunks = chunk_spans(good)
-    raw = bytearray(good.read_bytes())
-    start, _ = chunks[2]
-    raw[start + 9 + 24] ^= 0x01  # the stored CRC: the records still decompress
-    path = tmp_path / "crc.mcap"
-    path.write_bytes(bytes(raw))
+    index = chunk_indexes(good)[2]
+    start = index.chunk_start_offset
+    path = flipped(good, tmp_path / "crc.mcap", start + 9 + 24)  # the stored CRC
     ref = official(good)
     run = read_run(path, validate_crcs=False)
     assert run.warnings == []
@@ -228,16 +253,16 @@ def test_crc_of_a_compressed_chunk_is_checked_unless_skipped(tmp_path, good):
     run = read_run(path)
     assert len(run.warnings) == 1 and "CRC" in run.warnings[0]
     assert f"damaged at byte {start} " in run.warnings[0]
-    assert 0 < len(run.tables["sample"]) < len(ref["sample"])
-    is_prefix(run.tables["sample"], ref["sample"])
+    assert_lost_only(run, good, index)
 
 
 @pytest.mark.parametrize("damage", [None, "corrupt", "truncated"])
 def test_chunks_in_many_batches_stay_in_file_order(tmp_path, good, monkeypatch, damage):
     monkeypatch.setattr(archive, "_BATCH", 1)  # a batch per chunk, the fewest ahead
     monkeypatch.setattr(archive, "_AHEAD", 1)
-    chunks = chunk_spans(good)
-    start, length = chunks[len(chunks) // 2]
+    chunks = chunk_indexes(good)
+    index = chunks[len(chunks) // 2]
+    start, length = index.chunk_start_offset, index.chunk_length
     raw = bytearray(good.read_bytes())
     if damage == "corrupt":
         raw[start + length - 20] ^= 0xFF
@@ -248,6 +273,9 @@ def test_chunks_in_many_batches_stay_in_file_order(tmp_path, good, monkeypatch, 
     run = read_run(path)
     ref = official(good)
     assert len(run.warnings) == (damage is not None)
+    if damage == "corrupt":
+        assert_lost_only(run, good, index)
+        return
     for name in ("sample", "state", "truth", "event"):
         if damage:
             assert len(run.tables[name]) < len(ref[name])
@@ -296,3 +324,76 @@ def test_any_samples_read_back_as_the_official_reader_decodes_them(tmp_path_fact
     assert_same(got, official(path)["sample"])
     big = any(r.seq >= 2 ** 63 for r in rows)
     assert got["seq"].dtype == (np.uint64 if big else np.int64)
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory) -> Path:
+    """An archive of 600 bench periods written by the recorder's ArchiveWriter (zstd, small
+    chunks so that there are many), every log time unique."""
+    path = tmp_path_factory.mktemp("w") / "recorded.mcap"
+    with ArchiveWriter(path, KEYS.bench_id, WriterOptions(chunk_size=4096)) as w:
+        w.set_run(DESCRIPTOR)
+        for j, (key, msg) in enumerate(messages(600)):
+            w.write(key, CODECS[key].encode(msg), 10 + j, 10 + j)
+    return path
+
+
+def chunk_holding(path: Path, fraction: float):
+    """The Chunk Index of the chunk that holds the byte at ``fraction`` of the file (or the
+    first one after it)."""
+    at = int(fraction * path.stat().st_size)
+    return next(c for c in chunk_indexes(path) if c.chunk_start_offset + c.chunk_length > at)
+
+
+@pytest.mark.parametrize("fraction", [0.11, 0.5, 0.89])
+def test_one_flipped_byte_in_chunk_k_loses_only_chunk_k(tmp_path, recorded, fraction):
+    index = chunk_holding(recorded, fraction)
+    start, length = index.chunk_start_offset, index.chunk_length
+    run = read_run(flipped(recorded, tmp_path / "flip.mcap", start + length // 2))
+    assert [g.offset for g in run.damage] == [start] and run.damaged_chunks == 1
+    assert_lost_only(run, recorded, index)
+
+
+@pytest.mark.parametrize("where", ["first_chunk", "opcode", "length"])
+def test_damaged_chunk_head_loses_only_that_chunk(tmp_path, recorded, where):
+    """The first chunk defines the channels (the summary repeats them); a flipped opcode
+    turns the chunk into an unknown record (the index says a chunk is there); a flipped
+    length loses the framing (reading resumes at the next indexed chunk)."""
+    chunks = chunk_indexes(recorded)
+    k = 0 if where == "first_chunk" else len(chunks) // 3
+    index, start = chunks[k], chunks[k].chunk_start_offset
+    byte = {"first_chunk": start + index.chunk_length // 2, "opcode": start,
+            "length": start + 8}[where]  # the length's most significant byte
+    run = read_run(flipped(recorded, tmp_path / f"{where}.mcap", byte))
+    (gap,) = run.damage
+    assert gap.offset == start and len(run.warnings) == 1
+    if where == "length":
+        assert gap.lost == "resync" and gap.resumed_at == chunks[k + 1].chunk_start_offset
+    else:
+        assert (gap.lost, gap.start_ns, gap.end_ns) == ("chunk", *times(index))
+    assert_lost_only(run, recorded, index)
+
+
+def raw_record(opcode: int, content: bytes) -> bytes:
+    """A record as the spec frames it: opcode (u8), content length (u64 LE), content."""
+    return bytes([opcode]) + len(content).to_bytes(8, "little") + content
+
+
+def test_unknown_record_types_are_skipped(tmp_path):
+    path = tmp_path / "unknown.mcap"
+    msgs = messages(100)
+    with ArchiveWriter(path, KEYS.bench_id, WriterOptions(chunk_size=4096)) as w:
+        for j, (key, msg) in enumerate(msgs):
+            if j in (50, 150):
+                w.flush()  # between two chunks: the writer keeps offsets by file.tell()
+                w._file.write(raw_record(0x42, b"reserved for a later MCAP version")
+                              + raw_record(0x99, b"\x00" * 40))  # an extension's
+            w.write(key, CODECS[key].encode(msg), 10 + j, 10 + j)
+    assert path.read_bytes().count(b"reserved for a later MCAP version") == 2
+    run = read_run(path)
+    assert run.warnings == [] and run.damage == []
+    assert run.unknown_records == {0x42: 2, 0x99: 2}
+    ref = official(path)  # mcap's own reader skips them too
+    for name in ("sample", "state", "truth", "event"):
+        assert_same(run.tables[name], ref[name])
+    assert len(run.tables["sample"]) == 100
