@@ -17,7 +17,7 @@ import threading
 import zlib
 from bisect import bisect_right
 from dataclasses import dataclass, field
-from typing import Any, Iterable, Mapping
+from typing import Any, Iterable, Iterator, Mapping
 
 import lz4.frame
 import numpy as np
@@ -25,8 +25,9 @@ import zstandard
 from numba import njit
 
 MAGIC = b"\x89MCAP0\r\n"
-OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x02, 0x03, 0x04, 0x05, 0x06
-OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_STATISTICS, OP_METADATA = 0x07, 0x08, 0x0B, 0x0C
+OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE = 0x01, 0x02, 0x03, 0x04, 0x05
+OP_CHUNK, OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_ATTACHMENT = 0x06, 0x07, 0x08, 0x09
+OP_STATISTICS, OP_METADATA = 0x0B, 0x0C
 OP_DATA_END = 0x0F
 KNOWN = frozenset(range(0x01, 0x10))  # the record types of MCAP version 0
 MESSAGE_HEAD = 2 + 4 + 8 + 8  # channel id, sequence, log time, publish time
@@ -36,11 +37,15 @@ STOP_END, STOP_RECORD, STOP_FULL = 0, 1, 2
 
 
 class Damage(Exception):
-    """The file is damaged at byte ``offset``."""
+    """The file is damaged at byte ``offset``. :func:`data_section` sets ``chunk`` (the
+    Chunk Index entry of the chunk lost there) or ``resume`` (the offset reading resumes at,
+    None if nothing follows)."""
 
-    def __init__(self, offset: int, reason: str):
+    def __init__(self, offset: int, reason: str,
+                 chunk: tuple[int, int, int, int] | None = None):
         super().__init__(reason)
-        self.offset, self.reason = offset, reason
+        self.offset, self.reason, self.chunk = offset, reason, chunk
+        self.resume: int | None = None
 
 
 def records(f, size: int, keep: Iterable[int]) -> Iterable[tuple[int, int, Any]]:
@@ -127,6 +132,48 @@ def read_summary(f, size: int) -> Summary:
         out = Summary()
     f.seek(8)
     return out
+
+
+def data_section(f, size: int, summary: Summary,
+                 keep: Iterable[int]) -> Iterator[tuple[int, int, Any] | Damage]:
+    """The top-level records of the data section from ``f``'s position, as :func:`records`
+    gives them, up to and with Data End. Damage is yielded as a :class:`Damage`, and reading
+    goes on where it can: past a record that stands where ``summary`` indexes a chunk (the
+    chunk is lost: ``chunk`` set), or, where the framing is lost (a truncated or invalid
+    record, a record boundary inside an indexed chunk), at the next indexed chunk
+    (``resume``; None: the rest of the file is lost)."""
+    pos: int | None = f.tell()
+    while pos is not None:
+        f.seek(pos)
+        try:
+            for op, offset, body in records(f, size, keep):
+                if summary.inside_chunk(offset):
+                    raise Damage(offset, "record boundary inside an indexed chunk")
+                if op != OP_CHUNK and (indexed := summary.chunk_at(offset)) is not None:
+                    yield Damage(offset, f"opcode 0x{op:02x} where the index has a chunk",
+                                 indexed)
+                    continue
+                yield op, offset, body
+                if op == OP_DATA_END:
+                    return
+            return
+        except Damage as damage:
+            damage.resume = pos = summary.next_chunk(damage.offset)
+            yield damage
+
+
+def chunk_records(buf) -> Iterator[tuple[int, memoryview]]:
+    """(opcode, body) of each record of a decompressed chunk; :class:`Damage` (offset: in
+    the chunk) at one that does not fit."""
+    view, pos = memoryview(buf).cast("B"), 0
+    while pos < len(view):
+        if pos + 9 > len(view):
+            raise Damage(pos, f"malformed record at byte {pos} of the chunk")
+        length = int.from_bytes(view[pos + 1:pos + 9], "little")
+        if length > len(view) - pos - 9:
+            raise Damage(pos, f"malformed record at byte {pos} of the chunk")
+        yield view[pos], view[pos + 9:pos + 9 + length]
+        pos += 9 + length
 
 
 def chunk_times(body) -> tuple[int, int] | None:

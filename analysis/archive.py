@@ -67,9 +67,9 @@ class ArchiveError(ValueError):
 @dataclass(frozen=True)
 class Gap:
     """Damage at byte ``offset`` (``reason``) and what it cost: ``"chunk"`` (that chunk's
-    messages, logged from ``start_ns`` to ``end_ns`` if its header says), ``"resync"`` (the
-    bytes up to ``resumed_at``, the next indexed chunk) or ``"rest"`` (the rest of the
-    file: nothing to resume at)."""
+    messages, logged from ``start_ns`` to ``end_ns`` if its header says), ``"record"`` (one
+    record outside the chunks), ``"resync"`` (the bytes up to ``resumed_at``, the next
+    indexed chunk) or ``"rest"`` (the rest of the file: nothing to resume at)."""
 
     offset: int
     reason: str
@@ -78,15 +78,25 @@ class Gap:
     end_ns: int | None = None
     resumed_at: int | None = None
 
+    @classmethod
+    def of(cls, damage: m.Damage) -> "Gap":
+        """The gap that :func:`._mcap.data_section`'s ``damage`` leaves."""
+        if damage.chunk is not None:
+            return cls(damage.offset, damage.reason, "chunk", *damage.chunk[2:])
+        return cls(damage.offset, damage.reason, "rest" if damage.resume is None else "resync",
+                   resumed_at=damage.resume)
+
     def describe(self) -> str:
         text = f"damaged at byte {self.offset} ({self.reason}); "
         if self.lost == "chunk":
             when = (f", messages logged {self.start_ns}–{self.end_ns} ns lost"
                     if self.start_ns is not None else "")
             return text + f"chunk skipped{when}"
+        if self.lost == "record":
+            return text + "record skipped"
         if self.lost == "resync":
             return text + f"resumed at the next indexed chunk, byte {self.resumed_at}"
-        return text + "analysed up to there"
+        return text + "read up to there"
 
 
 @dataclass
@@ -252,48 +262,30 @@ class _Reader:
         self.counts = self.summary.counts
         for op, body in self.summary.definitions:
             self._record(op, body)
-        pos: int | None = 8
-        while pos is not None:
-            pos = self._read_from(f, size, pos, chunks)
-
-    def _read_from(self, f, size: int, pos: int, chunks: _Chunks) -> int | None:
-        """Read the data section from byte ``pos``: None at its end, else (after damage
-        that broke the framing) the offset to resume at."""
-        f.seek(pos)
         keep = (m.OP_SCHEMA, m.OP_CHANNEL, m.OP_MESSAGE, m.OP_CHUNK, m.OP_METADATA)
-        try:
-            for op, offset, body in m.records(f, size, keep):
-                if self.summary.inside_chunk(offset):
-                    raise m.Damage(offset, "record boundary inside an indexed chunk")
-                if op != m.OP_MESSAGE:
-                    self._flush_loose(offset)
-                if op == m.OP_CHUNK:
-                    self.chunk_times[offset] = m.chunk_times(body)
-                    self._chunks(chunks.add(offset, body))
-                    continue
-                if op in keep or op == m.OP_DATA_END:  # in file order with the chunks
-                    self._chunks(chunks.drain())  # (schemas, channels before their messages)
-                if op == m.OP_MESSAGE:
-                    self.loose += bytes([op]) + len(body).to_bytes(8, "little") + body
-                elif op in (m.OP_SCHEMA, m.OP_CHANNEL, m.OP_METADATA):
-                    self._record(op, body)
-                elif op == m.OP_DATA_END:
-                    break  # the summary only repeats the data section
-                elif (indexed := self.summary.chunk_at(offset)) is not None:
-                    self._gap(Gap(offset, f"opcode 0x{op:02x} where the index has a chunk",
-                                  "chunk", *indexed[2:]))
-                elif op not in m.KNOWN:
-                    self.unknown[op] += 1
-            self._chunks(chunks.drain())
-            self._flush_loose(f.tell())
-            return None
-        except m.Damage as damage:
-            self._chunks(chunks.drain())  # the chunks read before it are whole
-            self._flush_loose(damage.offset)
-            resume = self.summary.next_chunk(damage.offset)
-            self._gap(Gap(damage.offset, damage.reason, "rest" if resume is None else "resync",
-                          resumed_at=resume))
-            return resume
+        for item in m.data_section(f, size, self.summary, keep):
+            if isinstance(item, m.Damage):
+                self._chunks(chunks.drain())  # the chunks read before it are whole
+                self._flush_loose(item.offset)
+                self._gap(Gap.of(item))
+                continue
+            op, offset, body = item
+            if op != m.OP_MESSAGE:
+                self._flush_loose(offset)
+            if op == m.OP_CHUNK:
+                self.chunk_times[offset] = m.chunk_times(body)
+                self._chunks(chunks.add(offset, body))
+                continue
+            if op in keep or op == m.OP_DATA_END:  # in file order with the chunks
+                self._chunks(chunks.drain())  # (schemas, channels before their messages)
+            if op == m.OP_MESSAGE:
+                self.loose += bytes([op]) + len(body).to_bytes(8, "little") + body
+            elif op in (m.OP_SCHEMA, m.OP_CHANNEL, m.OP_METADATA):
+                self._record(op, body)
+            elif op not in m.KNOWN:
+                self.unknown[op] += 1
+        self._chunks(chunks.drain())
+        self._flush_loose(f.tell())
 
     def _gap(self, gap: Gap) -> None:
         self.damage.append(gap)

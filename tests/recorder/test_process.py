@@ -5,72 +5,14 @@ from __future__ import annotations
 import json
 import os
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
-import pytest
-import zenoh
+from daq.wire import SAMPLE, BenchKeys, archive
 
-from daq.wire import COMMAND, SAMPLE, STATE, TRUTH, BenchKeys, archive
-from daq.wire.messages import AmplifierCommand, BenchSample, ControllerState, SimTruth
-
-from ..conftest import free_port, loopback_config
 from ..daq.benchsim import wait_subscribed
 from .archive_check import salvage, summary_and_metadata
-
-RATE_HZ = 1000
-
-
-@pytest.fixture
-def bench_session():
-    """A session listening on a free loopback port: (session, endpoint)."""
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    with zenoh.open(loopback_config(listen=endpoint)) as session:
-        yield session, endpoint
-
-
-@pytest.fixture
-def recorder(tmp_path):
-    """Start ``python -m daq.cli record …`` processes; kills any left at the end."""
-    procs: list[subprocess.Popen] = []
-
-    def start(endpoint: str, bench_id: str, *extra: str) -> subprocess.Popen:
-        cmd = [sys.executable, "-m", "daq.cli", "record", "--out", str(tmp_path / "out"),
-               "--bench-id", bench_id, "-e", endpoint, *extra]
-        procs.append(subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True,
-                                      cwd=Path(__file__).parents[2]))
-        return procs[-1]
-
-    yield start
-    for p in procs:
-        if p.poll() is None:
-            p.kill()
-        p.communicate(timeout=10)
-
-
-def publish(session: zenoh.Session, keys: BenchKeys, seconds: float, full: bool) -> int:
-    """Publish at 1 kHz for ``seconds`` (samples; with ``full`` also truth, state, command:
-    the whole bench stream); returns the number of ticks."""
-    block = zenoh.CongestionControl.BLOCK
-    topics = (keys.sample, keys.truth, keys.state, keys.command) if full else (keys.sample,)
-    pubs = [session.declare_publisher(k, congestion_control=block) for k in topics]
-    start, n = time.monotonic(), 0
-    while (t := n / RATE_HZ) < seconds:
-        now = time.time_ns()
-        payloads = [SAMPLE.encode(BenchSample(n, n * 10**6, now, 1e-3, 2e6, 1e6, 0.1, n & 255, 1)),
-                    TRUTH.encode(SimTruth(n * 10**6, *[0.5] * 14)),
-                    STATE.encode(ControllerState(n, n * 10**6, *[0.25] * 15, 3)),
-                    COMMAND.encode(AmplifierCommand(n, n, now, 0.1, True))]
-        for pub, payload in zip(pubs, payloads):
-            pub.put(payload)
-        n += 1
-        if (delay := start + t - time.monotonic()) > 0:
-            time.sleep(delay)
-    for pub in pubs:
-        pub.undeclare()
-    return n
+from .streams import RATE_HZ, publish
 
 
 def cpu_s(pid: int) -> float:
