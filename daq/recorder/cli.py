@@ -13,7 +13,7 @@ from ..config import load_bench_config
 from ..service_cli import add_bench_arguments
 from ..shutdown import stop_on_signals
 from ..zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, zenoh_config
-from .service import RecorderService
+from .service import JSON_MAX_PAYLOAD, RecorderLimits, RecorderService
 from .writer import WriterOptions, check_folder
 
 log = logging.getLogger("daq.recorder")
@@ -34,7 +34,29 @@ def add_subparser(subparsers) -> None:
     p.add_argument("--compression", choices=["zstd", "lz4", "none"], default=d.compression)
     p.add_argument("--fsync", action="store_true", help="fsync on every flush (power-cut safe)")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+    lim = RecorderLimits()
+    p.add_argument("--max-payload", type=positive_int, metavar="BYTES",
+                   help="drop (and count) messages larger than BYTES on any key (default: per "
+                        "key, 4x the message type's size, +4 KiB for text, "
+                        f"{JSON_MAX_PAYLOAD // 1024} KiB for JSON)")
+    p.add_argument("--queue-messages", type=positive_int, default=lim.queue_messages,
+                   metavar="N", help="messages waiting for the writer before new ones are "
+                                     f"dropped (default {lim.queue_messages})")
+    p.add_argument("--queue-bytes", type=positive_int, default=lim.queue_bytes,
+                   metavar="BYTES", help="payload bytes waiting for the writer before new "
+                                         f"messages are dropped (default {lim.queue_bytes})")
     p.set_defaults(func=run)
+
+
+def positive_int(text: str) -> int:
+    """argparse type: an integer > 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a positive integer")
+    return value
 
 
 def run(args: argparse.Namespace) -> int:
@@ -44,16 +66,19 @@ def run(args: argparse.Namespace) -> int:
         if args.bench_config else {}
     options = WriterOptions(compression=args.compression, split_duration_s=args.split_duration,
                             split_size=args.split_size, fsync=args.fsync)
+    limits = RecorderLimits(args.max_payload, args.queue_messages, args.queue_bytes)
     check_folder(args.out)  # before zenoh: a bad folder is an immediate, clear error
     conf = zenoh_config(args, default_connect=[EMBEDDED_ENDPOINT])
     stop = stop_on_signals()
     with zenoh.open(conf) as session, \
-            RecorderService(session, bench.bench_id, args.out, options, attachments) as rec:
+            RecorderService(session, bench.bench_id, args.out, options, attachments,
+                            limits) as rec:
         _wait(stop, rec, args.duration)
         rec.close()
         status = rec.status()
     log.info("recorder stopped", extra={k: status[k] for k in ("total", "bytes", "undecodable",
-                                                               "files", "max_backlog")})
+                                                               "dropped", "files",
+                                                               "max_backlog")})
     return 0
 
 
@@ -68,4 +93,5 @@ def _wait(stop, rec: RecorderService, duration: float | None) -> None:
             next_report = now + _REPORT_EVERY_S
             s = rec.status()
             log.info("recording", extra={"total": s["total"], "bytes": s["bytes"],
-                                         "files": len(s["files"]), "backlog": s["backlog"]})
+                                         "files": len(s["files"]), "backlog": s["backlog"],
+                                         "dropped": s["dropped"]})

@@ -4,6 +4,11 @@ Threads: zenoh's callback threads only stamp the receive time and queue (key, by
 writer thread (``recorder-writer``) decodes the time stamps, writes and flushes. ``log_time``
 is the receive time (``time.time_ns()``); ``publish_time`` is the message's own ``host_ns``
 (samples, commands, events), else the receive time.
+
+Memory is bounded (:class:`RecorderLimits`): a payload larger than its key's limit is dropped
+before it is copied out of zenoh, and the queue to the writer holds at most so many messages
+and payload bytes; what does not fit is dropped. Both are counted per key
+(``status()["dropped"]``) and logged once per key.
 """
 
 from __future__ import annotations
@@ -14,6 +19,7 @@ import queue
 import threading
 import time
 from collections import Counter
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -33,21 +39,67 @@ _FILE_FIELDS = {"tuning_file": "tuning.toml", "friction_file": "friction.toml",
                 "bench_config": "bench_config.toml"}
 
 
+#: payload limit of keys without a codec (run descriptor, metrics: a few KiB of JSON)
+JSON_MAX_PAYLOAD = 256 * 1024
+#: room for the text of a message whose last field is a string (events)
+TEXT_MAX = 4096
+
+
+def _fixed_size(codec: Codec) -> int:
+    """Bytes of ``codec``'s payload with an empty string (if it has one)."""
+    n = len(codec.cls._fields)
+    return len(codec.encode(codec.cls._make([0] * (n - codec.has_string)
+                                            + [""] * codec.has_string)))
+
+
+def default_max_payload(codec: Codec | None) -> int:
+    """The payload limit of a key with ``codec``: 4× its fixed size (room for a later wire
+    version; at least 1 KiB) plus :data:`TEXT_MAX` for a string, else :data:`JSON_MAX_PAYLOAD`."""
+    if codec is None:
+        return JSON_MAX_PAYLOAD
+    return max(1024, 4 * _fixed_size(codec)) + (TEXT_MAX if codec.has_string else 0)
+
+
+@dataclass(frozen=True)
+class RecorderLimits:
+    """Memory bounds of the recorder (docs/recorder.md, memory bounds)."""
+
+    max_payload: int | None = None  # bytes per message on every key; None: per key type
+    queue_messages: int = 100_000  # messages waiting for the writer (~25 s at the bench rate)
+    queue_bytes: int = 64 << 20  # payload bytes waiting for the writer
+
+    def __post_init__(self) -> None:
+        for name in ("max_payload", "queue_messages", "queue_bytes"):
+            value = getattr(self, name)
+            if value is not None and (not isinstance(value, int) or value <= 0):
+                raise ValueError(f"recorder limit {name} must be a positive integer, "
+                                 f"not {value!r}")
+
+    def payload_limit(self, codec: Codec | None) -> int:
+        return self.max_payload or default_max_payload(codec)
+
+
 class RecorderService:
     """Records bench ``bench_id`` from ``session`` into ``out`` (context manager)."""
 
     def __init__(self, session: zenoh.Session, bench_id: str, out: str | Path,
                  options: WriterOptions = WriterOptions(),
-                 attachments: dict[str, bytes] | None = None):
+                 attachments: dict[str, bytes] | None = None,
+                 limits: RecorderLimits = RecorderLimits()):
         self.session, self.keys = session, BenchKeys(bench_id)
-        self.out, self.options = Path(out), options
+        self.out, self.options, self.limits = Path(out), options, limits
         self.attachments = dict(attachments or {})
         self.messages: Counter[str] = Counter()
         self.bad: Counter[str] = Counter()
         self.bytes = 0
-        self.max_backlog = 0
         self.writer: ArchiveWriter | None = None
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._queued = self._queued_bytes = 0  # in the queue, under _qlock
+        self.max_backlog = self.max_backlog_bytes = 0
+        self.dropped: dict[str, Counter[str]] = {"oversize": Counter(), "queue_full": Counter()}
+        self._limit: dict[str, int] = {}  # key -> payload limit
+        self._qlock = threading.Lock()  # the queue's accounting (zenoh's threads + writer)
+        self._warned_drop: set[tuple[str, str]] = set()
         self._warned: dict[str, float] = {}
         self._codecs: dict[str, Codec | None] = {}
         self._lock = threading.Lock()  # the counters (written by the writer thread)
@@ -101,18 +153,72 @@ class RecorderService:
         with self._lock:
             messages, bad = dict(self.messages), dict(self.bad)
             files = [str(p) for p in w.files] if w else []
+        with self._qlock:
+            dropped = {kind: dict(c) for kind, c in self.dropped.items()}
+            backlog = {"backlog": self._queued, "backlog_bytes": self._queued_bytes,
+                       "max_backlog": self.max_backlog,
+                       "max_backlog_bytes": self.max_backlog_bytes}
         return {"messages": messages, "total": sum(messages.values()), "bytes": self.bytes,
-                "undecodable": bad, "files": files, "backlog": self._queue.qsize(),
-                "max_backlog": self.max_backlog}
+                "undecodable": bad, "files": files, "dropped": dropped, **backlog}
 
     # -- zenoh's threads ----------------------------------------------------------------------
     def _on_sample(self, sample: zenoh.Sample) -> None:
-        if sample.kind == zenoh.SampleKind.PUT:
-            self._queue.put((str(sample.key_expr), sample.payload.to_bytes(), time.time_ns()))
+        if sample.kind != zenoh.SampleKind.PUT:
+            return
+        key, size = str(sample.key_expr), len(sample.payload)
+        if size > self._payload_limit(key):
+            self._drop("oversize", key, size)
+        elif self._reserve(size):
+            self._queue.put((key, sample.payload.to_bytes(), time.time_ns()))
+        else:
+            self._drop("queue_full", key, size)
 
     def _on_run_reply(self, reply: zenoh.Reply) -> None:
-        if reply.ok is not None:
+        if reply.ok is None:
+            return
+        size = len(reply.ok.payload)
+        if size > self._payload_limit(self.keys.run):
+            self._drop("oversize", self.keys.run, size)
+        elif self._reserve(size):
             self._queue.put((_RUN_REPLY, reply.ok.payload.to_bytes(), time.time_ns()))
+        else:
+            self._drop("queue_full", self.keys.run, size)
+
+    def _payload_limit(self, key: str) -> int:
+        limit = self._limit.get(key)
+        if limit is None:
+            limit = self._limit[key] = self.limits.payload_limit(codec_for_key(self.keys, key))
+        return limit
+
+    def _reserve(self, size: int) -> bool:
+        """Count a message of ``size`` bytes into the queue, if it fits."""
+        with self._qlock:
+            if (self._queued >= self.limits.queue_messages
+                    or self._queued_bytes + size > self.limits.queue_bytes):
+                return False
+            self._queued += 1
+            self._queued_bytes += size
+            self.max_backlog = max(self.max_backlog, self._queued)
+            self.max_backlog_bytes = max(self.max_backlog_bytes, self._queued_bytes)
+            return True
+
+    def _release(self, size: int) -> None:
+        with self._qlock:
+            self._queued -= 1
+            self._queued_bytes -= size
+
+    def _drop(self, kind: str, key: str, size: int) -> None:
+        with self._qlock:
+            self.dropped[kind][key] += 1
+            first = (kind, key) not in self._warned_drop
+            self._warned_drop.add((kind, key))
+        if first:
+            reason = (f"larger than the key's limit of {self._payload_limit(key)} bytes"
+                      if kind == "oversize" else
+                      f"the writer's queue is full ({self.limits.queue_messages} messages, "
+                      f"{self.limits.queue_bytes} bytes)")
+            log.warning("message dropped: %s (logged once per key; status() counts them)",
+                        reason, extra={"key": key, "bytes": size, "drop": kind})
 
     # -- the writer thread --------------------------------------------------------------------
     def _run(self) -> None:
@@ -125,6 +231,7 @@ class RecorderService:
                 continue
             if item is _STOP:
                 return
+            self._release(len(item[1]))
             try:
                 self._handle(*item)
             except Exception as err:  # a full disk, a bad record: keep going, say so
@@ -146,9 +253,6 @@ class RecorderService:
             # subscription reached it: ask once more now that it is answering samples
             self._asked_again = True
             self.session.get(self.keys.run, self._on_run_reply, timeout=2.0)
-        backlog = self._queue.qsize()
-        if backlog > self.max_backlog:
-            self.max_backlog = backlog
 
     def _publish_time(self, key: str, payload: bytes, recv_ns: int) -> int:
         if key not in self._codecs:

@@ -76,7 +76,7 @@ def test_records_the_real_daq_sample_flow(zenoh_pair, channel, tmp_path):
             probe.get(timeout=10)
             time.sleep(1.5)
         probe.close()
-        assert wait_for(lambda: rec._queue.qsize() == 0)
+        assert wait_for(lambda: rec.status()["backlog"] == 0)
     got = decoded(rec.writer.path)
     seqs = [s.seq for s in got[keys.sample]]
     assert len(seqs) >= 1000 and seqs == list(range(seqs[0], seqs[0] + len(seqs)))

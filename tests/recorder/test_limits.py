@@ -1,0 +1,102 @@
+"""The recorder's memory bounds: payload size per key and the writer's queue."""
+
+from __future__ import annotations
+
+import logging
+import threading
+
+import pytest
+import zenoh
+
+from daq.recorder.service import (JSON_MAX_PAYLOAD, RecorderLimits, RecorderService,
+                                  default_max_payload)
+from daq.wire import EVENT, SAMPLE, BenchKeys, BenchSample
+
+from ..daq.benchsim import wait_for, wait_subscribed
+from .archive_check import decoded
+
+
+def sample(i: int) -> bytes:
+    return SAMPLE.encode(BenchSample(i, 0, 0, 0, 0, 0, 0, 0, 0))
+
+
+def test_default_limits_follow_the_message_types():
+    assert default_max_payload(SAMPLE) == 1024  # 70-byte samples, at least 1 KiB
+    assert default_max_payload(EVENT) == 1024 + 4096  # + room for the text
+    assert default_max_payload(None) == JSON_MAX_PAYLOAD
+    assert RecorderLimits(max_payload=10).payload_limit(SAMPLE) == 10
+    for bad in ({"max_payload": 0}, {"queue_messages": -1}, {"queue_bytes": 1.5}):
+        with pytest.raises(ValueError, match=f"{next(iter(bad))} must be a positive integer"):
+            RecorderLimits(**bad)
+
+
+def test_oversize_messages_are_dropped_counted_and_logged_once_per_key(
+        zenoh_pair, tmp_path, caplog):
+    service, client = zenoh_pair
+    keys = BenchKeys("oversize")
+    other = f"valvebench/{keys.bench_id}/anything/else"
+    with caplog.at_level(logging.WARNING, logger="daq.recorder.service"):
+        with RecorderService(service, keys.bench_id, tmp_path) as rec:
+            wait_subscribed(client, keys.all)
+            for i in range(3):
+                client.put(keys.sample, sample(i))
+                client.put(keys.sample, b"\x00" * 2000)  # > 1 KiB on a sample key
+                client.put(other, b"x" * (1 << 20))  # 1 MiB on a key without a codec
+            assert wait_for(lambda: rec.status()["total"] == 3
+                            and sum(rec.status()["dropped"]["oversize"].values()) == 6)
+    status = rec.status()
+    assert status["dropped"] == {"oversize": {keys.sample: 3, other: 3}, "queue_full": {}}
+    assert status["messages"] == {keys.sample: 3} and status["max_backlog_bytes"] <= 3 * 70
+    warnings = [r for r in caplog.records if "dropped" in r.getMessage()]
+    assert sorted(r.key for r in warnings) == sorted([keys.sample, other])
+    assert [s.seq for s in decoded(rec.writer.path)[keys.sample]] == [0, 1, 2]
+
+
+@pytest.mark.parametrize("bound", [{"queue_messages": 10}, {"queue_bytes": 10 * 70}])
+def test_the_writer_queue_never_exceeds_its_bound(zenoh_pair, tmp_path, bound):
+    """The writer is held up while 200 samples arrive: at most the bound waits, the rest is
+    dropped and counted; once it goes on, everything queued is written."""
+    service, client = zenoh_pair
+    keys = BenchKeys("queuebound")
+    release = threading.Event()
+    limits = RecorderLimits(**bound)
+    with RecorderService(service, keys.bench_id, tmp_path, limits=limits) as rec:
+        stamp = rec._publish_time  # the writer thread's first step, outside its lock
+
+        def held_up(*args) -> int:
+            release.wait(10)
+            return stamp(*args)
+
+        rec._publish_time = held_up
+        wait_subscribed(client, keys.sample)
+        pub = client.declare_publisher(keys.sample,
+                                       congestion_control=zenoh.CongestionControl.BLOCK)
+        for i in range(200):
+            pub.put(sample(i))
+        pub.undeclare()
+
+        def accounted() -> int:
+            s = rec.status()
+            return s["backlog"] + sum(s["dropped"]["queue_full"].values())
+
+        assert wait_for(lambda: accounted() >= 199, timeout=10)  # one is in the writer's hands
+        status = rec.status()
+        assert status["max_backlog"] <= 10 and status["max_backlog_bytes"] <= 10 * 70
+        assert status["backlog"] == 10
+        release.set()
+        assert wait_for(lambda: rec.status()["total"] == 11, timeout=10)
+    status = rec.status()
+    assert status["dropped"]["queue_full"] == {keys.sample: 189}
+    assert status["max_backlog"] == 10
+    seqs = [s.seq for s in decoded(rec.writer.path)[keys.sample]]
+    assert len(seqs) == 11 and seqs == sorted(seqs)
+
+
+@pytest.mark.parametrize("option", ["--max-payload", "--queue-messages", "--queue-bytes"])
+def test_record_refuses_a_limit_that_is_not_a_positive_integer(option, capsys):
+    from daq.cli import main
+
+    with pytest.raises(SystemExit) as exit_:
+        main(["record", option, "0"])
+    assert exit_.value.code == 2
+    assert f"argument {option}: '0' is not a positive integer" in capsys.readouterr().err
