@@ -153,7 +153,7 @@ def peek_metadata(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, An
     """(run descriptor, recorder metadata, first chunk's start time in ns) of ``path``, from
     its Metadata records, seeking over everything else; ({}, {}, 0) where absent."""
     run, rec, start = {}, {}, 0
-    with _open(os.fspath(path)) as f:
+    with open_archive(os.fspath(path)) as f:
         try:
             for op, offset, body in m.records(f, os.fstat(f.fileno()).st_size,
                                               keep=(m.OP_METADATA,)):
@@ -171,7 +171,9 @@ def peek_metadata(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, An
     return run, rec, start
 
 
-def _open(path: str):
+def open_archive(path: str):
+    """``path`` opened for reading, past its magic; :class:`ArchiveError` if it cannot be
+    opened or is not MCAP."""
     try:
         f = open(path, "rb")
     except OSError as err:
@@ -247,7 +249,7 @@ class _Reader:
         self.loose = bytearray()  # un-chunked message records, walked like a chunk
 
     def read(self) -> RunArchive:
-        with _open(self.path) as f, ThreadPoolExecutor(_THREADS) as pool:
+        with open_archive(self.path) as f, ThreadPoolExecutor(_THREADS) as pool:
             self._read(f, _Chunks(pool, self.validate_crcs))
         if self.run_json:
             self.descriptor = {**self.run_json, **self.descriptor}
@@ -296,8 +298,8 @@ class _Reader:
             buf, self.loose = np.frombuffer(bytes(self.loose), np.uint8), bytearray()
             try:
                 self._walk(buf, offset)
-            except m.Damage as damage:
-                self._gap(Gap(damage.offset, damage.reason, "chunk"))
+            except m.Damage as damage:  # un-chunked messages: the rest of this run is lost
+                self._gap(Gap(damage.offset, damage.reason, "record"))
 
     def _chunks(self, decompressed: m.Decompressed) -> None:
         """Walk each decompressed chunk; a damaged one is skipped (what of it was walked

@@ -29,17 +29,18 @@ from pathlib import Path
 from typing import Any
 
 from mcap.data_stream import ReadDataStream
-from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema
+from mcap.records import Attachment, Channel, Header, Metadata, Schema
 from mcap.writer import CompressionType, Writer
 
 from daq.recorder.writer import WriterOptions
 
 from . import _mcap as m
-from .archive import ArchiveError, Gap, _open
+from .archive import ArchiveError, Gap, open_archive
 
 RECOVERY_METADATA = "valvebench.recovery"
 SUFFIX = ".recovered.mcap"
 _PARSE_ERRORS = (ValueError, struct.error, IndexError, EOFError, UnicodeDecodeError)
+_MESSAGE = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
 _KEEP = (m.OP_HEADER, m.OP_SCHEMA, m.OP_CHANNEL, m.OP_MESSAGE, m.OP_CHUNK, m.OP_ATTACHMENT,
          m.OP_METADATA)
 
@@ -98,10 +99,11 @@ class _Rewriter:
 
     def record(self, op: int, body, offset: int) -> None:
         try:
+            if op == m.OP_MESSAGE:  # the bulk: parsed here, not through mcap's records
+                self.message(*_MESSAGE.unpack_from(body), bytes(body[_MESSAGE.size:]))
+                return
             stream = ReadDataStream(io.BytesIO(body))
-            if op == m.OP_MESSAGE:
-                self.message(Message.read(stream, len(body)))
-            elif op == m.OP_SCHEMA:
+            if op == m.OP_SCHEMA:
                 self.schema(Schema.read(stream))
             elif op == m.OP_CHANNEL:
                 self.channel(Channel.read(stream))
@@ -143,12 +145,13 @@ class _Rewriter:
                 c.topic, c.message_encoding, self.schemas.get(c.schema_id, 0), c.metadata)
             self.report.channels += 1
 
-    def message(self, msg: Message) -> None:
-        cid = self.channels.get(msg.channel_id)
+    def message(self, channel_id: int, sequence: int, log_time: int, publish_time: int,
+                data: bytes) -> None:
+        cid = self.channels.get(channel_id)
         if cid is None:
             self.report.orphans += 1
             return
-        self.writer.add_message(cid, msg.log_time, msg.data, msg.publish_time, msg.sequence)
+        self.writer.add_message(cid, log_time, data, publish_time, sequence)
         self.report.messages += 1
 
     def attachment(self, a: Attachment, body: bytes) -> None:
@@ -170,7 +173,7 @@ def recover(source: str | os.PathLike, target: str | os.PathLike,
     report = Recovery(source, target)
     temp = target.with_name(f".{target.name}.recovering")
     try:
-        with _open(str(source)) as f, open(temp, "wb") as out:
+        with open_archive(str(source)) as f, open(temp, "wb") as out:
             _rewrite(f, out, report)
         os.replace(temp, target)
     finally:

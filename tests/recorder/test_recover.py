@@ -135,3 +135,21 @@ def test_out_folder_in_place_and_refusals(tmp_path, capsys):
     assert official_messages(a) == n_a and read_run(a).warnings == []
     with pytest.raises(ArchiveError, match="cannot open"):
         recover(tmp_path / "absent.mcap", tmp_path / "x.mcap")
+
+
+def test_a_damaged_attachment_is_left_out_and_named(tmp_path):
+    path = tmp_path / "att.mcap"
+    with ArchiveWriter(path, KEYS.bench_id) as w:
+        w.attach("good.toml", b"a = 1\n")
+        w.attach("bad.toml", b"damaged = 'soon'\n")
+        w.write(KEYS.sample, sample_payload := SAMPLE.encode(BenchSample(7, 0, 0, 0, 0, 0, 0,
+                                                                       0, 0)), 10, 10)
+    raw = bytearray(path.read_bytes())
+    raw[raw.find(b"damaged = 'soon'")] ^= 0x01
+    path.write_bytes(bytes(raw))
+    report = recover(path, tmp_path / "fixed.mcap")
+    assert "attachment 'bad.toml': CRC mismatch" in report.describe()
+    _, _, attachments = summary_and_metadata(tmp_path / "fixed.mcap")
+    assert attachments == {"good.toml": b"a = 1\n"}
+    with open(tmp_path / "fixed.mcap", "rb") as f:
+        assert [m.data for _, _, m in make_reader(f).iter_messages()] == [sample_payload]
