@@ -39,6 +39,10 @@ def add_subparser(subparsers) -> None:
                    help="drop (and count) messages larger than BYTES on any key (default: per "
                         "key, 4x the message type's size, +4 KiB for text, "
                         f"{JSON_MAX_PAYLOAD // 1024} KiB for JSON)")
+    p.add_argument("--max-keys", type=positive_int, default=lim.max_keys, metavar="N",
+                   help="keys recorded at most besides the bench's own (samples, commands, "
+                        "…, run, metrics); messages on further keys are dropped "
+                        f"(default {lim.max_keys})")
     p.add_argument("--queue-messages", type=positive_int, default=lim.queue_messages,
                    metavar="N", help="messages waiting for the writer before new ones are "
                                      f"dropped (default {lim.queue_messages})")
@@ -66,7 +70,8 @@ def run(args: argparse.Namespace) -> int:
         if args.bench_config else {}
     options = WriterOptions(compression=args.compression, split_duration_s=args.split_duration,
                             split_size=args.split_size, fsync=args.fsync)
-    limits = RecorderLimits(args.max_payload, args.queue_messages, args.queue_bytes)
+    limits = RecorderLimits(args.max_payload, args.max_keys, args.queue_messages,
+                            args.queue_bytes)
     check_folder(args.out)  # before zenoh: a bad folder is an immediate, clear error
     conf = zenoh_config(args, default_connect=[EMBEDDED_ENDPOINT])
     stop = stop_on_signals()

@@ -6,9 +6,10 @@ is the receive time (``time.time_ns()``); ``publish_time`` is the message's own 
 (samples, commands, events), else the receive time.
 
 Memory is bounded (:class:`RecorderLimits`): a payload larger than its key's limit is dropped
-before it is copied out of zenoh, and the queue to the writer holds at most so many messages
-and payload bytes; what does not fit is dropped. Both are counted per key
-(``status()["dropped"]``) and logged once per key.
+before it is copied out of zenoh, the queue to the writer holds at most so many messages and
+payload bytes, and at most ``max_keys`` keys besides the bench's own are recorded; what does
+not fit is dropped,
+counted per key (``status()["dropped"]``) and logged once per key.
 """
 
 from __future__ import annotations
@@ -43,6 +44,10 @@ _FILE_FIELDS = {"tuning_file": "tuning.toml", "friction_file": "friction.toml",
 JSON_MAX_PAYLOAD = 256 * 1024
 #: room for the text of a message whose last field is a string (events)
 TEXT_MAX = 4096
+#: the kinds of drop counted in ``status()["dropped"]``
+DROPS = ("oversize", "queue_full", "too_many_keys")
+#: the key under which messages of keys beyond ``max_keys`` are counted
+OTHER_KEYS = "(keys beyond max_keys)"
 
 
 def _fixed_size(codec: Codec) -> int:
@@ -65,11 +70,12 @@ class RecorderLimits:
     """Memory bounds of the recorder (docs/recorder.md, memory bounds)."""
 
     max_payload: int | None = None  # bytes per message on every key; None: per key type
+    max_keys: int = 256  # keys recorded besides the bench's own (codec keys, run, metrics)
     queue_messages: int = 100_000  # messages waiting for the writer (~25 s at the bench rate)
     queue_bytes: int = 64 << 20  # payload bytes waiting for the writer
 
     def __post_init__(self) -> None:
-        for name in ("max_payload", "queue_messages", "queue_bytes"):
+        for name in ("max_payload", "max_keys", "queue_messages", "queue_bytes"):
             value = getattr(self, name)
             if value is not None and (not isinstance(value, int) or value <= 0):
                 raise ValueError(f"recorder limit {name} must be a positive integer, "
@@ -96,8 +102,9 @@ class RecorderService:
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self._queued = self._queued_bytes = 0  # in the queue, under _qlock
         self.max_backlog = self.max_backlog_bytes = 0
-        self.dropped: dict[str, Counter[str]] = {"oversize": Counter(), "queue_full": Counter()}
+        self.dropped: dict[str, Counter[str]] = {kind: Counter() for kind in DROPS}
         self._limit: dict[str, int] = {}  # key -> payload limit
+        self._other_keys = 0  # keys in _limit that carry no bench message
         self._qlock = threading.Lock()  # the queue's accounting (zenoh's threads + writer)
         self._warned_drop: set[tuple[str, str]] = set()
         self._warned: dict[str, float] = {}
@@ -163,31 +170,39 @@ class RecorderService:
 
     # -- zenoh's threads ----------------------------------------------------------------------
     def _on_sample(self, sample: zenoh.Sample) -> None:
-        if sample.kind != zenoh.SampleKind.PUT:
-            return
-        key, size = str(sample.key_expr), len(sample.payload)
-        if size > self._payload_limit(key):
+        if sample.kind == zenoh.SampleKind.PUT:
+            key = str(sample.key_expr)
+            self._offer(key, key, sample.payload)
+
+    def _on_run_reply(self, reply: zenoh.Reply) -> None:
+        if reply.ok is not None:
+            self._offer(self.keys.run, _RUN_REPLY, reply.ok.payload)
+
+    def _offer(self, key: str, tag: str, payload: zenoh.ZBytes) -> None:
+        """Queue (``tag``, payload bytes, receive time) if the limits let ``key``'s message
+        in, else drop and count it; the payload is copied out of zenoh only if queued."""
+        size, limit = len(payload), self._payload_limit(key)
+        if limit is None:
+            self._drop("too_many_keys", OTHER_KEYS, size)
+        elif size > limit:
             self._drop("oversize", key, size)
         elif self._reserve(size):
-            self._queue.put((key, sample.payload.to_bytes(), time.time_ns()))
+            self._queue.put((tag, payload.to_bytes(), time.time_ns()))
         else:
             self._drop("queue_full", key, size)
 
-    def _on_run_reply(self, reply: zenoh.Reply) -> None:
-        if reply.ok is None:
-            return
-        size = len(reply.ok.payload)
-        if size > self._payload_limit(self.keys.run):
-            self._drop("oversize", self.keys.run, size)
-        elif self._reserve(size):
-            self._queue.put((_RUN_REPLY, reply.ok.payload.to_bytes(), time.time_ns()))
-        else:
-            self._drop("queue_full", self.keys.run, size)
-
-    def _payload_limit(self, key: str) -> int:
+    def _payload_limit(self, key: str) -> int | None:
+        """``key``'s payload limit; None for a new key of no bench message beyond
+        ``limits.max_keys`` such keys (the bench's own keys are always recorded)."""
         limit = self._limit.get(key)
         if limit is None:
-            limit = self._limit[key] = self.limits.payload_limit(codec_for_key(self.keys, key))
+            codec = codec_for_key(self.keys, key)
+            with self._qlock:
+                if codec is None and key not in (self.keys.run, self.keys.metrics):
+                    if self._other_keys >= self.limits.max_keys:
+                        return None
+                    self._other_keys += 1
+                limit = self._limit[key] = self.limits.payload_limit(codec)
         return limit
 
     def _reserve(self, size: int) -> bool:
@@ -213,10 +228,11 @@ class RecorderService:
             first = (kind, key) not in self._warned_drop
             self._warned_drop.add((kind, key))
         if first:
-            reason = (f"larger than the key's limit of {self._payload_limit(key)} bytes"
-                      if kind == "oversize" else
-                      f"the writer's queue is full ({self.limits.queue_messages} messages, "
-                      f"{self.limits.queue_bytes} bytes)")
+            reason = {"oversize": f"larger than the key's limit of {self._limit.get(key)} bytes",
+                      "queue_full": f"the writer's queue is full ({self.limits.queue_messages} "
+                                    f"messages, {self.limits.queue_bytes} bytes)",
+                      "too_many_keys": f"{self.limits.max_keys} keys are being recorded "
+                                       f"already"}[kind]
             log.warning("message dropped: %s (logged once per key; status() counts them)",
                         reason, extra={"key": key, "bytes": size, "drop": kind})
 

@@ -8,8 +8,8 @@ import threading
 import pytest
 import zenoh
 
-from daq.recorder.service import (JSON_MAX_PAYLOAD, RecorderLimits, RecorderService,
-                                  default_max_payload)
+from daq.recorder.service import (JSON_MAX_PAYLOAD, OTHER_KEYS, RecorderLimits,
+                                  RecorderService, default_max_payload)
 from daq.wire import EVENT, SAMPLE, BenchKeys, BenchSample
 
 from ..daq.benchsim import wait_for, wait_subscribed
@@ -25,7 +25,8 @@ def test_default_limits_follow_the_message_types():
     assert default_max_payload(EVENT) == 1024 + 4096  # + room for the text
     assert default_max_payload(None) == JSON_MAX_PAYLOAD
     assert RecorderLimits(max_payload=10).payload_limit(SAMPLE) == 10
-    for bad in ({"max_payload": 0}, {"queue_messages": -1}, {"queue_bytes": 1.5}):
+    for bad in ({"max_payload": 0}, {"max_keys": 0}, {"queue_messages": -1},
+                {"queue_bytes": 1.5}):
         with pytest.raises(ValueError, match=f"{next(iter(bad))} must be a positive integer"):
             RecorderLimits(**bad)
 
@@ -45,7 +46,8 @@ def test_oversize_messages_are_dropped_counted_and_logged_once_per_key(
             assert wait_for(lambda: rec.status()["total"] == 3
                             and sum(rec.status()["dropped"]["oversize"].values()) == 6)
     status = rec.status()
-    assert status["dropped"] == {"oversize": {keys.sample: 3, other: 3}, "queue_full": {}}
+    assert status["dropped"] == {"oversize": {keys.sample: 3, other: 3}, "queue_full": {},
+                                 "too_many_keys": {}}
     assert status["messages"] == {keys.sample: 3} and status["max_backlog_bytes"] <= 3 * 70
     warnings = [r for r in caplog.records if "dropped" in r.getMessage()]
     assert sorted(r.key for r in warnings) == sorted([keys.sample, other])
@@ -92,7 +94,26 @@ def test_the_writer_queue_never_exceeds_its_bound(zenoh_pair, tmp_path, bound):
     assert len(seqs) == 11 and seqs == sorted(seqs)
 
 
-@pytest.mark.parametrize("option", ["--max-payload", "--queue-messages", "--queue-bytes"])
+def test_keys_beyond_max_keys_are_dropped_and_counted(zenoh_pair, tmp_path):
+    service, client = zenoh_pair
+    keys = BenchKeys("manykeys")
+    with RecorderService(service, keys.bench_id, tmp_path,
+                         limits=RecorderLimits(max_keys=3)) as rec:
+        wait_subscribed(client, keys.all)
+        for i in range(10):
+            client.put(f"valvebench/{keys.bench_id}/spam/{i}", b"{}")
+        client.put(keys.sample, sample(0))  # the bench's own keys are always recorded
+        client.put(keys.metrics, b"{}")
+        assert wait_for(lambda: rec.status()["total"] + sum(
+            rec.status()["dropped"]["too_many_keys"].values()) == 12)
+    status = rec.status()
+    assert len(status["messages"]) == 5 and status["messages"][keys.sample] == 1
+    assert status["messages"][keys.metrics] == 1
+    assert status["dropped"]["too_many_keys"] == {OTHER_KEYS: 7}
+
+
+@pytest.mark.parametrize("option", ["--max-payload", "--max-keys", "--queue-messages",
+                                    "--queue-bytes"])
 def test_record_refuses_a_limit_that_is_not_a_positive_integer(option, capsys):
     from daq.cli import main
 
