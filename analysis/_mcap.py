@@ -38,8 +38,8 @@ STOP_END, STOP_RECORD, STOP_FULL = 0, 1, 2
 
 class Damage(Exception):
     """The file is damaged at byte ``offset``. :func:`data_section` sets ``chunk`` (the
-    Chunk Index entry of the chunk lost there) or ``resume`` (the offset reading resumes at,
-    None if nothing follows)."""
+    Chunk Index entry of the chunk whose record header is damaged: it is read by the index)
+    or ``resume`` (the offset reading resumes at, None if nothing follows)."""
 
     def __init__(self, offset: int, reason: str,
                  chunk: tuple[int, int, int, int] | None = None):
@@ -138,28 +138,38 @@ def data_section(f, size: int, summary: Summary,
                  keep: Iterable[int]) -> Iterator[tuple[int, int, Any] | Damage]:
     """The top-level records of the data section from ``f``'s position, as :func:`records`
     gives them, up to and with Data End. Damage is yielded as a :class:`Damage`, and reading
-    goes on where it can: past a record that stands where ``summary`` indexes a chunk (the
-    chunk is lost: ``chunk`` set), or, where the framing is lost (a truncated or invalid
-    record, a record boundary inside an indexed chunk), at the next indexed chunk
+    goes on where it can. A record whose header disagrees with the chunk that ``summary``
+    indexes at its offset (opcode or length damaged, ``chunk`` set) is followed by that
+    chunk's body, read where and as long as the index says (its CRC decides whether it is
+    sound). Where the framing is lost otherwise (a truncated or invalid record, a record
+    boundary inside an indexed chunk), reading resumes at the next indexed chunk
     (``resume``; None: the rest of the file is lost)."""
     pos: int | None = f.tell()
     while pos is not None:
         f.seek(pos)
         try:
             for op, offset, body in records(f, size, keep):
+                indexed = summary.chunk_at(offset)
+                n = 9 + (body if isinstance(body, int) else len(body))
+                if indexed is not None and (op != OP_CHUNK or n != indexed[1]):
+                    raise Damage(offset, f"record header (opcode 0x{op:02x}, {n} bytes) "
+                                         f"differs from the index's chunk of {indexed[1]}")
                 if summary.inside_chunk(offset):
                     raise Damage(offset, "record boundary inside an indexed chunk")
-                if op != OP_CHUNK and (indexed := summary.chunk_at(offset)) is not None:
-                    yield Damage(offset, f"opcode 0x{op:02x} where the index has a chunk",
-                                 indexed)
-                    continue
                 yield op, offset, body
                 if op == OP_DATA_END:
                     return
             return
         except Damage as damage:
-            damage.resume = pos = summary.next_chunk(damage.offset)
+            damage.chunk = summary.chunk_at(damage.offset)
+            if damage.chunk is None:
+                damage.resume = pos = summary.next_chunk(damage.offset)
+                yield damage
+                continue
             yield damage
+            f.seek(damage.offset + 9)
+            yield OP_CHUNK, damage.offset, f.read(damage.chunk[1] - 9)
+            pos = damage.offset + damage.chunk[1]
 
 
 def chunk_records(buf) -> Iterator[tuple[int, memoryview]]:

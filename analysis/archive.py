@@ -24,7 +24,8 @@ A damaged file (truncated, corrupt chunk, garbage record) is not an error. A dam
 is skipped and reading goes on with the next record: chunks are independent, so one flipped
 byte loses one chunk. Where the framing itself is lost (a damaged record length), reading
 resumes at the next chunk the summary's Chunk Index lists, if the file has a sound summary,
-else it stops there. ``RunArchive.damage`` lists each gap (:class:`Gap`) and
+else it stops there; a chunk whose own record header is damaged is read where the index puts
+it. ``RunArchive.damage`` lists each gap (:class:`Gap`) and
 ``RunArchive.warnings`` says the same in words. Record types this reader does not know are
 skipped, as the MCAP spec requires (counted in ``RunArchive.unknown_records``).
 """
@@ -68,8 +69,10 @@ class ArchiveError(ValueError):
 class Gap:
     """Damage at byte ``offset`` (``reason``) and what it cost: ``"chunk"`` (that chunk's
     messages, logged from ``start_ns`` to ``end_ns`` if its header says), ``"record"`` (one
-    record outside the chunks), ``"resync"`` (the bytes up to ``resumed_at``, the next
-    indexed chunk) or ``"rest"`` (the rest of the file: nothing to resume at)."""
+    record outside the chunks), ``"header"`` (nothing yet: a chunk's record header, the
+    chunk read where the summary's index puts it; its own damage would be a second gap),
+    ``"resync"`` (the bytes up to ``resumed_at``, the next indexed chunk) or ``"rest"`` (the
+    rest of the file: nothing to resume at)."""
 
     offset: int
     reason: str
@@ -82,7 +85,7 @@ class Gap:
     def of(cls, damage: m.Damage) -> "Gap":
         """The gap that :func:`._mcap.data_section`'s ``damage`` leaves."""
         if damage.chunk is not None:
-            return cls(damage.offset, damage.reason, "chunk", *damage.chunk[2:])
+            return cls(damage.offset, damage.reason, "header", *damage.chunk[2:])
         return cls(damage.offset, damage.reason, "rest" if damage.resume is None else "resync",
                    resumed_at=damage.resume)
 
@@ -94,6 +97,8 @@ class Gap:
             return text + f"chunk skipped{when}"
         if self.lost == "record":
             return text + "record skipped"
+        if self.lost == "header":
+            return text + "chunk read where the summary's index puts it"
         if self.lost == "resync":
             return text + f"resumed at the next indexed chunk, byte {self.resumed_at}"
         return text + "read up to there"

@@ -354,24 +354,44 @@ def test_one_flipped_byte_in_chunk_k_loses_only_chunk_k(tmp_path, recorded, frac
     assert_lost_only(run, recorded, index)
 
 
-@pytest.mark.parametrize("where", ["first_chunk", "opcode", "length"])
-def test_damaged_chunk_head_loses_only_that_chunk(tmp_path, recorded, where):
-    """The first chunk defines the channels (the summary repeats them); a flipped opcode
-    turns the chunk into an unknown record (the index says a chunk is there); a flipped
-    length loses the framing (reading resumes at the next indexed chunk)."""
-    chunks = chunk_indexes(recorded)
-    k = 0 if where == "first_chunk" else len(chunks) // 3
-    index, start = chunks[k], chunks[k].chunk_start_offset
-    byte = {"first_chunk": start + index.chunk_length // 2, "opcode": start,
-            "length": start + 8}[where]  # the length's most significant byte
-    run = read_run(flipped(recorded, tmp_path / f"{where}.mcap", byte))
-    (gap,) = run.damage
-    assert gap.offset == start and len(run.warnings) == 1
-    if where == "length":
-        assert gap.lost == "resync" and gap.resumed_at == chunks[k + 1].chunk_start_offset
-    else:
-        assert (gap.lost, gap.start_ns, gap.end_ns) == ("chunk", *times(index))
+def test_damaged_first_chunk_loses_only_its_messages(tmp_path, recorded):
+    """The first chunk defines the channels: the summary repeats them."""
+    index = chunk_indexes(recorded)[0]
+    start = index.chunk_start_offset
+    run = read_run(flipped(recorded, tmp_path / "first.mcap", start + index.chunk_length // 2))
+    assert [(g.offset, g.lost) for g in run.damage] == [(start, "chunk")]
     assert_lost_only(run, recorded, index)
+
+
+@pytest.mark.parametrize("where", ["opcode", "length_msb", "length_lsb", "length_2nd"])
+def test_damaged_chunk_header_is_read_by_the_index(tmp_path, recorded, where):
+    """A flipped byte in a chunk's opcode or record length: the summary's index says where
+    the chunk is and how long, so nothing is lost (the chunk's CRC checks what is read)."""
+    chunks = chunk_indexes(recorded)
+    index = chunks[len(chunks) // 3]
+    start = index.chunk_start_offset
+    byte = {"opcode": start, "length_msb": start + 8, "length_lsb": start + 1,
+            "length_2nd": start + 2}[where]  # a little longer / shorter, or far beyond
+    run = read_run(flipped(recorded, tmp_path / f"{where}.mcap", byte))
+    assert [(g.offset, g.lost) for g in run.damage] == [(start, "header")]
+    assert len(run.warnings) == 1 and "read where the summary's index puts it" in run.warnings[0]
+    ref = official(recorded)
+    for name in ("sample", "state", "truth", "event"):
+        assert_same(run.tables[name], ref[name])
+
+
+def test_lost_framing_resumes_at_the_next_indexed_chunk(tmp_path, recorded):
+    """A flipped length of a record that is not a chunk (a message index after chunk k)."""
+    chunks = chunk_indexes(recorded)
+    k = chunks[len(chunks) // 3]
+    after = k.chunk_start_offset + k.chunk_length  # chunk k's first message index
+    run = read_run(flipped(recorded, tmp_path / "mi.mcap", after + 8))
+    (gap,) = run.damage
+    assert (gap.offset, gap.lost) == (after, "resync")
+    assert gap.resumed_at == chunks[chunks.index(k) + 1].chunk_start_offset
+    ref = official(recorded)
+    for name in ("sample", "state", "truth", "event"):
+        assert_same(run.tables[name], ref[name])  # message indexes carry no messages
 
 
 def raw_record(opcode: int, content: bytes) -> bytes:
