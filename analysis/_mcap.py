@@ -107,13 +107,18 @@ class Summary:
 
 def read_summary(f, size: int) -> Summary:
     """The :class:`Summary` of the file ``f`` (an empty one unless the footer and the whole
-    summary section parse); leaves ``f`` just after the leading magic."""
+    summary section parse and the footer's summary CRC, if it has one, matches: a damaged
+    index must not mislead the reader); leaves ``f`` just after the leading magic."""
     out = Summary()
     try:
         f.seek(size - 8 - 29)
         tail = f.read(37)
-        if tail[-8:] == MAGIC and tail[0] == OP_FOOTER:
-            f.seek(int.from_bytes(tail[9:17], "little"))
+        start, crc = int.from_bytes(tail[9:17], "little"), int.from_bytes(tail[25:29], "little")
+        if tail[-8:] == MAGIC and tail[0] == OP_FOOTER and 8 < start < size:
+            f.seek(start)
+            if crc and zlib.crc32(f.read(size - 8 - 4 - start)) != crc:
+                raise ValueError("summary CRC mismatch")
+            f.seek(start)
             keep = (OP_SCHEMA, OP_CHANNEL, OP_STATISTICS, OP_CHUNK_INDEX)
             for op, _, body in records(f, size, keep):
                 if op in (OP_SCHEMA, OP_CHANNEL):
@@ -142,7 +147,8 @@ def data_section(f, size: int, summary: Summary,
     indexes at its offset (opcode or length damaged, ``chunk`` set) is followed by that
     chunk's body, read where and as long as the index says (its CRC decides whether it is
     sound). Where the framing is lost otherwise (a truncated or invalid record, a record
-    boundary inside an indexed chunk), reading resumes at the next indexed chunk
+    boundary inside an indexed chunk, a record that runs over one), reading resumes at the
+    next indexed chunk
     (``resume``; None: the rest of the file is lost)."""
     pos: int | None = f.tell()
     while pos is not None:
@@ -156,6 +162,10 @@ def data_section(f, size: int, summary: Summary,
                                          f"differs from the index's chunk of {indexed[1]}")
                 if summary.inside_chunk(offset):
                     raise Damage(offset, "record boundary inside an indexed chunk")
+                after = summary.next_chunk(offset)
+                if after is not None and after < offset + n:
+                    raise Damage(offset, f"record (opcode 0x{op:02x}, {n} bytes) runs over "
+                                         f"the indexed chunk at byte {after}")
                 yield op, offset, body
                 if op == OP_DATA_END:
                     return

@@ -417,3 +417,22 @@ def test_unknown_record_types_are_skipped(tmp_path):
     for name in ("sample", "state", "truth", "event"):
         assert_same(run.tables[name], ref[name])
     assert len(run.tables["sample"]) == 100
+
+
+def test_any_one_flipped_byte_loses_at_most_the_chunk_that_holds_it(tmp_path, recorded):
+    """A sweep over the whole file (data section, summary, footer): the reader never raises,
+    and the samples it misses are all of one chunk, the one holding the byte."""
+    size = recorded.stat().st_size
+    chunks = chunk_indexes(recorded)
+    with open(recorded, "rb") as f:
+        log_time = {SAMPLE.decode(m.data).seq: m.log_time
+                    for _, _, m in make_reader(f).iter_messages(topics=[KEYS.sample])}
+    every = list(log_time)
+    for byte in range(8, size - 8, size // 97):
+        run = read_run(flipped(recorded, tmp_path / "sweep.mcap", byte))
+        missing = set(every) - set(run.tables["sample"]["seq"].tolist())
+        if missing:
+            (k,) = [c for c in chunks if c.chunk_start_offset <= byte
+                    < c.chunk_start_offset + c.chunk_length]
+            assert all(times(k)[0] <= log_time[s] <= times(k)[1] for s in missing), byte
+            assert run.damaged_chunks == 1, byte
