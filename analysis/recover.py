@@ -122,9 +122,13 @@ class _Rewriter:
             raise m.Damage(offset, f"malformed record (opcode 0x{op:02x}): {err}") from err
 
     def define(self, definitions: list[tuple[int, bytes]]) -> None:
-        """Schema and Channel records of the source's summary."""
+        """Schema and Channel records of the source's summary (one that does not parse is
+        left out: the data section may still define it)."""
         for op, body in definitions:
-            self.record(op, body, 0)
+            try:
+                self.record(op, body, 0)
+            except m.Damage:
+                pass
 
     def start(self, header: Header | None = None) -> None:
         if not self.started:

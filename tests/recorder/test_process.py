@@ -25,7 +25,7 @@ def test_sigterm_leaves_indexed_split_files_with_every_message(bench_session, re
     session, endpoint = bench_session
     keys = BenchKeys("sigterm")
     proc = recorder(endpoint, keys.bench_id, "--split-duration", "1.0")
-    wait_subscribed(session, keys.sample, timeout=20)
+    wait_subscribed(session, keys.sample, timeout=60)  # start-up: slow on a loaded machine
     session.put(keys.run, json.dumps({"law": "adaptive", "profile": "triangle"}))
     cpu0, t0 = cpu_s(proc.pid), time.monotonic()
     ticks = publish(session, keys, 3.0, full=True)
@@ -53,7 +53,7 @@ def test_sigkill_loses_at_most_the_last_second(bench_session, recorder, tmp_path
     session, endpoint = bench_session
     keys = BenchKeys("sigkill")
     proc = recorder(endpoint, keys.bench_id)
-    wait_subscribed(session, keys.sample, timeout=20)
+    wait_subscribed(session, keys.sample, timeout=60)  # start-up: slow on a loaded machine
     ticks = publish(session, keys, 2.5, full=True)
     proc.kill()
     proc.wait(timeout=10)

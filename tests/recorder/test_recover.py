@@ -57,7 +57,7 @@ def test_recover_makes_a_sigkilled_recording_readable_by_the_official_reader(
     session, endpoint = bench_session
     keys = BenchKeys("recovkill")
     proc = recorder(endpoint, keys.bench_id, "--bench-config", str(BENCH_CONFIG))
-    wait_subscribed(session, keys.sample, timeout=20)
+    wait_subscribed(session, keys.sample, timeout=60)  # start-up: slow on a loaded machine
     session.put(keys.run, json.dumps({"law": "adaptive", "seed": 4}))
     publish(session, keys, 1.5, full=True)
     proc.kill()
