@@ -4,7 +4,9 @@ kernel that walks a chunk's records and copies fixed-size payload fields into co
 MCAP (https://mcap.dev/spec): magic, then records of opcode (u8) + body length (u64 LE) +
 body; a Chunk body holds message start/end times, uncompressed size and CRC, the
 compression name and the (compressed) records; a Message body is channel id (u16),
-sequence (u32), log time and publish time (u64), then the payload.
+sequence (u32), log time and publish time (u64), then the payload. Record types this reader
+does not know (opcodes 0x01–0x7F reserved for later MCAP versions, 0x80–0xFF for extensions)
+are skipped by their length, as the spec requires; only opcode 0x00 is invalid.
 """
 
 from __future__ import annotations
@@ -13,7 +15,9 @@ import json
 import struct
 import threading
 import zlib
-from typing import Any, Iterable, Mapping
+from bisect import bisect_right
+from dataclasses import dataclass, field
+from typing import Any, Iterable, Iterator, Mapping
 
 import lz4.frame
 import numpy as np
@@ -21,8 +25,11 @@ import zstandard
 from numba import njit
 
 MAGIC = b"\x89MCAP0\r\n"
-OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x02, 0x03, 0x04, 0x05, 0x06
-OP_MESSAGE_INDEX, OP_STATISTICS, OP_METADATA, OP_DATA_END = 0x07, 0x0B, 0x0C, 0x0F
+OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE = 0x01, 0x02, 0x03, 0x04, 0x05
+OP_CHUNK, OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_ATTACHMENT = 0x06, 0x07, 0x08, 0x09
+OP_STATISTICS, OP_METADATA = 0x0B, 0x0C
+OP_DATA_END = 0x0F
+KNOWN = frozenset(range(0x01, 0x10))  # the record types of MCAP version 0
 MESSAGE_HEAD = 2 + 4 + 8 + 8  # channel id, sequence, log time, publish time
 CHUNK_HEAD = 8 + 8 + 8 + 4 + 4 + 8  # times, records size and CRC, compression, records length
 SKIP, IN_PYTHON = -1, -2  # slot_of[channel id] for channels not copied by the kernel
@@ -30,15 +37,15 @@ STOP_END, STOP_RECORD, STOP_FULL = 0, 1, 2
 
 
 class Damage(Exception):
-    """The file is damaged at byte ``offset``."""
+    """The file is damaged at byte ``offset``. :func:`data_section` sets ``chunk`` (the
+    Chunk Index entry of the chunk whose record header is damaged: it is read by the index)
+    or ``resume`` (the offset reading resumes at, None if nothing follows)."""
 
-    def __init__(self, offset: int, reason: str):
+    def __init__(self, offset: int, reason: str,
+                 chunk: tuple[int, int, int, int] | None = None):
         super().__init__(reason)
-        self.offset, self.reason = offset, reason
-
-
-class ChunkDamage(Damage):
-    """Damage inside a chunk (or a run of un-chunked messages) that was read in full."""
+        self.offset, self.reason, self.chunk = offset, reason, chunk
+        self.resume: int | None = None
 
 
 def records(f, size: int, keep: Iterable[int]) -> Iterable[tuple[int, int, Any]]:
@@ -53,8 +60,8 @@ def records(f, size: int, keep: Iterable[int]) -> Iterable[tuple[int, int, Any]]
         if len(head) < 9:
             raise Damage(offset, "truncated record header")
         op, length = head[0], int.from_bytes(head[1:], "little")
-        if op == 0 or 0x10 <= op < 0x80:
-            raise Damage(offset, f"invalid opcode 0x{op:02x}")
+        if op == 0:
+            raise Damage(offset, "invalid opcode 0x00")
         if length > size - offset - 9:
             raise Damage(offset, f"truncated record (opcode 0x{op:02x}, {length} bytes, "
                                  f"{size - offset - 9} left)")
@@ -70,26 +77,128 @@ def records(f, size: int, keep: Iterable[int]) -> Iterable[tuple[int, int, Any]]
         offset += 9 + length
 
 
-def message_counts(f, size: int) -> dict[int, int]:
-    """Messages per channel id from the summary's Statistics record ({} without a sound
-    footer); leaves ``f`` just after the leading magic."""
-    counts: dict[int, int] = {}
+@dataclass
+class Summary:
+    """What a sound summary section says: messages per channel id (Statistics), the Schema
+    and Channel records it repeats (so that a damaged chunk that defined them costs no later
+    messages), and the (offset, record length with its 9-byte head, start and end log time)
+    of each chunk (Chunk Index). Empty without a sound summary."""
+
+    counts: dict[int, int] = field(default_factory=dict)
+    chunks: list[tuple[int, int, int, int]] = field(default_factory=list)
+    definitions: list[tuple[int, bytes]] = field(default_factory=list)  # Schema, Channel
+
+    def chunk_at(self, offset: int) -> tuple[int, int, int, int] | None:
+        """The indexed chunk starting at ``offset``."""
+        i = bisect_right(self.chunks, (offset, 1 << 64)) - 1
+        return self.chunks[i] if i >= 0 and self.chunks[i][0] == offset else None
+
+    def inside_chunk(self, offset: int) -> bool:
+        """Whether ``offset`` lies within an indexed chunk but not at its start (a record
+        boundary there means the framing was lost)."""
+        i = bisect_right(self.chunks, (offset, 1 << 64)) - 1
+        return i >= 0 and self.chunks[i][0] < offset < self.chunks[i][0] + self.chunks[i][1]
+
+    def next_chunk(self, offset: int) -> int | None:
+        """The offset of the first indexed chunk after ``offset``."""
+        i = bisect_right(self.chunks, (offset, 1 << 64))
+        return self.chunks[i][0] if i < len(self.chunks) else None
+
+
+def read_summary(f, size: int) -> Summary:
+    """The :class:`Summary` of the file ``f`` (an empty one unless the footer and the whole
+    summary section parse and the footer's summary CRC, if it has one, matches: a damaged
+    index must not mislead the reader); leaves ``f`` just after the leading magic."""
+    out = Summary()
     try:
         f.seek(size - 8 - 29)
         tail = f.read(37)
-        if tail[-8:] == MAGIC and tail[0] == OP_FOOTER:
-            f.seek(int.from_bytes(tail[9:17], "little"))
-            for op, _, body in records(f, size, keep=(OP_STATISTICS,)):
-                if op == OP_STATISTICS:
+        start, crc = int.from_bytes(tail[9:17], "little"), int.from_bytes(tail[25:29], "little")
+        if tail[-8:] == MAGIC and tail[0] == OP_FOOTER and 8 < start < size:
+            f.seek(start)
+            if crc and zlib.crc32(f.read(size - 8 - 4 - start)) != crc:
+                raise ValueError("summary CRC mismatch")
+            f.seek(start)
+            keep = (OP_SCHEMA, OP_CHANNEL, OP_STATISTICS, OP_CHUNK_INDEX)
+            for op, _, body in records(f, size, keep):
+                if op in (OP_SCHEMA, OP_CHANNEL):
+                    out.definitions.append((op, body))
+                elif op == OP_STATISTICS:
                     n = int.from_bytes(body[42:46], "little")
                     for pos in range(46, 46 + n, 10):
                         cid, count = struct.unpack_from("<HQ", body, pos)
-                        counts[cid] = count
-                    break
+                        out.counts[cid] = count
+                elif op == OP_CHUNK_INDEX:
+                    start, end, offset, length = struct.unpack_from("<QQQQ", body)
+                    out.chunks.append((offset, length, start, end))
+            out.chunks.sort()
+            out.definitions.sort(key=lambda d: d[0])  # schemas before channels
     except (Damage, OSError, ValueError, struct.error):
-        counts = {}
+        out = Summary()
     f.seek(8)
-    return counts
+    return out
+
+
+def data_section(f, size: int, summary: Summary,
+                 keep: Iterable[int]) -> Iterator[tuple[int, int, Any] | Damage]:
+    """The top-level records of the data section from ``f``'s position, as :func:`records`
+    gives them, up to and with Data End. Damage is yielded as a :class:`Damage`, and reading
+    goes on where it can. A record whose header disagrees with the chunk that ``summary``
+    indexes at its offset (opcode or length damaged, ``chunk`` set) is followed by that
+    chunk's body, read where and as long as the index says (its CRC decides whether it is
+    sound). Where the framing is lost otherwise (a truncated or invalid record, a record
+    boundary inside an indexed chunk, a record that runs over one), reading resumes at the
+    next indexed chunk
+    (``resume``; None: the rest of the file is lost)."""
+    pos: int | None = f.tell()
+    while pos is not None:
+        f.seek(pos)
+        try:
+            for op, offset, body in records(f, size, keep):
+                indexed = summary.chunk_at(offset)
+                n = 9 + (body if isinstance(body, int) else len(body))
+                if indexed is not None and (op != OP_CHUNK or n != indexed[1]):
+                    raise Damage(offset, f"record header (opcode 0x{op:02x}, {n} bytes) "
+                                         f"differs from the index's chunk of {indexed[1]}")
+                if summary.inside_chunk(offset):
+                    raise Damage(offset, "record boundary inside an indexed chunk")
+                after = summary.next_chunk(offset)
+                if after is not None and after < offset + n:
+                    raise Damage(offset, f"record (opcode 0x{op:02x}, {n} bytes) runs over "
+                                         f"the indexed chunk at byte {after}")
+                yield op, offset, body
+                if op == OP_DATA_END:
+                    return
+            return
+        except Damage as damage:
+            damage.chunk = summary.chunk_at(damage.offset)
+            if damage.chunk is None:
+                damage.resume = pos = summary.next_chunk(damage.offset)
+                yield damage
+                continue
+            yield damage
+            f.seek(damage.offset + 9)
+            yield OP_CHUNK, damage.offset, f.read(damage.chunk[1] - 9)
+            pos = damage.offset + damage.chunk[1]
+
+
+def chunk_records(buf) -> Iterator[tuple[int, memoryview]]:
+    """(opcode, body) of each record of a decompressed chunk; :class:`Damage` (offset: in
+    the chunk) at one that does not fit."""
+    view, pos = memoryview(buf).cast("B"), 0
+    while pos < len(view):
+        if pos + 9 > len(view):
+            raise Damage(pos, f"malformed record at byte {pos} of the chunk")
+        length = int.from_bytes(view[pos + 1:pos + 9], "little")
+        if length > len(view) - pos - 9:
+            raise Damage(pos, f"malformed record at byte {pos} of the chunk")
+        yield view[pos], view[pos + 9:pos + 9 + length]
+        pos += 9 + length
+
+
+def chunk_times(body) -> tuple[int, int] | None:
+    """(message start, end log time) a Chunk body's header announces, if it has one."""
+    return struct.unpack_from("<QQ", body) if len(body) >= 16 else None
 
 
 def string(buf, pos: int) -> tuple[str, int]:
@@ -182,14 +291,13 @@ Decompressed = list[tuple[int, np.ndarray | ValueError]]  # (chunk offset, recor
 
 
 def decompress_all(chunks: list[tuple[int, bytes]], validate_crc: bool) -> Decompressed:
-    """:func:`decompress` of each (offset, Chunk body), up to the first error."""
+    """:func:`decompress` of each (offset, Chunk body); a damaged one gives its error."""
     out: Decompressed = []
     for offset, body in chunks:
         try:
             out.append((offset, decompress(body, validate_crc)))
         except ValueError as err:
             out.append((offset, err))
-            break
     return out
 
 

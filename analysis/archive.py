@@ -20,15 +20,21 @@ Errors::
     ValueError
      └── ArchiveError      the file cannot be opened or is not an MCAP file
 
-A damaged file (truncated, corrupt chunk, garbage record) is not an error: what precedes
-the damage is returned, and ``RunArchive.warnings`` says where the damage is.
+A damaged file (truncated, corrupt chunk, garbage record) is not an error. A damaged chunk
+is skipped and reading goes on with the next record: chunks are independent, so one flipped
+byte loses one chunk. Where the framing itself is lost (a damaged record length), reading
+resumes at the next chunk the summary's Chunk Index lists, if the file has a sound summary,
+else it stops there; a chunk whose own record header is damaged is read where the index puts
+it. ``RunArchive.damage`` lists each gap (:class:`Gap`) and
+``RunArchive.warnings`` says the same in words. Record types this reader does not know are
+skipped, as the MCAP spec requires (counted in ``RunArchive.unknown_records``).
 """
 
 from __future__ import annotations
 
 import json
 import os
-from collections import deque
+from collections import Counter, deque
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
@@ -59,6 +65,45 @@ class ArchiveError(ValueError):
     """A file that cannot be read as an MCAP archive at all."""
 
 
+@dataclass(frozen=True)
+class Gap:
+    """Damage at byte ``offset`` (``reason``) and what it cost: ``"chunk"`` (that chunk's
+    messages, logged from ``start_ns`` to ``end_ns`` if its header says), ``"record"`` (one
+    record outside the chunks), ``"header"`` (nothing yet: a chunk's record header, the
+    chunk read where the summary's index puts it; its own damage would be a second gap),
+    ``"resync"`` (the bytes up to ``resumed_at``, the next indexed chunk) or ``"rest"`` (the
+    rest of the file: nothing to resume at)."""
+
+    offset: int
+    reason: str
+    lost: str
+    start_ns: int | None = None
+    end_ns: int | None = None
+    resumed_at: int | None = None
+
+    @classmethod
+    def of(cls, damage: m.Damage) -> "Gap":
+        """The gap that :func:`._mcap.data_section`'s ``damage`` leaves."""
+        if damage.chunk is not None:
+            return cls(damage.offset, damage.reason, "header", *damage.chunk[2:])
+        return cls(damage.offset, damage.reason, "rest" if damage.resume is None else "resync",
+                   resumed_at=damage.resume)
+
+    def describe(self) -> str:
+        text = f"damaged at byte {self.offset} ({self.reason}); "
+        if self.lost == "chunk":
+            when = (f", messages logged {self.start_ns}–{self.end_ns} ns lost"
+                    if self.start_ns is not None else "")
+            return text + f"chunk skipped{when}"
+        if self.lost == "record":
+            return text + "record skipped"
+        if self.lost == "header":
+            return text + "chunk read where the summary's index puts it"
+        if self.lost == "resync":
+            return text + f"resumed at the next indexed chunk, byte {self.resumed_at}"
+        return text + "read up to there"
+
+
 @dataclass
 class RunArchive:
     """The tables of one archive file: ``tables[name]`` has the wire field names as columns
@@ -70,6 +115,13 @@ class RunArchive:
     warnings: list[str] = field(default_factory=list)
     recorder: dict[str, Any] = field(default_factory=dict)  # "valvebench.recorder" metadata
     bench_id: str | None = None
+    damage: list[Gap] = field(default_factory=list)  # in file order
+    unknown_records: dict[int, int] = field(default_factory=dict)  # opcode -> records skipped
+
+    @property
+    def damaged_chunks(self) -> int:
+        """Chunks skipped as damaged."""
+        return sum(g.lost == "chunk" for g in self.damage)
 
 
 def record_dtype(codec: Codec) -> np.dtype:
@@ -106,7 +158,7 @@ def peek_metadata(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, An
     """(run descriptor, recorder metadata, first chunk's start time in ns) of ``path``, from
     its Metadata records, seeking over everything else; ({}, {}, 0) where absent."""
     run, rec, start = {}, {}, 0
-    with _open(os.fspath(path)) as f:
+    with open_archive(os.fspath(path)) as f:
         try:
             for op, offset, body in m.records(f, os.fstat(f.fileno()).st_size,
                                               keep=(m.OP_METADATA,)):
@@ -124,7 +176,9 @@ def peek_metadata(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, An
     return run, rec, start
 
 
-def _open(path: str):
+def open_archive(path: str):
+    """``path`` opened for reading, past its magic; :class:`ArchiveError` if it cannot be
+    opened or is not MCAP."""
     try:
         f = open(path, "rb")
     except OSError as err:
@@ -193,59 +247,76 @@ class _Reader:
         self.recorder: dict[str, Any] = {}
         self.bench_id: str | None = None
         self.warnings: list[str] = []
+        self.damage: list[Gap] = []
+        self.unknown: Counter[int] = Counter()  # opcode -> records skipped
+        self.summary = m.Summary()
+        self.chunk_times: dict[int, tuple[int, int] | None] = {}  # chunk offset -> log times
         self.loose = bytearray()  # un-chunked message records, walked like a chunk
 
     def read(self) -> RunArchive:
-        with _open(self.path) as f, ThreadPoolExecutor(_THREADS) as pool:
+        with open_archive(self.path) as f, ThreadPoolExecutor(_THREADS) as pool:
             self._read(f, _Chunks(pool, self.validate_crcs))
         if self.run_json:
             self.descriptor = {**self.run_json, **self.descriptor}
         tables = {name: self._table(name) for name in self.wanted}
         return RunArchive(self.path, tables, self.descriptor, self.warnings, self.recorder,
-                          self.bench_id)
+                          self.bench_id, self.damage, dict(self.unknown))
 
     # -- the file -------------------------------------------------------------------------
     def _read(self, f, chunks: _Chunks) -> None:
         size = os.fstat(f.fileno()).st_size
-        self.counts = m.message_counts(f, size)
+        self.summary = m.read_summary(f, size)
+        self.counts = self.summary.counts
+        for op, body in self.summary.definitions:
+            self._record(op, body)
         keep = (m.OP_SCHEMA, m.OP_CHANNEL, m.OP_MESSAGE, m.OP_CHUNK, m.OP_METADATA)
-        try:
-            for op, offset, body in m.records(f, size, keep):
-                if op != m.OP_MESSAGE:
-                    self._flush_loose(offset)
-                if op == m.OP_CHUNK:
-                    self._chunks(chunks.add(offset, body))
-                    continue
-                if op in keep or op == m.OP_DATA_END:  # in file order with the chunks
-                    self._chunks(chunks.drain())  # (schemas, channels before their messages)
-                if op == m.OP_MESSAGE:
-                    self.loose += bytes([op]) + len(body).to_bytes(8, "little") + body
-                elif op in (m.OP_SCHEMA, m.OP_CHANNEL, m.OP_METADATA):
-                    self._record(op, body)
-                elif op == m.OP_DATA_END:
-                    break  # the summary only repeats the data section
-            self._chunks(chunks.drain())
-            self._flush_loose(f.tell())
-        except m.Damage as damage:
-            if not isinstance(damage, m.ChunkDamage):  # the chunks read before it are whole
-                try:
-                    self._chunks(chunks.drain())
-                    self._flush_loose(damage.offset)
-                except m.Damage as first:
-                    damage = first
-            self.warnings.append(f"{self.path}: damaged at byte {damage.offset} "
-                                 f"({damage.reason}); analysed up to there")
+        for item in m.data_section(f, size, self.summary, keep):
+            if isinstance(item, m.Damage):
+                self._chunks(chunks.drain())  # the chunks read before it are whole
+                self._flush_loose(item.offset)
+                self._gap(Gap.of(item))
+                continue
+            op, offset, body = item
+            if op != m.OP_MESSAGE:
+                self._flush_loose(offset)
+            if op == m.OP_CHUNK:
+                self.chunk_times[offset] = m.chunk_times(body)
+                self._chunks(chunks.add(offset, body))
+                continue
+            if op in keep or op == m.OP_DATA_END:  # in file order with the chunks
+                self._chunks(chunks.drain())  # (schemas, channels before their messages)
+            if op == m.OP_MESSAGE:
+                self.loose += bytes([op]) + len(body).to_bytes(8, "little") + body
+            elif op in (m.OP_SCHEMA, m.OP_CHANNEL, m.OP_METADATA):
+                self._record(op, body)
+            elif op not in m.KNOWN:
+                self.unknown[op] += 1
+        self._chunks(chunks.drain())
+        self._flush_loose(f.tell())
+
+    def _gap(self, gap: Gap) -> None:
+        self.damage.append(gap)
+        self.warnings.append(f"{self.path}: {gap.describe()}")
 
     def _flush_loose(self, offset: int) -> None:
         if self.loose:
             buf, self.loose = np.frombuffer(bytes(self.loose), np.uint8), bytearray()
-            self._walk(buf, offset)
+            try:
+                self._walk(buf, offset)
+            except m.Damage as damage:  # un-chunked messages: the rest of this run is lost
+                self._gap(Gap(damage.offset, damage.reason, "record"))
 
     def _chunks(self, decompressed: m.Decompressed) -> None:
+        """Walk each decompressed chunk; a damaged one is skipped (what of it was walked
+        before a malformed record stays)."""
         for offset, buf in decompressed:
-            if isinstance(buf, ValueError):
-                raise m.ChunkDamage(offset, str(buf))
-            self._walk(buf, offset)
+            times = self.chunk_times.pop(offset, None) or (None, None)
+            try:
+                if isinstance(buf, ValueError):
+                    raise m.Damage(offset, str(buf))
+                self._walk(buf, offset)
+            except m.Damage as damage:
+                self._gap(Gap(offset, damage.reason, "chunk", *times))
 
     def _walk(self, buf: np.ndarray, offset: int) -> None:
         """All records of a chunk: the kernel copies fixed-size messages, stopping for what
@@ -255,7 +326,7 @@ class _Reader:
             stop, pos, slot = m.walk(buf, pos, _HEADER, self.slot_of, *args)
             if stop == m.STOP_END:
                 if pos < buf.size:
-                    raise m.ChunkDamage(offset, f"malformed record at byte {pos} of the chunk")
+                    raise m.Damage(offset, f"malformed record at byte {pos} of the chunk")
                 return
             if stop == m.STOP_FULL:
                 self.slots.grow()
@@ -264,7 +335,7 @@ class _Reader:
                 body = buf[pos + 9:pos + 9 + length].tobytes()
                 if buf[pos] == m.OP_MESSAGE:
                     if length < m.MESSAGE_HEAD:
-                        raise m.ChunkDamage(offset, "message record shorter than its header")
+                        raise m.Damage(offset, "message record shorter than its header")
                     self._message(int.from_bytes(body[:2], "little"), body[m.MESSAGE_HEAD:])
                 else:
                     self._record(int(buf[pos]), body)
@@ -286,6 +357,8 @@ class _Reader:
                 self.descriptor = m.descriptor(meta)
             elif name == RECORDER_METADATA:
                 self.recorder = m.descriptor(meta)
+        elif op not in m.KNOWN:
+            self.unknown[op] += 1
 
     def _message(self, cid: int, payload: bytes) -> None:
         ch = self.channels.get(cid)
