@@ -1,18 +1,28 @@
 """Zenoh commands → validation → clamping → amplifier frames; the command watchdog.
 
 :class:`CommandGate` is the pure decision logic (no I/O, no clock of its own: callers pass the
-wall time), so that every rule of DESIGN section 6 is tested directly:
+monotonic time in s), so that every rule of DESIGN section 6 is tested directly:
 
 * a command is rejected (and counted by reason) when it is malformed, not finite, beyond the
-  reject limit, out of sequence (``seq`` not increasing, or answering an older sample than the
-  last accepted one: a replay), answering a sample that does not exist yet, or stale (answering
-  a sample ``stale_periods`` or more periods old), or when the gate is not armed;
-* an accepted command is clamped in magnitude and slew rate; one that answers a sample older
-  than the latest (it came after the next sample: the amplifier held the previous command for
-  a period) is a deadline miss, counted in :attr:`CommandGate.deadline_misses`;
-* the watchdog trips when ``periods`` bench samples pass without a valid fresh command, or when
-  no valid command came for ``wall_timeout_s`` of wall time (a stalled bench or lock-step run).
-  Tripped, the gate only emits the safe command with enable dropped, until :meth:`arm`.
+  reject limit, out of sequence, answering a sample that does not exist yet, or stale
+  (answering a sample ``stale_periods`` or more periods old), or when the gate is not armed.
+  Out of sequence: ``seq`` not above the last accepted one, more than :data:`SEQ_WINDOW`
+  above it (rejected without moving the mark, so one hostile ``seq = 2**64 - 1`` cannot lock
+  the controller out), or answering an older sample than the last accepted command (a replay);
+* an accepted command is clamped in magnitude and slew rate. The slew limit holds per period
+  of bench time: the amplifier latches the newest command at each sample boundary, so every
+  command sent between two samples stays within ``slew_limit_a_s × period`` of the current in
+  force since the latest boundary, however many commands answer that sample. A command that
+  answers a sample older than the latest is a deadline miss (:attr:`CommandGate.deadline_misses`);
+* the watchdog, real time: trips when ``periods`` bench samples pass without a valid fresh
+  command, or *by the clock* ``periods`` periods (or ``wall_timeout_s`` if shorter) after the
+  last valid command, also when samples are delayed (the service's timer thread calls
+  :meth:`CommandGate.check_clock` at :meth:`CommandGate.clock_deadline_s`);
+* the watchdog, lock-step: the bench waits for its controller by design, so the clock only
+  catches a stall of ``stall_limit_s`` without progress (no valid command, no new sample), and
+  the trip reason names what stalled; a dead controller is caught by its liveliness token
+  (:meth:`trip`, called by the service). Tripped, the gate only emits the safe command with
+  enable dropped, until :meth:`arm`;
 * a valid command with enable dropped *releases* the bench: the safe command goes out and the
   gate disarms (a controller at the end of its run), without counting a watchdog trip.
 """
@@ -26,6 +36,11 @@ from dataclasses import dataclass
 from .config import CommandLimits, WatchdogConfig
 from .wire.messages import AmplifierCommand, RejectReason
 
+#: how far above the last accepted ``seq`` a command may be (a controller sends one command
+#: per sample: this is a second at 1 kHz of commands all rejected, while the watchdog trips
+#: after a few periods); the first command after an arm may have any ``seq`` (a new controller)
+SEQ_WINDOW = 1024
+
 
 @dataclass(frozen=True, slots=True)
 class Output:
@@ -37,51 +52,86 @@ class Output:
 
 
 class CommandGate:
-    """Validates commands against the latest sample and keeps the watchdog state."""
+    """Validates commands against the latest sample and keeps the watchdog state;
+    ``lockstep``: the clock watchdog only catches a stall (see the module docstring)."""
 
-    def __init__(self, limits: CommandLimits, watchdog: WatchdogConfig, period_s: float):
+    def __init__(self, limits: CommandLimits, watchdog: WatchdogConfig, period_s: float,
+                 lockstep: bool = False):
         self.limits, self.watchdog, self.period_s = limits, watchdog, period_s
+        self.lockstep = lockstep
         self.rejected: Counter[RejectReason] = Counter()
         self.trips = 0
         self.deadline_misses = 0
         self.armed = False
         self.trip_reason = "not armed yet"
         self.latest_sample = -1  # newest sample published
-        self._last_seq = -1  # seq of the last accepted command
+        self._latest_sample_s = 0.0  # when it arrived (s)
+        self._last_seq: int | None = None  # seq of the last accepted command since the arm
         self._last_answered = -1  # sample answered by the last accepted command
-        self._last_valid_wall = 0.0
+        self._last_valid_s = 0.0  # when the last valid command arrived (s)
         self._current = limits.safe_current_a  # last current sent (A)
+        self._boundary_current = self._current  # current in force since the latest sample (A)
 
     # -- the operator -------------------------------------------------------------------------
     def arm(self, now_s: float) -> None:
         """Explicit (re-)arm: commands are accepted again, fresh from the latest sample on."""
         self.armed, self.trip_reason = True, ""
-        self._last_seq = -1
+        self._last_seq = None
         self._last_answered = self.latest_sample
-        self._last_valid_wall = now_s
+        self._last_valid_s = now_s
+
+    def disarm(self, reason: str) -> Output:
+        """Disarm without a trip (operator, controller release, service stop): the safe output."""
+        self.armed, self.trip_reason = False, reason
+        self._current = self._boundary_current = self.limits.safe_current_a
+        return self.safe_output()
+
+    def trip(self, reason: str) -> Output | None:
+        """A watchdog trip for ``reason`` if armed (e.g. the controller's token is gone)."""
+        if not self.armed:
+            return None
+        self.trips += 1
+        return self.disarm(reason)
 
     # -- the bench ----------------------------------------------------------------------------
     def on_sample(self, seq: int, now_s: float) -> Output | None:
-        """Note a new sample; returns the safe output if this sample trips the watchdog."""
-        self.latest_sample = seq
-        if self.armed and seq - self._last_answered > self.watchdog.periods:
-            return self._trip(f"no valid command for {seq - self._last_answered} periods")
-        return self.check_wall(now_s)
+        """Note a new sample (a boundary); returns the safe output if it trips the watchdog."""
+        self.latest_sample, self._latest_sample_s = seq, now_s
+        self._boundary_current = self._current
+        if seq - self._last_answered > self.watchdog.periods:
+            return self.trip(f"no valid command for {seq - self._last_answered} periods")
+        return self.check_clock(now_s)
 
-    def check_wall(self, now_s: float) -> Output | None:
-        """The wall-clock watchdog; returns the safe output when it trips."""
-        if self.armed and now_s - self._last_valid_wall > self.watchdog.wall_timeout_s:
-            return self._trip(f"no valid command for {now_s - self._last_valid_wall:.3f} s")
-        return None
+    def check_clock(self, now_s: float) -> Output | None:
+        """The clock watchdog; returns the safe output when it trips."""
+        reason = self._clock_fault(now_s) if self.armed else None
+        return None if reason is None else self.trip(reason)
+
+    def clock_deadline_s(self) -> float | None:
+        """When :meth:`check_clock` trips at the latest if nothing happens (s); None disarmed."""
+        if not self.armed:
+            return None
+        if self.lockstep:
+            return max(self._last_valid_s, self._latest_sample_s) + self.watchdog.stall_limit_s
+        return self._last_valid_s + min(self.watchdog.periods * self.period_s,
+                                        self.watchdog.wall_timeout_s)
+
+    def _clock_fault(self, now_s: float) -> str | None:
+        if now_s <= self.clock_deadline_s():
+            return None
+        if self.lockstep:
+            since = now_s - max(self._last_valid_s, self._latest_sample_s)
+            if self._last_answered >= self.latest_sample:
+                return f"the bench stalled: no sample after sample {self.latest_sample} " \
+                       f"for {since:.3f} s"
+            return f"the controller stalled: no valid command for sample " \
+                   f"{self.latest_sample} for {since:.3f} s"
+        since = now_s - self._last_valid_s
+        return f"no valid command for {since:.3f} s ({since / self.period_s:.1f} periods) " \
+               f"by the clock"
 
     def safe_output(self) -> Output:
         return Output(self.limits.safe_current_a, False, max(self.latest_sample, 0))
-
-    def _trip(self, reason: str) -> Output:
-        self.armed, self.trip_reason = False, reason
-        self.trips += 1
-        self._current = self.limits.safe_current_a
-        return self.safe_output()
 
     # -- the controller -----------------------------------------------------------------------
     def on_command(self, cmd: AmplifierCommand, now_s: float) -> Output | RejectReason:
@@ -92,13 +142,10 @@ class CommandGate:
             return reason
         if cmd.sample_seq < self.latest_sample:
             self.deadline_misses += 1
-        periods = max(cmd.sample_seq - self._last_answered, 1)
-        self._last_seq, self._last_answered, self._last_valid_wall = cmd.seq, cmd.sample_seq, now_s
+        self._last_seq, self._last_answered, self._last_valid_s = cmd.seq, cmd.sample_seq, now_s
         if not cmd.enable:
-            self.armed, self.trip_reason = False, "released by the controller"
-            self._current = self.limits.safe_current_a
-            return Output(self._current, False, cmd.sample_seq)
-        self._current = self._clamp(cmd.current_a, periods * self.period_s)
+            return self.disarm("released by the controller")
+        self._current = self._clamp(cmd.current_a)
         return Output(self._current, True, cmd.sample_seq)
 
     def _check(self, cmd: AmplifierCommand) -> RejectReason | None:
@@ -106,7 +153,7 @@ class CommandGate:
             return RejectReason.NON_FINITE
         if abs(cmd.current_a) > self.limits.current_reject_a:
             return RejectReason.OUT_OF_RANGE
-        if cmd.seq <= self._last_seq or cmd.sample_seq < self._last_answered:
+        if not self._in_sequence(cmd):
             return RejectReason.OUT_OF_SEQUENCE
         if cmd.sample_seq > self.latest_sample:
             return RejectReason.FUTURE_SAMPLE
@@ -116,8 +163,15 @@ class CommandGate:
             return RejectReason.DISARMED
         return None
 
-    def _clamp(self, target_a: float, dt_s: float) -> float:
+    def _in_sequence(self, cmd: AmplifierCommand) -> bool:
+        if cmd.sample_seq < self._last_answered:
+            return False
+        return self._last_seq is None or self._last_seq < cmd.seq <= self._last_seq + SEQ_WINDOW
+
+    def _clamp(self, target_a: float) -> float:
+        """``target_a`` within the current limit and one period's slew of the boundary current."""
         lim = self.limits.current_limit_a
-        step = self.limits.slew_limit_a_s * dt_s
+        step = self.limits.slew_limit_a_s * self.period_s
         target = min(max(target_a, -lim), lim)
-        return min(max(target, self._current - step), self._current + step)
+        base = self._boundary_current
+        return min(max(target, base - step), base + step)

@@ -29,16 +29,11 @@ class CommandLimits:
     safe_current_a: float = 0.0  # current sent with enable dropped when tripped/disarmed (A)
 
 
-#: the wall-clock watchdog of a lock-step bench: the bench cannot move without a command, so
-#: this only has to catch a controller that died, not a slow one (a loaded machine stalls a
-#: Python process for 100 ms now and then, measured)
-LOCKSTEP_WALL_TIMEOUT_S = 2.0
-
-
 @dataclass(frozen=True)
 class WatchdogConfig:
     periods: int = 3  # trip after this many bench periods without a valid fresh command
-    wall_timeout_s: float = 0.05  # trip after this long with no valid command at all (s)
+    wall_timeout_s: float = 0.05  # real time: trip after this long with no valid command (s)
+    stall_limit_s: float = 60.0  # lock-step: trip after this long without progress (s)
     arm_on_start: bool = False  # arm without an operator action (embedded demo only)
 
 
@@ -78,12 +73,6 @@ class BenchConfig:
         """Whether this daq runs a simulated bench in lock-step."""
         return self.sim.enabled and not self.replay.file and self.sim.mode == "lockstep"
 
-    @property
-    def wall_timeout_s(self) -> float:
-        """The wall-clock watchdog in force (s): see :data:`LOCKSTEP_WALL_TIMEOUT_S`."""
-        wall = self.watchdog.wall_timeout_s
-        return max(wall, LOCKSTEP_WALL_TIMEOUT_S) if self.lockstep else wall
-
 
 def _build(cls: type, table: dict[str, Any], where: str) -> Any:
     hints = get_type_hints(cls)
@@ -114,18 +103,56 @@ def _check_value(kind: Any, value: Any, where: str) -> Any:
     return value
 
 
+#: Hard bounds of the safety-relevant values, whatever the file says (issue 19); each key is
+#: refused outside [low, high] with the reason. Keys whose bound depends on ``rate_hz`` are
+#: given per period in :func:`_bounds`.
+RATE_HZ = (10.0, 10_000.0)  # Hz: below, a period-count watchdog takes seconds to answer (and
+#                             1e-9 Hz asked the plant to integrate 1e9 s in one step); above,
+#                             a Python daq cannot keep the period, nor CAN carry the frames
+MAX_WATCHDOG_S = 1.0  # s: the longest a valve may stay enabled on a dead controller's last
+#                       command in real time (watchdog.periods × period, wall_timeout_s)
+STALL_LIMIT_S = (1.0, 3600.0)  # s: lock-step only (the bench waits for its controller, so a
+#                                 slow machine is no fault); longer leaves a dead run armed
+STALE_PERIODS = (1, 10)  # periods: an older answer reacts to a state long gone
+SLEW_LIMIT_A_S = (1.0, 20_000.0)  # A/s: 2 A in 0.1 ms is beyond any pilot amplifier's
+#                                    current loop; faster would be no limit at all
+CURRENT_LIMIT_A = 3.2767  # A: the DBC's CurrentDemand range
+
+
+def _bounds(cfg: BenchConfig) -> dict[str, tuple[float, float, float, str]]:
+    """key → (value, low, high, reason) of the bounded values of ``cfg`` but ``rate_hz``."""
+    w, c, period = cfg.watchdog, cfg.command, 1.0 / cfg.rate_hz
+    return {
+        "watchdog.periods": (w.periods, 1, max(1, int(MAX_WATCHDOG_S / period)),
+                             f"at most {MAX_WATCHDOG_S} s of periods at rate_hz"),
+        "watchdog.wall_timeout_s": (w.wall_timeout_s, period, MAX_WATCHDOG_S,
+                                    "from one period (shorter trips a healthy loop) to "
+                                    f"{MAX_WATCHDOG_S} s enabled without a valid command"),
+        "watchdog.stall_limit_s": (w.stall_limit_s, *STALL_LIMIT_S,
+                                   "lock-step stall limit; a dead controller's token trips first"),
+        "command.stale_periods": (c.stale_periods, *STALE_PERIODS,
+                                  "an older answer reacts to a state long gone"),
+        "command.slew_limit_a_s": (c.slew_limit_a_s, *SLEW_LIMIT_A_S,
+                                   "faster than a pilot amplifier's current loop is no limit"),
+        "command.current_limit_a": (c.current_limit_a, 1e-3, CURRENT_LIMIT_A,
+                                    "the DBC's CurrentDemand range"),
+    }
+
+
+def _check_bound(where: str, key: str, value: float, low: float, high: float, why: str) -> None:
+    if not low <= value <= high:
+        raise ConfigError(f"{where}: {key} must be in [{low:g}, {high:g}] ({why}), got {value}")
+
+
 def _validate(cfg: BenchConfig) -> BenchConfig:
     where = cfg.source
-    positive = {"rate_hz": cfg.rate_hz, "dead_band_m": cfg.dead_band_m,
-                "command.current_limit_a": cfg.command.current_limit_a,
-                "command.slew_limit_a_s": cfg.command.slew_limit_a_s,
-                "command.stale_periods": cfg.command.stale_periods,
-                "watchdog.periods": cfg.watchdog.periods,
-                "watchdog.wall_timeout_s": cfg.watchdog.wall_timeout_s}
-    for key, value in positive.items():
-        if value <= 0:
-            raise ConfigError(f"{where}: {key} must be > 0, got {value}")
-    if not cfg.command.current_limit_a <= cfg.command.current_reject_a <= 3.2767:
+    if cfg.dead_band_m <= 0:
+        raise ConfigError(f"{where}: dead_band_m must be > 0, got {cfg.dead_band_m}")
+    _check_bound(where, "rate_hz", cfg.rate_hz, *RATE_HZ,  # first: the others depend on it
+                 "the rates a Python daq and a CAN bus can keep")
+    for key, bound in _bounds(cfg).items():
+        _check_bound(where, key, *bound)
+    if not cfg.command.current_limit_a <= cfg.command.current_reject_a <= CURRENT_LIMIT_A:
         raise ConfigError(f"{where}: need command.current_limit_a <= current_reject_a <= 3.2767 A")
     if abs(cfg.command.safe_current_a) > cfg.command.current_limit_a:
         raise ConfigError(f"{where}: command.safe_current_a is beyond current_limit_a")

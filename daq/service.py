@@ -1,8 +1,15 @@
 """The acquisition service: CAN bus ⇄ zenoh, with command validation and the watchdog.
 
 Threads: the acquisition thread (bus → samples → zenoh, and the sample-count watchdog), zenoh's
-callback thread (commands → gate → bus), and a timer thread at the bench period (the wall-clock
-watchdog, and the safe command while disarmed). One lock guards the gate and the bus sends.
+callback thread (commands → gate → bus), and the watchdog timer thread, woken at the gate's clock
+deadline and at least once a period (the clock watchdog, which holds when samples are delayed,
+and the safe command while disarmed). The timer thread asks for ``SCHED_FIFO`` where the OS
+permits it (:func:`raise_thread_priority`). One lock guards the gate and the bus sends.
+
+The controller's liveliness token is watched: its withdrawal while armed is a trip (a dead
+controller, in lock-step the only prompt sign of one, see :mod:`daq.actuation`). The daq's own
+token is declared last, once the bus is open, every subscription declared and the bench started:
+a service that sees it may arm.
 
 ``inline`` (the co-located controller, on this service's session): commands are handled in the
 thread that publishes them. zenoh delivers a put to a subscriber of the same session inside
@@ -15,9 +22,9 @@ stays apart from the controller's, so that a late command is still seen after th
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import logging
+import os
 import threading
 import time
 from collections import deque
@@ -47,8 +54,7 @@ class DaqService:
     def __init__(self, cfg: BenchConfig, session: zenoh.Session, inline: bool = False):
         self.cfg, self.session, self.inline = cfg, session, inline
         self.keys = BenchKeys(cfg.bench_id)
-        self.gate = CommandGate(cfg.command, dataclasses.replace(
-            cfg.watchdog, wall_timeout_s=cfg.wall_timeout_s), cfg.period_s)
+        self.gate = CommandGate(cfg.command, cfg.watchdog, cfg.period_s, lockstep=cfg.lockstep)
         self._lock = threading.Lock()  # the gate and bus sends
         self._stop = threading.Event()
         self._counter = 0  # AmplifierCommand.CommandCounter
@@ -61,14 +67,14 @@ class DaqService:
         self.events = EventSink(self._publish_event)
         self.sim = None
         self.can_log = None
-        self._timer = threading.Thread(target=self._tick, name="daq-watchdog", daemon=True)
+        self._timer = threading.Thread(target=self._watch, name="daq-watchdog", daemon=True)
         self.bus = open_input_bus(cfg)
         self.acquisition = Acquisition(self.bus, self._on_sample, self._on_bad_frame,
                                        self._log_frame if cfg.can_log else None)
 
     # -- lifecycle ----------------------------------------------------------------------------
     def start(self) -> "DaqService":
-        """Declare on zenoh, start the bench (if simulated) and the threads."""
+        """Declare on zenoh, start the bench (if simulated) and the threads, then the token."""
         try:
             self._start()
         except BaseException:
@@ -91,7 +97,9 @@ class DaqService:
                                self._on_command_sample, indirect=not self.inline)),
                            s.declare_queryable(k.status, self._on_status),
                            s.declare_queryable(k.arm, self._on_arm),
-                           s.liveliness().declare_token(k.alive("daq"))]
+                           s.liveliness().declare_subscriber(k.alive("controller"),
+                                                             self._on_controller_alive,
+                                                             history=True)]
         if self.cfg.sim.enabled and not self.cfg.replay.file:
             self._create_sim()
             if not self._lockstep:
@@ -101,6 +109,7 @@ class DaqService:
         self.events.emit(EventKind.SERVICE_START, detail=f"daq on {self.bus.channel_info}")
         if self.cfg.watchdog.arm_on_start:
             self.arm("arm_on_start")
+        self._declared.append(s.liveliness().declare_token(k.alive("daq")))  # ready
 
     def _publish_event(self, event) -> None:
         if self._event_pub is not None:
@@ -133,8 +142,7 @@ class DaqService:
         if self._timer.is_alive():
             self._timer.join(2.0)
         with self._lock:
-            self.gate.armed, self.gate.trip_reason = False, "service stopped"
-            self._send(self.gate.safe_output())
+            self._send(self.gate.disarm("service stopped"))
         if self.sim is not None:
             self.sim.stop()
             self.sim.bus.shutdown()
@@ -193,18 +201,39 @@ class DaqService:
         if self.can_log is not None:
             self._log_frame(frame)
 
-    def _tick(self) -> None:
-        """Wall-clock watchdog; while disarmed, the safe command at most once per sample (a
-        real amplifier wants a steady command stream; a lock-step bench just waits instead)."""
-        while not self._stop.wait(self.cfg.period_s):
+    def _watch(self) -> None:
+        """The clock watchdog, woken at the gate's deadline (and at least once a period); while
+        disarmed, the safe command at most once per sample (a real amplifier wants a steady
+        command stream; a lock-step bench just waits instead)."""
+        raise_thread_priority()
+        while not self._stop.wait(self._until_deadline_s()):
             with self._lock:
-                tripped = self.gate.check_wall(time.monotonic())
+                tripped = self.gate.check_clock(time.monotonic())
                 latest = self.gate.latest_sample
                 keepalive = not self._lockstep and not self.gate.armed
                 if tripped is not None or (keepalive and latest > self._last_safe_sample):
                     self._send(self.gate.safe_output())
             if tripped is not None:
                 self._tripped(latest)
+
+    def _until_deadline_s(self) -> float:
+        """How long the timer may sleep (s): until the gate's clock deadline, at most a period."""
+        with self._lock:
+            deadline = self.gate.clock_deadline_s()
+        if deadline is None:
+            return self.cfg.period_s
+        return min(self.cfg.period_s, max(deadline - time.monotonic(), 0.0))
+
+    def _on_controller_alive(self, sample: zenoh.Sample) -> None:
+        """The controller's token withdrawn while armed: a dead controller, a trip."""
+        if sample.kind != zenoh.SampleKind.DELETE:
+            return
+        with self._lock:
+            out = self.gate.trip(f"the controller's liveliness token {sample.key_expr} is gone")
+            if out is not None:
+                self._send(out)
+        if out is not None:
+            self._tripped(out.sample_seq)
 
     def _tripped(self, seq: int) -> None:
         self.events.emit(EventKind.WATCHDOG_TRIP, detail=self.gate.trip_reason, sample_seq=seq)
@@ -267,8 +296,7 @@ class DaqService:
 
     def disarm(self, by: str) -> None:
         with self._lock:
-            self.gate.armed, self.gate.trip_reason = False, f"disarmed by {by}"
-            self._send(self.gate.safe_output())
+            self._send(self.gate.disarm(f"disarmed by {by}"))
 
     def _on_arm(self, query: zenoh.Query) -> None:
         """``{"action": "arm"|"disarm", "by": NAME}`` (empty payload = arm)."""
@@ -303,6 +331,26 @@ class DaqService:
             "config": {"source": self.cfg.source, "command": asdict(self.cfg.command),
                        "watchdog": asdict(self.cfg.watchdog), "rate_hz": self.cfg.rate_hz},
         }
+
+
+#: SCHED_FIFO priority of the watchdog timer thread: above every normal thread, below the
+#: kernel's own real-time threads (50)
+WATCHDOG_PRIORITY = 10
+_priority_refused = threading.Event()  # logged once per process
+
+
+def raise_thread_priority(priority: int = WATCHDOG_PRIORITY) -> bool:
+    """Run the calling thread under ``SCHED_FIFO`` where permitted (Linux: pid 0 is the calling
+    thread); without the privilege keep the normal policy and log that once. True if raised."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        return True
+    except (AttributeError, OSError) as err:  # no such call on this OS, or no privilege
+        if not _priority_refused.is_set():
+            _priority_refused.set()
+            log.info("watchdog timer at normal priority (SCHED_FIFO not permitted)",
+                     extra={"error": str(err)})
+        return False
 
 
 def _query_json(query: zenoh.Query) -> dict:

@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import time
 
 import zenoh
 
 from .config import load_bench_config
+from .errors import ConfigError
 from .realtime import freeze_startup_heap, tune_for_realtime
 from .service import DaqService
 from .shutdown import stop_on_signals
@@ -65,7 +67,15 @@ def overrides(args: argparse.Namespace) -> dict:
     return out
 
 
+def check_duration(duration: float | None) -> float | None:
+    """``--duration`` (s) if finite and > 0 (``nan`` ran forever), else :class:`ConfigError`."""
+    if duration is not None and not (math.isfinite(duration) and duration > 0):
+        raise ConfigError(f"--duration must be a finite number of seconds > 0, got {duration}")
+    return duration
+
+
 def run(args: argparse.Namespace) -> int:
+    check_duration(args.duration)
     cfg = load_bench_config(args.bench_config, **overrides(args))
     log.debug("bench configuration", extra={"config": cfg})
     tune_for_realtime()

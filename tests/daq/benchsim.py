@@ -28,10 +28,10 @@ class ScriptedBench:
         self.bus.send(frames.hydraulics_frame(1e6, 1e6, 0.0, self.k, BenchStatus(0)))
         return self.k
 
-    def commands(self, timeout: float = 0.2) -> list[dict]:
-        """Decoded command frames received within ``timeout`` (stops early when quiet)."""
+    def commands(self, timeout: float = 0.2, count: int | None = None) -> list[dict]:
+        """Decoded command frames received within ``timeout``, or the first ``count`` ones."""
         out, end = [], time.monotonic() + timeout
-        while (left := end - time.monotonic()) > 0:
+        while (left := end - time.monotonic()) > 0 and len(out) != count:
             msg = self.bus.recv(timeout=min(left, 0.05))
             if msg is None:
                 continue

@@ -57,7 +57,31 @@ def test_a_bad_bench_config_is_a_clear_error(tmp_path):
                       f"tcp/127.0.0.1:{free_port()}")
     _, err = proc.communicate(timeout=20)
     assert proc.returncode == 2
-    assert err.strip() == f"error: {bad}: watchdog.periods must be > 0, got 0"
+    assert err.strip() == f"error: {bad}: watchdog.periods must be in [1, 1000] (at most " \
+        "1.0 s of periods at rate_hz), got 0"
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["--bench-config", "{rate}"], "rate_hz must be in [10, 10000]"),
+    (["--duration", "nan"], "--duration must be a finite number of seconds > 0, got nan"),
+    (["--duration", "-1"], "--duration must be a finite number of seconds > 0, got -1"),
+])
+def test_a_rate_that_would_hang_and_a_duration_that_runs_forever_are_refused(
+        tmp_path, args, needle):
+    """Issue 19: rate_hz = 1e-9 hung the daq beyond SIGINT/SIGTERM, --duration nan ran forever."""
+    rate = tmp_path / "rate.toml"
+    rate.write_text("rate_hz = 1e-9\n")
+    proc = valvebench("daq", *[a.format(rate=rate) for a in args], "--listen",
+                      f"tcp/127.0.0.1:{free_port()}")
+    try:
+        _, err = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 2
+    (line,) = err.strip().splitlines()
+    assert line.startswith("error: ") and needle in line
 
 
 def test_python_can_configuration_is_honoured(tmp_path, channel):

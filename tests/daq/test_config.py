@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import pytest
 
 from daq.config import load_bench_config
@@ -23,7 +25,7 @@ def test_a_file_and_overrides(tmp_path):
 
 
 @pytest.mark.parametrize("text,needle", [
-    ("rate_hz = -1", "rate_hz must be > 0"),
+    ("rate_hz = -1", "rate_hz must be in [10, 10000]"),
     ("rate_hz = 'fast'", "rate_hz: expected float"),
     ("[watchdog]\nperiod = 3", "unknown key(s) ['period']"),
     ("[command]\ncurrent_limit_a = 3.0\ncurrent_reject_a = 2.0", "current_limit_a"),
@@ -42,3 +44,32 @@ def test_bad_files_name_the_file_and_key(tmp_path, text, needle):
 def test_a_missing_file():
     with pytest.raises(ConfigError, match="nope.toml"):
         load_bench_config("nope.toml")
+
+
+@pytest.mark.parametrize("key,value,needle", [
+    ("rate_hz", 1e-9, "rate_hz must be in [10, 10000]"),
+    ("rate_hz", 1e6, "rate_hz must be in [10, 10000]"),
+    ("watchdog.periods", 2**63 - 1, "watchdog.periods must be in [1, 1000]"),
+    ("watchdog.periods", 0, "watchdog.periods must be in [1, 1000]"),
+    ("watchdog.wall_timeout_s", 1e300, "watchdog.wall_timeout_s must be in [0.001, 1]"),
+    ("watchdog.wall_timeout_s", 1e-4, "watchdog.wall_timeout_s must be in [0.001, 1]"),
+    ("watchdog.stall_limit_s", 1e6, "watchdog.stall_limit_s must be in [1, 3600]"),
+    ("command.stale_periods", 1000, "command.stale_periods must be in [1, 10]"),
+    ("command.slew_limit_a_s", 1e9, "command.slew_limit_a_s must be in [1, 20000]"),
+    ("command.current_limit_a", 0.0, "command.current_limit_a must be in [0.001, 3.2767]"),
+])
+def test_safety_relevant_values_out_of_their_bounds_are_refused_naming_key_and_bound(
+        key, value, needle):
+    """Issue 19: a watchdog configured away (periods 2**63-1, wall 1e300) was accepted."""
+    with pytest.raises(ConfigError, match=re.escape(needle)) as err:
+        load_bench_config(None, **{key: value})
+    assert str(err.value).endswith(f"got {value}")
+
+
+def test_the_periods_bound_follows_the_rate():
+    """At most 1 s of periods: 10 at 10 Hz, 1000 at 1 kHz."""
+    assert load_bench_config(None, rate_hz=10.0, **{"watchdog.periods": 10,
+                                                   "watchdog.wall_timeout_s": 0.1})
+    with pytest.raises(ConfigError, match=re.escape("watchdog.periods must be in [1, 10]")):
+        load_bench_config(None, rate_hz=10.0, **{"watchdog.periods": 11,
+                                                "watchdog.wall_timeout_s": 0.1})

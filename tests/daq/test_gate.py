@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from daq.actuation import CommandGate, Output
+from daq.actuation import SEQ_WINDOW, CommandGate, Output
 from daq.config import CommandLimits, WatchdogConfig
 from daq.wire import AmplifierCommand
 from daq.wire.messages import RejectReason
@@ -49,12 +49,51 @@ def test_stale_means_stale_periods_or_more_old():
     assert g.on_command(cmd(3, 2), 0.0) is RejectReason.STALE
 
 
-def test_slew_limit_scales_with_the_periods_between_answered_samples():
+def test_the_slew_limit_holds_per_bench_period_however_many_commands_answer_a_sample():
+    """Issue 19: 20 commands answering one sample used to get 20 periods' worth of slew."""
     g = gate(periods=100, slew_limit_a_s=100.0)  # 0.1 A per period
+    outs = [g.on_command(cmd(n, 0, 2.0), 0.0).current_a for n in range(1, 21)]
+    assert outs == pytest.approx([0.1] * 20)
+    g.on_sample(1, 0.0)  # the boundary: 0.1 A in force from here
+    assert g.on_command(cmd(21, 1, -2.0), 0.0).current_a == pytest.approx(0.0)
+    assert g.on_command(cmd(22, 1, 2.0), 0.0).current_a == pytest.approx(0.2)
+
+
+def test_a_held_current_moves_one_period_of_slew_after_samples_without_command():
+    """The amplifier held 0.1 A over the unanswered samples: the next step is one period's."""
+    g = gate(periods=100, slew_limit_a_s=100.0)
     assert g.on_command(cmd(1, 0, 1.0), 0.0).current_a == pytest.approx(0.1)
     for k in range(1, 4):
         g.on_sample(k, 0.0)
-    assert g.on_command(cmd(2, 3, 1.0), 0.0).current_a == pytest.approx(0.4)
+    assert g.on_command(cmd(2, 3, 1.0), 0.0).current_a == pytest.approx(0.2)
+
+
+def test_after_a_trip_the_current_ramps_from_the_safe_current():
+    g = gate(periods=1, slew_limit_a_s=100.0)
+    for k in range(1, 6):
+        g.on_sample(k, 0.0)
+        g.on_command(cmd(k, k, 1.0), 0.0)
+    g.on_sample(6, 0.0)
+    assert g.on_sample(7, 0.0) is not None and not g.armed  # tripped at 0.5 A
+    g.arm(0.0)
+    assert g.on_command(cmd(1, 7, 1.0), 0.0).current_a == pytest.approx(0.1)
+
+
+def test_a_hostile_sequence_number_does_not_lock_the_controller_out():
+    """Issue 19: seq = 2**64 - 1 used to make every later command out of sequence."""
+    g = gate(periods=100)
+    assert isinstance(g.on_command(cmd(1, 0), 0.0), Output)
+    assert g.on_command(cmd(2**64 - 1, 0), 0.0) is RejectReason.OUT_OF_SEQUENCE
+    assert g.on_command(cmd(2 + SEQ_WINDOW, 0), 0.0) is RejectReason.OUT_OF_SEQUENCE
+    assert isinstance(g.on_command(cmd(2, 0), 0.0), Output)  # the legitimate controller
+    assert isinstance(g.on_command(cmd(2 + SEQ_WINDOW, 0), 0.0), Output)  # within the window
+    assert g.on_command(cmd(3, 0), 0.0) is RejectReason.OUT_OF_SEQUENCE  # a replay
+
+
+def test_the_first_command_after_an_arm_may_have_any_sequence_number():
+    g = gate()
+    assert isinstance(g.on_command(cmd(10**9, 0), 0.0), Output)  # a controller that ran before
+    assert isinstance(g.on_command(cmd(10**9 + 1, 0), 0.0), Output)
 
 
 def test_enable_dropped_releases_the_bench_without_a_trip():
@@ -77,10 +116,51 @@ def test_watchdog_trips_on_the_n_plus_first_sample_and_latches():
 
 
 def test_wall_clock_watchdog():
-    g = gate(wall=0.05)
-    assert g.check_wall(0.04) is None
-    assert g.check_wall(0.06) == Output(0.0, False, 0)
-    assert "0.060 s" in g.trip_reason
+    g = gate(periods=100, wall=0.05)
+    assert g.check_clock(0.04) is None
+    assert g.check_clock(0.06) == Output(0.0, False, 0)
+    assert "0.060 s" in g.trip_reason and g.clock_deadline_s() is None
+
+
+def test_the_clock_watchdog_trips_periods_after_the_last_valid_command_when_samples_lag():
+    """Real time: samples delayed (none after sample 1) do not hold the watchdog off."""
+    g = gate(periods=3)
+    g.on_sample(1, 0.001)
+    assert isinstance(g.on_command(cmd(1, 1), 0.0012), Output)
+    assert g.clock_deadline_s() == pytest.approx(0.0042)
+    assert g.check_clock(0.0041) is None
+    assert g.check_clock(0.0043) == Output(0.0, False, 1) and g.trips == 1
+    assert g.trip_reason == "no valid command for 0.003 s (3.1 periods) by the clock"
+
+
+def lockstep_gate(stall: float = 10.0) -> CommandGate:
+    g = CommandGate(CommandLimits(), WatchdogConfig(periods=3, wall_timeout_s=0.05,
+                                                    stall_limit_s=stall), 1e-3, lockstep=True)
+    g.arm(0.0)
+    g.on_sample(0, 0.0)
+    return g
+
+
+def test_lockstep_waits_for_a_slow_controller_up_to_the_stall_limit_and_names_it():
+    g = lockstep_gate(stall=10.0)
+    assert g.check_clock(9.9) is None  # far beyond wall_timeout_s: a slow machine, no fault
+    assert g.check_clock(10.1) is not None
+    assert g.trip_reason == "the controller stalled: no valid command for sample 0 for 10.100 s"
+
+
+def test_lockstep_names_a_stalled_bench():
+    g = lockstep_gate(stall=10.0)
+    assert isinstance(g.on_command(cmd(1, 0), 1.0), Output)
+    assert g.check_clock(10.9) is None
+    assert g.check_clock(11.5) is not None
+    assert g.trip_reason == "the bench stalled: no sample after sample 0 for 10.500 s"
+
+
+def test_trip_counts_only_when_armed():
+    g = lockstep_gate()
+    assert g.trip("the controller's token is gone") == Output(0.0, False, 0)
+    assert g.trip("again") is None and g.trips == 1
+    assert g.trip_reason == "the controller's token is gone"
 
 
 def test_a_command_after_the_next_sample_is_a_deadline_miss_but_accepted():

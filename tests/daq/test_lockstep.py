@@ -1,49 +1,88 @@
-"""The simulated bench in lock-step: it advances only when the last sample is answered."""
+"""The simulated bench in lock-step: it advances only when the last sample is answered, and
+its watchdog waits for a live controller (issue 15): a stall limit, and the controller's token."""
 
 from __future__ import annotations
 
 import time
 
+import zenoh
+
 from daq.config import load_bench_config
 from daq.service import DaqService
 from daq.wire import COMMAND, SAMPLE, AmplifierCommand, BenchKeys
 
+from ..conftest import free_port, loopback_config
 from .benchsim import Collector, query_json, wait_for, wait_subscribed
 
 KEYS = BenchKeys("bench0")
 
 
-def test_lockstep_bench_waits_for_each_command(zenoh_pair, channel):
-    service_session, client = zenoh_pair
-    cfg = load_bench_config(None, **{"bus.channel": channel, "sim.mode": "lockstep"})
-    answered = []
-    pub = client.declare_publisher(KEYS.command)
+class Responder:
+    """A controller on ``session``: answers the first ``count`` samples with valid commands."""
 
-    def answer(sample) -> None:
+    def __init__(self, session: zenoh.Session, count: int):
+        self.answered: list[int] = []
+        self.count = count
+        self._pub = session.declare_publisher(KEYS.command)
+        self._sub = session.declare_subscriber(KEYS.sample, self._answer)
+
+    def _answer(self, sample: zenoh.Sample) -> None:
         s = SAMPLE.decode(sample.payload.to_bytes())
-        if len(answered) < 200:
-            answered.append(s.seq)
-            pub.put(COMMAND.encode(AmplifierCommand(len(answered), s.seq, 0, 0.0, True)))
+        if len(self.answered) < self.count:
+            self.answered.append(s.seq)
+            self._pub.put(COMMAND.encode(AmplifierCommand(len(self.answered), s.seq, 0, 0.0,
+                                                          True)))
 
-    sub = client.declare_subscriber(KEYS.sample, answer)
+    def close(self) -> None:
+        self._sub.undeclare()
+        self._pub.undeclare()
+
+
+def lockstep_config(channel: str, **extra):
+    return load_bench_config(None, **{"bus.channel": channel, "sim.mode": "lockstep", **extra})
+
+
+def test_lockstep_bench_waits_for_each_command_and_for_a_slow_controller(zenoh_pair, channel):
+    """No wall-clock timer: a controller silent far beyond ``wall_timeout_s`` trips only at the
+    stall limit, whose reason names the controller and the sample it did not answer."""
+    service_session, client = zenoh_pair
+    cfg = lockstep_config(channel, **{"watchdog.stall_limit_s": 1.0})
+    responder = Responder(client, 200)
     seen = Collector(client, KEYS.sample, SAMPLE)
     with DaqService(cfg, service_session) as daq:
         wait_subscribed(service_session, KEYS.sample)
         wait_subscribed(client, KEYS.command)
-        time.sleep(0.2)
-        assert seen.drain(0) == []  # not armed: the lock-step bench has not started
+        assert seen.items.empty()  # not armed: the lock-step bench has not started
         query_json(client, KEYS.arm)
-        assert wait_for(lambda: len(answered) == 200, timeout=10)
-        time.sleep(0.3)  # the responder is silent now: the bench must wait
-        first = [s.seq for s in seen.drain(0)]
-        assert first == list(range(201)) and daq.gate.armed
-        # the lock-step wall-clock watchdog (2 s) trips; its one safe command moves the bench
-        # on by one more sample, then it waits again
-        assert wait_for(lambda: daq.gate.trips == 1, timeout=4)
-        time.sleep(0.2)
-        seqs = [s.seq for s in seen.drain(0)]
-        assert seqs == [201]
-        assert not daq.gate.armed
-    sub.undeclare()
-    pub.undeclare()
+        assert wait_for(lambda: daq.gate.trips == 1, timeout=10)
+        assert daq.gate.trip_reason.startswith(
+            "the controller stalled: no valid command for sample 200 for 1.")
+        # the one safe command of the trip moves the bench on by one more sample, then it waits
+        assert wait_for(lambda: seen.items.qsize() == 202)
+        assert [s.seq for s in seen.drain(0.05)] == list(range(202))
+        assert responder.answered == list(range(200)) and not daq.gate.armed
+    responder.close()
     seen.close()
+
+
+def test_lockstep_trips_when_the_controllers_liveliness_token_goes(channel):
+    """A controller process that dies (its session closes) without a release: its token goes,
+    the daq drops enable at once, although the stall limit is an hour."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    cfg = lockstep_config(channel, **{"watchdog.stall_limit_s": 3600.0})
+    with zenoh.open(loopback_config(listen=endpoint)) as service_session, \
+            DaqService(cfg, service_session) as daq:
+        controller = zenoh.open(loopback_config(connect=endpoint))
+        try:
+            token = controller.liveliness().declare_token(KEYS.alive("controller"))  # noqa: F841
+            responder = Responder(controller, 50)
+            wait_subscribed(service_session, KEYS.sample)
+            wait_subscribed(controller, KEYS.command)
+            daq.arm("test")
+            assert wait_for(lambda: len(responder.answered) == 50, timeout=10)
+            assert daq.gate.armed
+        finally:
+            controller.close()  # as its process dies: no release, no undeclare
+        assert wait_for(lambda: daq.gate.trips == 1, timeout=10)
+        assert daq.gate.trip_reason == \
+            f"the controller's liveliness token {KEYS.alive('controller')} is gone"

@@ -18,6 +18,12 @@ from .benchsim import Collector, ScriptedBench, query_json, wait_for, wait_subsc
 KEYS = BenchKeys("bench0")
 
 
+#: a bench the test plays at its own pace: 10 Hz (the slowest allowed), so that the clock
+#: watchdog gives the test up to 1 s for a command; 2 A of slew per period, as at 1 kHz
+SLOW_BENCH = {"rate_hz": 10.0, "watchdog.periods": 10, "watchdog.wall_timeout_s": 1.0,
+              "command.slew_limit_a_s": 20.0}
+
+
 def scripted_config(channel: str, **extra):
     """A daq on ``channel`` with no simulated bench (the test plays the bench)."""
     return load_bench_config(None, **{"bus.channel": channel, "sim.enabled": False, **extra})
@@ -27,13 +33,13 @@ def scripted_config(channel: str, **extra):
 def scripted(zenoh_pair, channel):
     """(daq service armed on a scripted bench, bench, client session, sample collector)."""
     service_session, client = zenoh_pair
-    cfg = scripted_config(channel, **{"watchdog.arm_on_start": True, "watchdog.periods": 1000,
-                                      "watchdog.wall_timeout_s": 30.0})
+    cfg = scripted_config(channel, **SLOW_BENCH)
     bench = ScriptedBench(channel)
     samples = Collector(client, KEYS.sample, SAMPLE)
     with DaqService(cfg, service_session) as daq:
         wait_subscribed(service_session, KEYS.sample)
         wait_subscribed(client, KEYS.command)
+        daq.arm("test")
         yield daq, bench, client, samples
     samples.close()
     bench.close()
@@ -64,7 +70,7 @@ def test_command_reaches_the_bus_as_the_right_frame(scripted):
     seq = bench.send_cycle(1e-3)
     assert samples.get().position_m == pytest.approx(1e-3, abs=5e-8)
     client.put(KEYS.command, command(1, seq, current=0.5))
-    (frame,) = bench.commands()
+    (frame,) = bench.commands(2.0, count=1)
     assert frame["CurrentDemand"] == pytest.approx(0.5, abs=1e-4)
     assert frame["Enable"] == 1 and frame["AnswersAlive"] == seq
 
@@ -75,8 +81,7 @@ def test_a_same_session_command_is_handled_in_the_publishers_thread_only_inline(
     """Co-located (``inline``): the command reaches the gate and the bus in the publishing
     thread, before ``put()`` returns; otherwise in a zenoh callback thread of its own."""
     service_session, _ = zenoh_pair
-    cfg = scripted_config(channel, **{"watchdog.arm_on_start": True, "watchdog.periods": 1000,
-                                      "watchdog.wall_timeout_s": 30.0})
+    cfg = scripted_config(channel, **SLOW_BENCH)
     bench = ScriptedBench(channel)
     daq = DaqService(cfg, service_session, inline=inline)
     handled_in = []
@@ -84,13 +89,14 @@ def test_a_same_session_command_is_handled_in_the_publishers_thread_only_inline(
     daq._on_command_sample = lambda s: (handled_in.append(threading.current_thread()), handle(s))
     try:
         with daq:
+            daq.arm("test")
             seq = bench.send_cycle()
             assert wait_for(lambda: daq.gate.latest_sample == seq)
             pub = service_session.declare_publisher(KEYS.command)
             pub.put(command(1, seq, current=0.5))
             handled_when_put_returned = list(handled_in)
             assert wait_for(lambda: handled_in)
-            (frame,) = bench.commands()
+            (frame,) = bench.commands(count=1)
             pub.undeclare()
     finally:
         bench.close()
@@ -105,38 +111,37 @@ def test_command_is_clamped_in_magnitude_and_slew(scripted):
     daq, bench, client, samples = scripted
     seq = bench.send_cycle()
     samples.get()
-    client.put(KEYS.command, command(1, seq, current=3.0))  # beyond the 2 A limit, slew 2 A/ms
-    (frame,) = bench.commands()
+    client.put(KEYS.command, command(1, seq, current=3.0))  # beyond the 2 A limit, slew 2 A/period
+    (frame,) = bench.commands(2.0, count=1)
     assert frame["CurrentDemand"] == pytest.approx(2.0, abs=1e-4)
     seq = bench.send_cycle()
     samples.get()
     client.put(KEYS.command, command(2, seq, current=-2.0))  # −4 A in one period: slew-limited
-    (frame,) = bench.commands()
+    (frame,) = bench.commands(2.0, count=1)
     assert frame["CurrentDemand"] == pytest.approx(0.0, abs=1e-4)
 
 
 def test_watchdog_trips_within_n_plus_one_periods_and_stays_tripped(zenoh_pair, channel):
     service_session, client = zenoh_pair
     n = 3
-    cfg = scripted_config(channel, **{"watchdog.arm_on_start": True, "watchdog.periods": n,
-                                      "watchdog.wall_timeout_s": 30.0})
+    cfg = scripted_config(channel, **{**SLOW_BENCH, "watchdog.periods": n})
     bench = ScriptedBench(channel)
     samples = Collector(client, KEYS.sample, SAMPLE)
     events = Collector(client, KEYS.event, EVENT)
     with DaqService(cfg, service_session) as daq:
         wait_subscribed(service_session, KEYS.sample)
         wait_subscribed(client, KEYS.command)
+        daq.arm("test")
         for k in range(5):  # a healthy loop
             seq = bench.send_cycle()
             samples.get()
             client.put(KEYS.command, command(k + 1, seq))
-            assert bench.commands(0.5)[0]["Enable"] == 1
+            assert bench.commands(2.0, count=1)[0]["Enable"] == 1
         last_answered = seq
-        frames_after_stop = []
-        for _ in range(n + 1):  # the controller goes silent
+        for _ in range(n + 1):  # the controller goes silent (the clock allows n periods)
             bench.send_cycle()
             samples.get()
-            frames_after_stop += bench.commands(0.05)
+        frames_after_stop = bench.commands(2.0, count=1) + bench.commands(0.05)
         assert [f["Enable"] for f in frames_after_stop] == [0], frames_after_stop
         assert frames_after_stop[0]["AnswersAlive"] == last_answered + n + 1
         assert frames_after_stop[0]["CurrentDemand"] == 0.0
@@ -151,7 +156,7 @@ def test_watchdog_trips_within_n_plus_one_periods_and_stays_tripped(zenoh_pair, 
         seq = bench.send_cycle()
         samples.get()
         client.put(KEYS.command, command(1, seq, current=0.2))  # a restarted controller
-        frames = bench.commands(0.3)
+        frames = bench.commands(2.0, count=1)
         assert frames[-1]["Enable"] == 1 and frames[-1]["CurrentDemand"] == pytest.approx(0.2)
         assert daq.gate.trips == 1
     for c in (samples, events):
@@ -159,16 +164,21 @@ def test_watchdog_trips_within_n_plus_one_periods_and_stays_tripped(zenoh_pair, 
     bench.close()
 
 
-def test_wall_clock_watchdog_trips_when_the_bench_stalls(zenoh_pair, channel):
+def test_the_clock_watchdog_trips_after_n_periods_when_the_samples_stop(zenoh_pair, channel):
+    """Issue 15: by the clock, not by the sample count (no sample follows the answered one);
+    100 periods of 1 ms (and a 1 s wall timeout), so that the test can answer in time."""
     service_session, client = zenoh_pair
-    cfg = scripted_config(channel, **{"watchdog.arm_on_start": True,
-                                      "watchdog.wall_timeout_s": 0.05})
+    cfg = scripted_config(channel, **{"watchdog.periods": 100, "watchdog.wall_timeout_s": 1.0})
     bench = ScriptedBench(channel)
     with DaqService(cfg, service_session) as daq:
+        wait_subscribed(client, KEYS.command)
+        daq.arm("test")
         seq = bench.send_cycle()
-        frames = bench.commands(0.3)  # no sample follows, no command comes
-        assert frames and frames[0]["Enable"] == 0 and frames[0]["AnswersAlive"] == seq
-        assert not daq.gate.armed and "s" in daq.gate.trip_reason
+        assert wait_for(lambda: daq.gate.latest_sample == seq)
+        client.put(KEYS.command, command(1, seq, current=0.5))
+        frames = bench.commands(2.0, count=2)  # the command, then the safe one
+        assert [(f["Enable"], f["AnswersAlive"]) for f in frames] == [(1, seq), (0, seq)]
+        assert daq.gate.trips == 1 and daq.gate.trip_reason.endswith("periods) by the clock")
     bench.close()
 
 
@@ -179,7 +189,7 @@ def test_invalid_commands_never_reach_the_bus(scripted):
         samples.get()
     latest = bench.k
     client.put(KEYS.command, command(10, latest, current=0.25))  # valid
-    assert len(bench.commands()) == 1
+    assert len(bench.commands(2.0, count=1)) == 1
     bad = [command(11, latest, current=math.nan), command(12, latest, current=math.inf),
            command(13, latest, current=-math.inf), command(14, latest, current=5.0),
            command(15, latest, current=-3.3),
@@ -190,12 +200,14 @@ def test_invalid_commands_never_reach_the_bus(scripted):
            b"\x00\x01\x00\x00garbage"]  # malformed payload
     for payload in bad:
         client.put(KEYS.command, payload)
-    assert bench.commands(0.5) == []
+    assert wait_for(lambda: daq.gate.rejected.total() == len(bad))
+    assert bench.commands(0.05) == []
     for k in range(3):
         bench.send_cycle()
         samples.get()
     client.put(KEYS.command, command(18, latest, current=0.3))  # 3 periods old: stale
-    assert bench.commands(0.3) == []
+    assert wait_for(lambda: daq.gate.rejected.total() == len(bad) + 1)
+    assert bench.commands(0.05) == []
     rejected = query_json(client, KEYS.status)["rejected_commands"]
     assert rejected == {"NON_FINITE": 3, "OUT_OF_RANGE": 2, "OUT_OF_SEQUENCE": 3,
                         "FUTURE_SAMPLE": 1, "MALFORMED": 1, "STALE": 1}
