@@ -78,7 +78,7 @@ def main() -> None:
     port = 17000 + os.getpid() % 1000
     endpoint = f"tcp/127.0.0.1:{port}"
     cfg = load_bench_config(None, **{"bus.channel": "load", "sim.enabled": False,
-                                     "watchdog.wall_timeout_s": 3600.0})
+                                     "watchdog.wall_timeout_s": 1.0})  # never armed
     conf = zenoh.Config()
     conf.insert_json5("mode", '"peer"')
     conf.insert_json5("scouting/multicast/enabled", "false")
