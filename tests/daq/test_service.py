@@ -7,6 +7,7 @@ import threading
 import time
 
 import pytest
+import zenoh
 
 from daq.config import load_bench_config
 from daq.service import DaqService
@@ -211,3 +212,29 @@ def test_invalid_commands_never_reach_the_bus(scripted):
     rejected = query_json(client, KEYS.status)["rejected_commands"]
     assert rejected == {"NON_FINITE": 3, "OUT_OF_RANGE": 2, "OUT_OF_SEQUENCE": 3,
                         "FUTURE_SAMPLE": 1, "MALFORMED": 1, "STALE": 1}
+
+
+@pytest.mark.parametrize("mode", ["realtime", "lockstep"])
+def test_the_daq_token_means_ready(zenoh_pair, channel, mode):
+    """Issue 15: the token appears only once the bus is open, the subscriptions declared and the
+    bench started (the lock-step bench's plant loaded; it starts on the first arm)."""
+    service_session, client = zenoh_pair
+    cfg = load_bench_config(None, **{"bus.channel": channel, "sim.mode": mode})
+    daq = DaqService(cfg, service_session)
+    seen = []
+
+    def on_token(sample) -> None:
+        if sample.kind == zenoh.SampleKind.PUT:
+            seen.append({"acquisition": daq.acquisition.running, "timer": daq._timer.is_alive(),
+                         "bench": daq.sim is not None and (daq.sim.started or mode == "lockstep")})
+
+    token_sub = client.liveliness().declare_subscriber(KEYS.alive("daq"), on_token)
+    try:
+        with daq:
+            assert wait_for(lambda: seen, timeout=10)
+            pub = client.declare_publisher(KEYS.command)  # declared before the token: known
+            subscribed = pub.matching_status.matching
+            pub.undeclare()
+    finally:
+        token_sub.undeclare()
+    assert seen[0] == {"acquisition": True, "timer": True, "bench": True} and subscribed
