@@ -238,3 +238,33 @@ def test_the_daq_token_means_ready(zenoh_pair, channel, mode):
     finally:
         token_sub.undeclare()
     assert seen[0] == {"acquisition": True, "timer": True, "bench": True} and subscribed
+
+
+def test_many_commands_per_sample_never_exceed_one_periods_slew_on_the_bus(zenoh_pair, channel):
+    """Issue 19: 20 commands answering one sample got 20 periods' worth of slew (2.0 A in one
+    period with a 0.1 A limit). Checked on the command frames the bench receives."""
+    service_session, client = zenoh_pair
+    step = 0.1  # A per period: 1 A/s at 10 Hz
+    cfg = scripted_config(channel, **{**SLOW_BENCH, "command.slew_limit_a_s": 1.0})
+    bench = ScriptedBench(channel)
+    samples = Collector(client, KEYS.sample, SAMPLE)
+    per_sample, n = [], 0
+    with DaqService(cfg, service_session) as daq:
+        wait_subscribed(service_session, KEYS.sample)
+        wait_subscribed(client, KEYS.command)
+        daq.arm("test")
+        for k in range(4):
+            seq = bench.send_cycle()
+            samples.get()
+            for _ in range(20):  # all pulling one way: +2 A, then -2 A at the next sample
+                n += 1
+                client.put(KEYS.command, command(n, seq, current=2.0 if k % 2 == 0 else -2.0))
+            per_sample.append([f["CurrentDemand"] for f in bench.commands(2.0, count=20)])
+        assert daq.gate.rejected.total() == 0
+    samples.close()
+    bench.close()
+    in_force = 0.0  # the current at each sample boundary: the last one sent before it
+    for currents in per_sample:
+        assert len(currents) == 20
+        assert max(abs(c - in_force) for c in currents) <= step + 1e-4, (in_force, currents)
+        in_force = currents[-1]
