@@ -12,7 +12,7 @@ import zenoh
 from daq.config import load_bench_config
 from daq.service import DaqService
 from daq.wire import COMMAND, EVENT, SAMPLE, AmplifierCommand, BenchKeys
-from daq.wire.messages import EventKind
+from daq.wire.messages import EventKind, RejectReason
 
 from .benchsim import Collector, ScriptedBench, query_json, wait_for, wait_subscribed
 
@@ -268,3 +268,16 @@ def test_many_commands_per_sample_never_exceed_one_periods_slew_on_the_bus(zenoh
         assert len(currents) == 20
         assert max(abs(c - in_force) for c in currents) <= step + 1e-4, (in_force, currents)
         in_force = currents[-1]
+
+
+def test_a_hostile_sequence_number_does_not_lock_out_the_next_legitimate_command(scripted):
+    """Issue 19: one command with seq 2**64 - 1 made every later command out of sequence."""
+    daq, bench, client, samples = scripted
+    seq = bench.send_cycle()
+    samples.get()
+    client.put(KEYS.command, command(1, seq, current=0.1))
+    client.put(KEYS.command, command(2**64 - 1, seq, current=0.2))  # hostile
+    client.put(KEYS.command, command(2, seq, current=0.3))  # the controller goes on
+    frames = bench.commands(2.0, count=2)
+    assert [f["CurrentDemand"] for f in frames] == pytest.approx([0.1, 0.3], abs=1e-4)
+    assert dict(daq.gate.rejected) == {RejectReason.OUT_OF_SEQUENCE: 1}
