@@ -27,6 +27,7 @@ class CommandLimits:
     slew_limit_a_s: float = 2000.0  # |di/dt| is clamped to this (A/s)
     stale_periods: int = 2  # a command answering a sample this many periods old is stale
     safe_current_a: float = 0.0  # current sent with enable dropped when tripped/disarmed (A)
+    per_sample: int = 8  # commands handled per bench sample; the rest dropped before decode
 
 
 @dataclass(frozen=True)
@@ -114,6 +115,8 @@ MAX_WATCHDOG_S = 1.0  # s: the longest a valve may stay enabled on a dead contro
 STALL_LIMIT_S = (1.0, 3600.0)  # s: lock-step only (the bench waits for its controller, so a
 #                                 slow machine is no fault); longer leaves a dead run armed
 STALE_PERIODS = (1, 10)  # periods: an older answer reacts to a state long gone
+PER_SAMPLE = (1, 100)  # commands: a controller sends one per sample (a late one, a release and
+#                        a resend fit in a few); more per sample is a flood that costs samples
 SLEW_LIMIT_A_S = (1.0, 20_000.0)  # A/s: 2 A in 0.1 ms is beyond any pilot amplifier's
 #                                    current loop; faster would be no limit at all
 CURRENT_LIMIT_A = 3.2767  # A: the DBC's CurrentDemand range
@@ -132,6 +135,8 @@ def _bounds(cfg: BenchConfig) -> dict[str, tuple[float, float, float, str]]:
                                    "lock-step stall limit; a dead controller's token trips first"),
         "command.stale_periods": (c.stale_periods, *STALE_PERIODS,
                                   "an older answer reacts to a state long gone"),
+        "command.per_sample": (c.per_sample, *PER_SAMPLE,
+                               "a controller sends one per sample; more is a flood"),
         "command.slew_limit_a_s": (c.slew_limit_a_s, *SLEW_LIMIT_A_S,
                                    "faster than a pilot amplifier's current loop is no limit"),
         "command.current_limit_a": (c.current_limit_a, 1e-3, CURRENT_LIMIT_A,

@@ -11,6 +11,11 @@ controller, in lock-step the only prompt sign of one, see :mod:`daq.actuation`).
 token is declared last, once the bus is open, every subscription declared and the bench started:
 a service that sees it may arm.
 
+A command flood costs almost nothing: beyond ``command.per_sample`` commands since the latest
+sample, a command is dropped before it is even read (counted in ``commands_dropped``), so that
+the acquisition thread keeps the GIL it needs. The count is not under the lock (zenoh may call
+from more than one thread): it bounds the cost, the gate still checks every command it sees.
+
 ``inline`` (the co-located controller, on this service's session): commands are handled in the
 thread that publishes them. zenoh delivers a put to a subscriber of the same session inside
 ``put()`` when the subscriber's callback is not ``indirect``; zenoh-python's default callbacks
@@ -59,6 +64,8 @@ class DaqService:
         self._stop = threading.Event()
         self._counter = 0  # AmplifierCommand.CommandCounter
         self._last_safe_sample = -1
+        self._since_sample = 0  # commands since the latest sample (the flood budget)
+        self.commands_dropped = 0  # beyond the budget, not decoded
         self._sample_host_ns: deque[tuple[int, int]] = deque(maxlen=64)  # (seq, host_ns)
         #: sample → accepted command latency at the daq (ns), the most recent ones
         self.latencies_ns: deque[int] = deque(maxlen=200_000)
@@ -173,6 +180,7 @@ class DaqService:
     def _on_sample(self, sample: BenchSample) -> None:
         with self._lock:  # the gate learns of the sample before anyone can answer it
             out = self.gate.on_sample(sample.seq, time.monotonic())
+            self._since_sample = 0
             self._sample_host_ns.append((sample.seq, sample.host_ns))
             if out is not None:
                 self._send(out)
@@ -240,6 +248,10 @@ class DaqService:
 
     # -- the controller side ------------------------------------------------------------------
     def _on_command_sample(self, sample: zenoh.Sample) -> None:
+        if self._since_sample >= self.cfg.command.per_sample:  # a flood: no decode, no lock
+            self.commands_dropped += 1
+            return
+        self._since_sample += 1
         try:
             cmd = COMMAND.decode(sample.payload.to_bytes())
         except CodecError as err:
@@ -326,6 +338,7 @@ class DaqService:
             "samples": a.samples,
             "bad_frames": {code.name: n for code, n in a.bad_frames.items()},
             "rejected_commands": {r.name: n for r, n in g.rejected.items()},
+            "commands_dropped": self.commands_dropped,
             "sim": None if self.sim is None else {"mode": self.cfg.sim.mode,
                                                   "overruns": self.sim.overruns},
             "config": {"source": self.cfg.source, "command": asdict(self.cfg.command),

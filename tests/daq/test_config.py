@@ -57,6 +57,7 @@ def test_a_missing_file():
     ("command.stale_periods", 1000, "command.stale_periods must be in [1, 10]"),
     ("command.slew_limit_a_s", 1e9, "command.slew_limit_a_s must be in [1, 20000]"),
     ("command.current_limit_a", 0.0, "command.current_limit_a must be in [0.001, 3.2767]"),
+    ("command.per_sample", 0, "command.per_sample must be in [1, 100]"),
 ])
 def test_safety_relevant_values_out_of_their_bounds_are_refused_naming_key_and_bound(
         key, value, needle):

@@ -20,9 +20,10 @@ KEYS = BenchKeys("bench0")
 
 
 #: a bench the test plays at its own pace: 10 Hz (the slowest allowed), so that the clock
-#: watchdog gives the test up to 1 s for a command; 2 A of slew per period, as at 1 kHz
+#: watchdog gives the test up to 1 s for a command; 2 A of slew per period, as at 1 kHz; the
+#: tests send up to 20 commands per sample
 SLOW_BENCH = {"rate_hz": 10.0, "watchdog.periods": 10, "watchdog.wall_timeout_s": 1.0,
-              "command.slew_limit_a_s": 20.0}
+              "command.slew_limit_a_s": 20.0, "command.per_sample": 20}
 
 
 def scripted_config(channel: str, **extra):
@@ -281,3 +282,32 @@ def test_a_hostile_sequence_number_does_not_lock_out_the_next_legitimate_command
     frames = bench.commands(2.0, count=2)
     assert [f["CurrentDemand"] for f in frames] == pytest.approx([0.1, 0.3], abs=1e-4)
     assert dict(daq.gate.rejected) == {RejectReason.OUT_OF_SEQUENCE: 1}
+
+
+def test_a_flood_beyond_the_budget_per_sample_is_dropped_unread_and_counted(zenoh_pair, channel):
+    """Issue 19: commands beyond ``command.per_sample`` since the latest sample cost nothing
+    but a count; the next sample opens the budget again."""
+    service_session, client = zenoh_pair
+    cfg = scripted_config(channel, **{**SLOW_BENCH, "command.per_sample": 4})
+    bench = ScriptedBench(channel)
+    samples = Collector(client, KEYS.sample, SAMPLE)
+    with DaqService(cfg, service_session) as daq:
+        wait_subscribed(service_session, KEYS.sample)
+        wait_subscribed(client, KEYS.command)
+        daq.arm("test")
+        seq = bench.send_cycle()
+        samples.get()
+        for n in range(1, 51):
+            client.put(KEYS.command, command(n, seq, current=0.01 * n))
+        assert wait_for(lambda: daq.commands_dropped == 46)
+        assert [f["CurrentDemand"] for f in bench.commands(2.0, count=4)] == \
+            pytest.approx([0.01, 0.02, 0.03, 0.04], abs=1e-4)
+        assert bench.commands(0.05) == [] and daq.gate.rejected.total() == 0
+        seq = bench.send_cycle()
+        samples.get()
+        client.put(KEYS.command, command(51, seq, current=0.5))
+        (frame,) = bench.commands(2.0, count=1)
+        assert frame["CurrentDemand"] == pytest.approx(0.5, abs=1e-4)
+        assert query_json(client, KEYS.status)["commands_dropped"] == 46
+    samples.close()
+    bench.close()
