@@ -73,14 +73,25 @@ class SimBenchNode:
             self._send_cycle()
 
     def _receive_until(self, done: Callable[[], bool], deadline: float | None) -> None:
-        """Take command frames until ``done()`` or the wall-clock ``deadline`` (or stop)."""
+        """Take command frames until ``done()`` or the wall-clock ``deadline`` (or stop); at the
+        deadline, also the frames already received (a thread that ran late still latches what
+        came before its boundary, as an amplifier does)."""
         while not done() and not self._stop.is_set():
             timeout = 0.05 if deadline is None else deadline - time.perf_counter()
             if timeout <= 0:
+                self._take_received()
                 return
             msg = self.bus.recv(timeout=min(timeout, 0.05))
             if msg is not None:
                 self._take(msg)
+
+    def _take_received(self, at_most: int = 64) -> None:
+        """Take up to ``at_most`` frames already waiting (a flood cannot hold the cycle up)."""
+        for _ in range(at_most):
+            msg = self.bus.recv(timeout=0)
+            if msg is None:
+                return
+            self._take(msg)
 
     def _take(self, msg: can.Message) -> None:
         try:
