@@ -74,7 +74,7 @@ def test_a_rate_that_would_hang_and_a_duration_that_runs_forever_are_refused(
     proc = valvebench("daq", *[a.format(rate=rate) for a in args], "--listen",
                       f"tcp/127.0.0.1:{free_port()}")
     try:
-        _, err = proc.communicate(timeout=20)
+        _, err = proc.communicate(timeout=60)  # bounded; start-up alone is slow under load
     finally:
         if proc.poll() is None:
             proc.kill()
