@@ -3,8 +3,6 @@ its watchdog waits for a live controller (issue 15): a stall limit, and the cont
 
 from __future__ import annotations
 
-import time
-
 import zenoh
 
 from daq.config import load_bench_config

@@ -48,7 +48,8 @@ class StoppingController:
         if self.first_enabled is None and s.status & BenchStatus.ENABLED:
             self.first_enabled = s.seq
         self._seq += 1
-        self._pub.put(COMMAND.encode(AmplifierCommand(self._seq, s.seq, 0, current_for(s.seq), True)))
+        cmd = AmplifierCommand(self._seq, s.seq, 0, current_for(s.seq), True)
+        self._pub.put(COMMAND.encode(cmd))
         self.last = s.seq
         if self.first_enabled is not None and s.seq - self.first_enabled >= HEALTHY:
             self.silent.set()
