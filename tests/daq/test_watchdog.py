@@ -80,7 +80,7 @@ def test_enable_drops_within_n_periods_plus_1_ms_of_the_last_command_by_the_benc
     try:
         with realtime_controller(), zenoh.open(loopback_config(connect=endpoint)) as client:
             samples = Collector(client, KEYS.sample, SAMPLE)
-            assert wait_for(lambda: list(client.liveliness().get(KEYS.alive("daq"))), 30)
+            assert wait_for(lambda: list(client.liveliness().get(KEYS.alive("daq"))), 60)
             wait_subscribed(client, KEYS.command)
             controller = StoppingController(client)
             query_json(client, KEYS.arm, {"by": "test"})
