@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-#: the paper's steady-state error bands (m), DESIGN section 4
+#: the paper's steady-state error bands (m), docs/design.md section 4
 PAPER_BANDS = {"adaptive": (-4.23e-5, 5.91e-5), "feedforward": (-1.51e-4, 0.76e-4)}
 
 

@@ -92,7 +92,7 @@ def run_controller(args: argparse.Namespace) -> int:
 
 
 def run_descriptor(args: argparse.Namespace, tuning, bench_id: str) -> dict:
-    """What the recorder stores as the run's metadata (DESIGN section 4, per-run summary)."""
+    """What the recorder stores as the run's metadata (docs/design.md section 4, per-run summary)."""
     import datetime
     import platform
 

@@ -165,7 +165,7 @@ def _move(pieces: list[Piece], t: float, x: float, target: float, speed: float,
 
 def speed_sweep(speeds_m_s: list[float], low_m: float, high_m: float, accel_m_s2: float,
                 cruise_s: float, dwell_s: float) -> tuple[Shape, float]:
-    """Constant-velocity runs for friction identification (DESIGN section 5), and their length (s).
+    """Constant-velocity runs for friction identification (docs/design.md section 5), and their length (s).
 
     After ``dwell_s`` at rest at 0 the spool goes to ``low_m``; then for each speed, in the order given, it
     runs up and back down between ``low_m`` and at most ``high_m`` (one side of the centre, so

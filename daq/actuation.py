@@ -1,7 +1,7 @@
 """Zenoh commands → validation → clamping → amplifier frames; the command watchdog.
 
 :class:`CommandGate` is the pure decision logic (no I/O, no clock of its own: callers pass the
-monotonic time in s), so that every rule of DESIGN section 6 is tested directly:
+monotonic time in s), so that every rule of docs/design.md section 6 is tested directly:
 
 * a command is rejected (and counted by reason) when it is malformed, not finite, beyond the
   reject limit, out of sequence, answering a sample that does not exist yet, or stale

@@ -20,7 +20,7 @@ from .errors import ConfigError
 
 @dataclass(frozen=True)
 class CommandLimits:
-    """Validation and clamping of amplifier commands (DESIGN section 6)."""
+    """Validation and clamping of amplifier commands (docs/design.md section 6)."""
 
     current_limit_a: float = 2.0  # |i| is clamped to this (A)
     current_reject_a: float = 3.2  # |i| above this is rejected as out of range (A); DBC range

@@ -1,4 +1,4 @@
-"""Friction identification (DESIGN section 5, the paper's section 3) from recorded runs.
+"""Friction identification (docs/design.md section 5, the paper's section 3) from recorded runs.
 
 Data flow: run tables (:mod:`.segments` finds the steady constant-velocity runs and the
 presliding holds) → :mod:`.stribeck` (F_s, F_c, v_s, σ2 per direction, eq. 30) →

@@ -1,4 +1,4 @@
-"""``valvebench identify``: friction identification (DESIGN section 5), from the bench to the
+"""``valvebench identify``: friction identification (docs/design.md section 5), from the bench to the
 controller's friction file.
 
 Without ``--from`` it runs the experiments first — the ``identify`` law on the profiles

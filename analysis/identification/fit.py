@@ -1,4 +1,4 @@
-"""Runs → friction parameters: the whole fit of DESIGN section 5 in one call."""
+"""Runs → friction parameters: the whole fit of docs/design.md section 5 in one call."""
 
 from __future__ import annotations
 

@@ -46,7 +46,7 @@ def friction_toml(ident: Identification, created: datetime.datetime | None = Non
     """The friction file's text."""
     created = created or datetime.datetime.now(datetime.timezone.utc)
     lines = ["# LuGre friction of the main spool, identified by `valvebench identify`",
-             "# (DESIGN section 5, paper section 3). SI units; read by",
+             "# (docs/design.md section 5, paper section 3). SI units; read by",
              "# controller.laws.friction.load_friction. [<row>.ci95]: 95 % confidence half-widths.",
              ""]
     for d in ("positive", "negative"):

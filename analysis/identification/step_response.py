@@ -1,4 +1,4 @@
-"""σ1 from the step response itself: the cross-check of eq. (36) (DESIGN section 5).
+"""σ1 from the step response itself: the cross-check of eq. (36) (docs/design.md section 5).
 
 The steps profile's kicks are sharp reference jumps at rest (``[profile.kicks]``). The
 identification law holds its command frozen there, so each kick is an open-loop force step

@@ -1,4 +1,4 @@
-"""Pure run metrics on pandas objects (DESIGN section 4). SI units: m, m/s, s.
+"""Pure run metrics on pandas objects (docs/design.md section 4). SI units: m, m/s, s.
 
 Input convention: every signal is a ``pandas.Series`` of float values indexed by time in
 seconds (float, strictly increasing). Signals passed to one function must share the same

@@ -10,7 +10,7 @@ import pandas as pd
 from ._signals import require_finite, unpack
 from .errors import EmptyWindowError
 
-DEFAULT_SETTLE_S = 2.0  # transient excluded after the first sample (DESIGN section 4)
+DEFAULT_SETTLE_S = 2.0  # transient excluded after the first sample (docs/design.md section 4)
 
 
 @dataclass(frozen=True, slots=True)

@@ -2,7 +2,7 @@
 
 - ``pid``: the amplifier's PID law, eq. (1), in force units;
 - ``feedforward``: PID + fixed LuGre feed-forward;
-- ``adaptive``: the adaptive LuGre compensator of DESIGN section 3;
+- ``adaptive``: the adaptive LuGre compensator of docs/design.md section 3;
 - ``identify``: the friction identification's PID, open loop at rest.
 
 A :class:`Law` bundles a step function with its parameters and initial state, so loops

@@ -1,4 +1,4 @@
-"""Adaptive LuGre friction compensation (DESIGN section 3, the paper's law corrected).
+"""Adaptive LuGre friction compensation (docs/design.md section 3, the paper's law corrected).
 
 e = x̂ − x_d, ε = ė + λ·e, v_r = desired velocity at t_k + lead, h = |v_r|/g(v_r):
 

@@ -1,6 +1,6 @@
 """What every control law shares: the loop input, the LuGre shape g(v), the preload sign, TOML checks.
 
-Conventions (DESIGN section 3): SI units; every law outputs a main-spool force demand u (N);
+Conventions (docs/design.md section 3): SI units; every law outputs a main-spool force demand u (N);
 the actuator map (``controller.actuator``) turns it into pilot current. The reference arrives
 twice: at the sample instant t_k (for the errors) and "ahead" at t_k + 1.5·T, the middle of
 the period during which the command will act (one-sample delay, see ``controller.offline``).

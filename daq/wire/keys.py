@@ -1,7 +1,7 @@
 """Zenoh key expressions of valvebench: the one place they are spelled.
 
 Every key lives under ``valvebench/<bench-id>/``. The second level names the service that
-publishes on it, so that an access-control list can grant keys per role (DESIGN section 6):
+publishes on it, so that an access-control list can grant keys per role (docs/design.md section 6):
 
 ==============================  ==========  =============================================
 key                              publisher   payload

@@ -134,7 +134,7 @@ class ControlLaw(enum.IntEnum):
 class ControllerState(NamedTuple):
     """The controller's view after answering sample ``sample_seq`` (bench time ``stamp_ns``).
 
-    Estimator and observer states follow DESIGN section 3; fields a law does not have are NaN.
+    Estimator and observer states follow docs/design.md section 3; fields a law does not have are NaN.
     """
 
     sample_seq: U64
