@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any, get_type_hints
 
 from .errors import ConfigError
+from .wire.dbc import cycle_bits
 
 
 @dataclass(frozen=True)
@@ -58,6 +59,7 @@ class BenchConfig:
     rate_hz: float = 1000.0  # bench cycle rate (Hz)
     dead_band_m: float = 50e-6  # centre dead band half width d for dead-zone lag (m)
     bus: dict[str, Any] = field(default_factory=dict)  # python-can Bus kwargs
+    bus_load_limit: float = 0.8  # refuse a rate_hz whose worst-case CAN load exceeds this share
     can_log: str = ""  # also write every received frame to this python-can log file
     command: CommandLimits = field(default_factory=CommandLimits)
     watchdog: WatchdogConfig = field(default_factory=WatchdogConfig)
@@ -120,6 +122,14 @@ PER_SAMPLE = (1, 100)  # commands: a controller sends one per sample (a late one
 SLEW_LIMIT_A_S = (1.0, 20_000.0)  # A/s: 2 A in 0.1 ms is beyond any pilot amplifier's
 #                                    current loop; faster would be no limit at all
 CURRENT_LIMIT_A = 3.2767  # A: the DBC's CurrentDemand range
+NOMINAL_BITRATE = 1_000_000  # bit/s: the bench bus when [bus] names none (virtual, or python-can's
+#                              own configuration): the simulated bench stands for the real one
+
+
+def bus_load(cfg: BenchConfig) -> float:
+    """Worst-case share of the CAN bus one bench cycle per period takes (every DBC frame once,
+    most stuff bits) at ``cfg.rate_hz`` and the bus's bit rate."""
+    return cycle_bits() * cfg.rate_hz / float(cfg.bus.get("bitrate") or NOMINAL_BITRATE)
 
 
 def _bounds(cfg: BenchConfig) -> dict[str, tuple[float, float, float, str]]:
@@ -157,6 +167,12 @@ def _validate(cfg: BenchConfig) -> BenchConfig:
                  "the rates a Python daq and a CAN bus can keep")
     for key, bound in _bounds(cfg).items():
         _check_bound(where, key, *bound)
+    _check_bound(where, "bus_load_limit", cfg.bus_load_limit, 0.01, 1.0, "a share of the bus")
+    if bus_load(cfg) > cfg.bus_load_limit:
+        raise ConfigError(
+            f"{where}: rate_hz = {cfg.rate_hz:g} puts {bus_load(cfg):.0%} worst-case load on the "
+            f"{float(cfg.bus.get('bitrate') or NOMINAL_BITRATE) / 1e6:g} Mbit/s bus "
+            f"({cycle_bits()} bits per cycle), above bus_load_limit = {cfg.bus_load_limit:g}")
     if not cfg.command.current_limit_a <= cfg.command.current_reject_a <= CURRENT_LIMIT_A:
         raise ConfigError(f"{where}: need command.current_limit_a <= current_reject_a <= 3.2767 A")
     if abs(cfg.command.safe_current_a) > cfg.command.current_limit_a:

@@ -18,3 +18,16 @@ def bench_database() -> Database:
     """The packaged bench DBC, parsed and strictly checked (signals inside their frames)."""
     text = resources.files(__package__).joinpath("bench.dbc").read_text()
     return cantools.database.load_string(text, database_format="dbc", strict=True)
+
+
+def frame_bits(length: int, extended: bool = False) -> int:
+    """Bits a classic CAN data frame of ``length`` bytes occupies on the bus, worst case: SOF to
+    CRC with the most stuff bits the rule allows, CRC delimiter, ACK, EOF and intermission."""
+    stuffable = (54 if extended else 34) + 8 * length  # SOF … CRC
+    return stuffable + 13 + (stuffable - 1) // 4
+
+
+def cycle_bits() -> int:
+    """Worst-case bits of one bench cycle: every frame of the bench DBC once (the bench's
+    spool and hydraulics frames, the amplifier command)."""
+    return sum(frame_bits(m.length, m.is_extended_frame) for m in bench_database().messages)

@@ -18,7 +18,7 @@ def test_the_embedded_default_is_a_simulated_bench_on_the_virtual_bus():
 
 def test_a_file_and_overrides(tmp_path):
     path = tmp_path / "bench.toml"
-    path.write_text('bench_id = "rig-2"\nrate_hz = 2000\n[watchdog]\nperiods = 5\n')
+    path.write_text('bench_id = "rig-2"\nrate_hz = 2000\nbus_load_limit = 0.85\n[watchdog]\nperiods = 5\n')
     cfg = load_bench_config(path, **{"watchdog.periods": 7})
     assert (cfg.bench_id, cfg.rate_hz, cfg.watchdog.periods) == ("rig-2", 2000.0, 7)
     assert cfg.source == str(path)
@@ -74,3 +74,20 @@ def test_the_periods_bound_follows_the_rate():
     with pytest.raises(ConfigError, match=re.escape("watchdog.periods must be in [1, 10]")):
         load_bench_config(None, rate_hz=10.0, **{"watchdog.periods": 11,
                                                 "watchdog.wall_timeout_s": 0.1})
+
+
+def test_a_rate_the_bus_cannot_carry_is_refused():
+    """Every DBC frame once per cycle, worst-case stuffing: 3 × 135 bits. 2 kHz on 1 Mbit/s is
+    81 %, above the default 80 % limit; a 2 Mbit/s bus or a raised limit carries it."""
+    from daq.config import bus_load
+    from daq.wire.dbc import bench_database, cycle_bits, frame_bits
+
+    assert frame_bits(8) == 111 + 24 and frame_bits(0) == 47 + 8  # SOF…IFS + stuff bits
+    assert cycle_bits() == sum(frame_bits(m.length) for m in bench_database().messages) == 405
+    assert bus_load(load_bench_config()) == pytest.approx(0.405)
+    with pytest.raises(ConfigError, match=r"rate_hz = 2000 puts 81% worst-case load .* 0\.8"):
+        load_bench_config(rate_hz=2000.0)
+    assert load_bench_config(rate_hz=2000.0, bus_load_limit=0.85).rate_hz == 2000.0
+    assert load_bench_config(rate_hz=2000.0, **{"bus.bitrate": 2_000_000}).rate_hz == 2000.0
+    with pytest.raises(ConfigError, match="bus_load_limit must be in"):
+        load_bench_config(bus_load_limit=1.5)
