@@ -18,22 +18,30 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from contextlib import ExitStack, contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
 
 import zenoh
 
-from controller.cli import add_tuning_arguments
-from daq.bench_cli import query
+from controller.cli import (add_tuning_arguments, check_count, check_duration, parse_laws,
+                            tuning_from)
+from controller.setup import load_named_profile
+from daq.bench_cli import NoReply, query
 from daq.wire import BenchKeys
 
 log = logging.getLogger("run")
 SERVICES = ("daq", "recorder", "analysis", "controller")
+STARTUP_STALL_S = 60.0  # a service not up that shows no progress (CPU, log) for this long failed
+STARTUP_CAP_S = 900.0  # the longest any start-up may take, progress or not
+QUERY_TIMEOUT_S = 30.0  # a query to a live service on a busy machine
+METRICS_CAP_S = 300.0  # the longest to wait for the live analysis' run metrics after a run
 
 
-class PipelineError(RuntimeError):
+class PipelineError(ChildProcessError):
     """A service of the pipeline failed; the message names it and its last log lines."""
 
 
@@ -52,18 +60,57 @@ def _client(endpoint: str) -> zenoh.Config:
     return conf
 
 
+@dataclass
+class Child:
+    """A ``valvebench`` subcommand running as a child process, logging to ``log_path``."""
+
+    name: str
+    proc: subprocess.Popen
+    log_path: Path
+
+    def tail(self, lines: int = 5) -> str:
+        """The last ``lines`` lines of its log, joined by `` | ``."""
+        try:
+            text = self.log_path.read_text(errors="replace")
+        except OSError:
+            return "(no log)"
+        return " | ".join(text.splitlines()[-lines:]) or "(empty log)"
+
+    def progress(self) -> tuple[int, int]:
+        """What grows while it works: its log's size (B) and its CPU time (clock ticks; 0
+        where /proc is not available)."""
+        try:
+            size = self.log_path.stat().st_size
+        except OSError:
+            size = 0
+        try:
+            fields = Path(f"/proc/{self.proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
+            ticks = int(fields[11]) + int(fields[12])  # utime + stime
+        except (OSError, IndexError, ValueError):
+            ticks = 0
+        return size, ticks
+
+    def failed(self, finished_ok: bool = False) -> str | None:
+        """Why it is no longer running (None while it runs, or ended with 0 when
+        ``finished_ok``)."""
+        code = self.proc.poll()
+        if code is None or (code == 0 and finished_ok):
+            return None
+        return f"{self.name} exited with {code}: {self.tail()}"
+
+
 @contextmanager
-def service(name: str, args: list[str], logs: Path) -> Iterator[subprocess.Popen]:
+def service(name: str, args: list[str], logs: Path) -> Iterator[Child]:
     """A ``valvebench`` subcommand as a child process, logging to ``logs/NAME.log``; SIGTERM
     and wait on exit (SIGKILL after 10 s)."""
-    log_file = (logs / f"{name}.log").open("w")
-    proc = subprocess.Popen([sys.executable, "-m", "daq.cli", *args], stdout=log_file,
-                            stderr=subprocess.STDOUT)
+    path = logs / f"{name}.log"
+    with path.open("w") as log_file:
+        proc = subprocess.Popen([sys.executable, "-m", "daq.cli", *args], stdout=log_file,
+                                stderr=subprocess.STDOUT)
     try:
-        yield proc
+        yield Child(name, proc, path)
     finally:
         stop_process(proc)
-        log_file.close()
 
 
 def stop_process(proc: subprocess.Popen, timeout_s: float = 10.0) -> None:
@@ -78,11 +125,67 @@ def stop_process(proc: subprocess.Popen, timeout_s: float = 10.0) -> None:
         proc.wait()
 
 
-def _check_alive(procs: dict[str, subprocess.Popen], logs: Path) -> None:
-    for name, proc in procs.items():
-        if proc.poll() not in (None, 0) or (proc.poll() == 0 and name != "controller"):
-            tail = (logs / f"{name}.log").read_text().splitlines()[-5:]
-            raise PipelineError(f"{name} exited with {proc.returncode}: " + " | ".join(tail))
+def _check_running(children: dict[str, Child], finished_ok: tuple[str, ...] = ()) -> None:
+    """:class:`PipelineError` naming every child that ended (``finished_ok`` may end with 0)."""
+    why = [w for c in children.values() if (w := c.failed(c.name in finished_ok))]
+    if why:
+        raise PipelineError("; ".join(why))
+
+
+class Liveliness:
+    """The services whose liveliness token is up, as seen by ``session`` (kept current by a
+    liveliness subscriber with history)."""
+
+    def __init__(self, session: zenoh.Session, keys: BenchKeys):
+        self._up: set[str] = set()
+        self._changed = threading.Condition()
+        self._sub = session.liveliness().declare_subscriber(keys.alive_all, self._on_token,
+                                                            history=True)
+
+    def _on_token(self, sample: zenoh.Sample) -> None:
+        name = str(sample.key_expr).rsplit("/", 1)[-1]
+        with self._changed:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self._up.add(name)
+            else:
+                self._up.discard(name)
+            self._changed.notify_all()
+
+    @property
+    def up(self) -> set[str]:
+        with self._changed:
+            return set(self._up)
+
+    def wait_change(self, timeout_s: float) -> None:
+        """Return after a token came or went, or after ``timeout_s``."""
+        with self._changed:
+            self._changed.wait(timeout_s)
+
+    def close(self) -> None:
+        self._sub.undeclare()
+
+
+def wait_ready(tokens: Liveliness, children: dict[str, Child], stall_s: float = STARTUP_STALL_S,
+               cap_s: float = STARTUP_CAP_S, poll_s: float = 0.5) -> None:
+    """Return once every child's liveliness token is up. :class:`PipelineError` naming the
+    services not up, with their log tails, when one exits, when one not yet up has shown no
+    progress (CPU time, log output) for ``stall_s``, or after ``cap_s`` in all."""
+    started = time.monotonic()
+    seen = {n: (c.progress(), started) for n, c in children.items()}
+    while missing := sorted(set(children) - tokens.up):
+        _check_running(children)
+        now = time.monotonic()
+        for name in missing:
+            progress = children[name].progress()
+            if progress != seen[name][0]:
+                seen[name] = (progress, now)
+        stalled = [n for n in missing if now - seen[n][1] > stall_s]
+        if stalled or now - started > cap_s:
+            why = (f"no progress for {stall_s:.0f} s" if stalled
+                   else f"not up within {cap_s:.0f} s")
+            raise PipelineError(f"{', '.join(missing)} not up ({why}): " + "; ".join(
+                f"{n}: {children[n].tail()}" for n in missing))
+        tokens.wait_change(poll_s)
 
 
 def run_law(law: str, args: argparse.Namespace, folder: Path,
@@ -94,38 +197,56 @@ def run_law(law: str, args: argparse.Namespace, folder: Path,
     name = name or law
     logs = folder / "logs" / name
     logs.mkdir(parents=True, exist_ok=True)
+    cmds = _commands(law, args, keys, endpoint, folder / name)
+    with ExitStack() as stack:
+        client = stack.enter_context(zenoh.open(_client(endpoint)))
+        metrics: queue.Queue = queue.Queue()
+        client.declare_subscriber(keys.metrics, lambda s: metrics.put(
+            json.loads(s.payload.to_bytes())))
+        tokens = Liveliness(client, keys)
+        stack.callback(tokens.close)
+        children = {n: stack.enter_context(service(n, cmds[n], logs)) for n in SERVICES}
+        wait_ready(tokens, children)
+        query(client, keys.arm, {"by": "valvebench run"}, timeout_s=QUERY_TIMEOUT_S)
+        log.info("run started", extra={"law": law, "folder": str(folder / name)})
+        controller = children["controller"].proc
+        while controller.poll() is None:
+            _check_running(children, finished_ok=("controller",))
+            _check_armed(_status(client, keys, children["daq"]), law)
+            tokens.wait_change(0.5)
+        _check_running({"controller": children["controller"]}, finished_ok=("controller",))
+        return _run_metrics(metrics, children["analysis"])
+
+
+def _commands(law: str, args: argparse.Namespace, keys: BenchKeys, endpoint: str,
+              out: Path) -> dict[str, list[str]]:
+    """The command line of each service of one run."""
     common = ["--log-level", args.log_level, "--log-format", "json"]
     link = ["--bench-id", keys.bench_id, "--connect", endpoint]
     law_args = ["--law", law, "--seed", str(args.seed), "--profile", args.profile]
-    if args.duration:
+    if args.duration is not None:
         law_args += ["--duration", str(args.duration)]
     for option in ("tuning", "friction"):
         if getattr(args, option, None):
             law_args += [f"--{option}", str(getattr(args, option))]
     for assignment in getattr(args, "set", ()):
         law_args += ["--set", assignment]
-    cmds = {
+    return {
         "daq": [*common, "daq", "--bench-id", keys.bench_id, "--listen", endpoint,
                 "--sim-mode", args.mode, "--seed", str(args.seed)],
-        "recorder": [*common, "record", *link, "--out", str(folder / name)],
+        "recorder": [*common, "record", *link, "--out", str(out)],
         "analysis": [*common, "analysis", *link],
         "controller": [*common, "controller", *link, *law_args],
     }
-    with ExitStack() as stack, zenoh.open(_client(endpoint)) as client:
-        metrics: queue.Queue = queue.Queue()
-        client.declare_subscriber(keys.metrics, lambda s: metrics.put(
-            json.loads(s.payload.to_bytes())))
-        procs = {n: stack.enter_context(service(n, cmds[n], logs)) for n in SERVICES}
-        _wait_alive(client, keys, procs, logs)
-        query(client, keys.arm, {"by": "valvebench run"})
-        log.info("run started", extra={"law": law, "folder": str(folder / name)})
-        while procs["controller"].poll() is None:
-            _check_alive(procs, logs)
-            _check_armed(query(client, keys.status), law)
-            time.sleep(0.5)
-        if procs["controller"].returncode != 0:
-            _check_alive({"controller": procs["controller"]}, logs)
-        return _run_metrics(metrics, timeout_s=10.0)
+
+
+def _status(client: zenoh.Session, keys: BenchKeys, daq: Child) -> dict:
+    """The daq's status; a query left unanswered is asked again while the daq runs."""
+    while True:
+        try:
+            return query(client, keys.status, timeout_s=QUERY_TIMEOUT_S)
+        except NoReply:
+            _check_running({"daq": daq})
 
 
 def _check_armed(status: dict, law: str) -> None:
@@ -135,29 +256,33 @@ def _check_armed(status: dict, law: str) -> None:
                             " the run is incomplete")
 
 
-def _wait_alive(client: zenoh.Session, keys: BenchKeys, procs, logs: Path,
-                timeout_s: float = 60.0) -> None:
-    end = time.monotonic() + timeout_s
-    wanted = {keys.alive(n) for n in SERVICES}
+def _run_metrics(metrics: queue.Queue, analysis: Child,
+                 cap_s: float = METRICS_CAP_S) -> dict | None:
+    """The live analysis' metrics of the whole run, which it publishes once no state has come
+    for its idle time; None if it ends first, or after ``cap_s``."""
+    end = time.monotonic() + cap_s
     while time.monotonic() < end:
-        _check_alive(procs, logs)
-        if wanted <= {str(r.ok.key_expr) for r in client.liveliness().get(keys.alive_all)
-                      if r.ok is not None}:
-            return
-        time.sleep(0.2)
-    raise PipelineError(f"services not up within {timeout_s:.0f} s: see {logs}")
-
-
-def _run_metrics(metrics: queue.Queue, timeout_s: float) -> dict | None:
-    end = time.monotonic() + timeout_s
-    while (left := end - time.monotonic()) > 0:
         try:
-            m = metrics.get(timeout=left)
+            m = metrics.get(timeout=0.5)
         except queue.Empty:
-            break
+            if analysis.proc.poll() is not None and metrics.empty():
+                return None
+            continue
         if m.get("kind") == "run":
             return m
     return None
+
+
+def check_inputs(args: argparse.Namespace) -> tuple[str, ...]:
+    """The laws of ``valvebench run``, after checking every input a service would refuse, so
+    that a typo fails at once instead of after the services started (:class:`ValueError`)."""
+    laws = parse_laws(args.laws)
+    check_duration(args.duration)
+    check_count(args.seed, "--seed", lo=0)
+    BenchKeys(args.bench_id)
+    tuning_from(args)
+    load_named_profile(args.profile, args.seed, args.duration)
+    return laws
 
 
 def add_subparser(subparsers) -> None:
@@ -175,12 +300,13 @@ def add_subparser(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    laws = check_inputs(args)
     stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
     folder = Path(args.out) / stamp
     folder.mkdir(parents=True, exist_ok=False)
     started = time.monotonic()
     live, failed = {}, []
-    for law in [x.strip() for x in args.laws.split(",") if x.strip()]:
+    for law in laws:
         try:
             live[law] = run_law(law, args, folder)
         except PipelineError as err:  # the other controllers still run

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
+from collections.abc import Sequence
 
 import zenoh
 
@@ -18,6 +20,37 @@ from controller.setup import DEFAULT_PROFILE, FIDELITIES, load_named_profile, ma
 from controller.tuning import ALL_LAWS, load_tuning
 
 log = logging.getLogger("controller")
+
+
+class UsageError(ValueError):
+    """A command-line value that cannot work; the message names the option."""
+
+
+def check_duration(value: float | None, option: str = "--duration") -> float | None:
+    """``value`` (s) if it is None or a finite number > 0, else :class:`UsageError`."""
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise UsageError(f"{option} {value}: expected a finite number of seconds > 0")
+    return value
+
+
+def check_count(value: int, option: str, lo: int = 1) -> int:
+    """``value`` if it is an integer >= ``lo``, else :class:`UsageError`."""
+    if value < lo:
+        raise UsageError(f"{option} {value}: expected an integer >= {lo}")
+    return value
+
+
+def parse_laws(text: str, allowed: Sequence[str] = ALL_LAWS,
+               option: str = "--laws") -> tuple[str, ...]:
+    """The comma-separated law names of ``text``, each one of ``allowed``, at least one."""
+    laws = tuple(x.strip() for x in text.split(",") if x.strip())
+    unknown = [law for law in laws if law not in allowed]
+    if not laws:
+        raise UsageError(f"{option}: no law given; expected {', '.join(allowed)}")
+    if unknown:
+        raise UsageError(f"{option} {text!r}: unknown law(s) {', '.join(map(repr, unknown))}; "
+                         f"expected a comma-separated list of {', '.join(allowed)}")
+    return laws
 
 
 def add_tuning_arguments(p: argparse.ArgumentParser) -> None:
@@ -62,6 +95,8 @@ def add_subparser(subparsers) -> None:
 
 
 def run_controller(args: argparse.Namespace) -> int:
+    check_duration(args.duration)
+    check_count(args.seed, "--seed", lo=0)
     bench = load_bench_config(args.bench_config, **({"bench_id": args.bench_id}
                                                     if args.bench_id else {}))
     tuning = tuning_from(args)

@@ -23,7 +23,7 @@ from daq.sim.params import (at_rate, load_params, random_friction, scaled_fricti
                             with_drift)
 from daq.sim.plant import make_plant
 
-from controller.cli import add_law_arguments, tuning_from
+from controller.cli import add_law_arguments, check_count, check_duration, parse_laws, tuning_from
 from controller.laws.adaptive import scaled_start
 from controller.setup import load_named_profile, make_loop
 from controller.simulate import RunTables, run_offline
@@ -130,10 +130,12 @@ def add_subparser(subparsers) -> None:
 
 
 def run_simulate(args: argparse.Namespace) -> int:
-    laws = tuple(x.strip() for x in args.laws.split(",") if x.strip())
-    for law in laws:
-        if law not in LAWS:
-            raise ValueError(f"--laws: unknown law {law!r}; expected {', '.join(LAWS)}")
+    laws = parse_laws(args.laws, LAWS)
+    check_count(args.seeds, "--seeds")
+    check_count(args.first_seed, "--first-seed", lo=0)
+    check_duration(args.duration)
+    if args.workers is not None:
+        check_count(args.workers, "--workers")
     sc = Scenario(laws, tuple(range(args.first_seed, args.first_seed + args.seeds)),
                   profile=args.profile, duration_s=args.duration,
                   bench_params=args.bench_params, bench_config=args.bench_config,

@@ -59,9 +59,14 @@ def add_subparser(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from controller.cli import check_count, check_duration
     from controller.tuning import load_tuning
     from daq.config import load_bench_config
+    from daq.wire import BenchKeys
 
+    check_count(args.seed, "--seed", lo=0)
+    check_duration(args.compare_duration, "--compare-duration")
+    BenchKeys(args.bench_id)
     if (args.bench_params or args.random_friction is not None) and not args.offline:
         raise ValueError("--bench-params and --random-friction need --offline (the pipeline's "
                          "bench takes its parameters from --bench-config)")

@@ -1,0 +1,78 @@
+"""Input checked before work starts: ``valvebench run``, ``identify``, ``simulate`` and
+``controller`` refuse bad laws, tuning files, overrides, profiles, seeds and durations with one
+``error:`` line (exit 2) before they spawn or compute anything."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from daq import cli
+
+
+@pytest.fixture
+def valvebench(monkeypatch, capsys):
+    """``valvebench ARGS…`` in this process: (exit code, stderr lines)."""
+    monkeypatch.setattr(cli, "setup_logging", lambda *a, **k: None)  # keep pytest's handlers
+
+    def call(*args: str) -> tuple[int, list[str]]:
+        code = cli.main(list(args))
+        return code, capsys.readouterr().err.splitlines()
+    return call
+
+
+RUN_CASES = {
+    "unknown law": (["--laws", "pid,foo"], "'foo'"),
+    "no law": (["--laws", ","], "no law"),
+    "missing tuning file": (["--tuning", "no-such-tuning.toml"], "no-such-tuning.toml"),
+    "misspelt --set key": (["--set", "pid.k_q=3"], "pid.k_q"),
+    "missing friction file": (["--friction", "no-such-friction.toml"], "no-such-friction"),
+    "unknown profile": (["--profile", "no-such-profile"], "no-such-profile"),
+    "negative seed": (["--seed", "-1"], "--seed"),
+    "nan duration": (["--duration", "nan"], "--duration nan"),
+    "infinite duration": (["--duration", "inf"], "--duration inf"),
+    "negative duration": (["--duration", "-3"], "--duration -3"),
+    "zero duration": (["--duration", "0"], "--duration 0"),
+    "bad bench id": (["--bench-id", "a/b"], "bench id"),
+}
+
+
+@pytest.mark.parametrize("case", RUN_CASES)
+def test_run_refuses_bad_input_before_spawning_anything(valvebench, tmp_path: Path, case):
+    args, named = RUN_CASES[case]
+    code, err = valvebench("run", "--out", str(tmp_path), *args)
+    assert code == 2
+    assert len(err) == 1 and err[0].startswith("error: ") and named in err[0], err
+    assert list(tmp_path.iterdir()) == []  # no run folder: nothing was started
+
+
+@pytest.mark.parametrize("args, named", [
+    (["--seeds", "0"], "--seeds 0"), (["--seeds", "-2"], "--seeds -2"),
+    (["--first-seed", "-1"], "--first-seed"), (["--duration", "nan"], "--duration nan"),
+    (["--duration", "-1"], "--duration -1"), (["--laws", "foo"], "'foo'"),
+    (["--workers", "0"], "--workers"),
+])
+def test_simulate_refuses_bad_input(valvebench, args, named):
+    code, err = valvebench("simulate", *args)
+    assert code == 2
+    assert len(err) == 1 and err[0].startswith("error: ") and named in err[0], err
+
+
+@pytest.mark.parametrize("args, named", [
+    (["--seed", "-1"], "--seed"), (["--compare-duration", "inf"], "--compare-duration"),
+])
+def test_identify_refuses_bad_input_before_any_experiment(valvebench, tmp_path, args, named):
+    code, err = valvebench("identify", "--out", str(tmp_path), *args)
+    assert code == 2
+    assert len(err) == 1 and named in err[0], err
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("args, named", [
+    (["--duration", "nan"], "--duration"), (["--seed", "-1"], "--seed"),
+])
+def test_controller_refuses_bad_input_before_opening_zenoh(valvebench, args, named):
+    code, err = valvebench("controller", *args)
+    assert code == 2
+    assert len(err) == 1 and named in err[0], err
