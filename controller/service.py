@@ -4,6 +4,14 @@ Samples are answered in zenoh's callback thread as they arrive (no queue: a queu
 a late sample). A sample whose command would reach the daq after the next sample is counted
 late (``late``); gaps in the sample sequence are counted missing. The loop stops answering when
 the profile's duration is over (the daq's watchdog then drops enable).
+
+Recovery: when the daq's liveliness token goes away (the daq stopped, crashed or its link
+dropped) and samples then come with a sequence number at or below the last one, a new daq
+runs: the loop starts afresh (its profile from t = 0 once the operator re-arms), keeping the
+counters. The service itself never needs a restart because the daq restarted.
+
+Ready: the liveliness token is declared last, once the loop is built (tuning loaded) and the
+publishers, the sample subscriber and the run queryable are declared.
 """
 
 from __future__ import annotations
@@ -11,11 +19,12 @@ from __future__ import annotations
 import json
 import logging
 import threading
+from collections import Counter
 from typing import Any
 
 import zenoh
 
-from daq.wire import COMMAND, SAMPLE, STATE, BenchKeys, CodecError
+from daq.wire import COMMAND, SAMPLE, STATE, BenchKeys, BenchStatus, CodecError
 
 from controller.loop import ControlLoop
 
@@ -33,6 +42,10 @@ class ControllerService:
         self.answered = 0
         self.late = 0  # answered more than one period after the sample was stamped by the daq
         self.malformed = 0
+        self.resyncs = 0  # new sample sequences followed (daq restarts)
+        self._carried: Counter[str] = Counter()  # counters of the loops before a resync
+        self._daq_gone = False  # the daq's token went away since the last sample
+        self._enabled = False  # the last sample showed the amplifier enabled
         self.done = threading.Event()
         self._lock = threading.Lock()
         self._declared: list = []
@@ -46,9 +59,30 @@ class ControllerService:
         self._declared = [self._command, self._state,
                           s.declare_subscriber(k.sample, self._on_sample),
                           s.declare_queryable(k.run, self._on_run_query),
+                          s.liveliness().declare_subscriber(k.alive("daq"), self._on_daq_token),
                           s.liveliness().declare_token(k.alive("controller"))]
         s.put(k.run, self.descriptor)
         return self
+
+    def _on_daq_token(self, token: zenoh.Sample) -> None:
+        if token.kind == zenoh.SampleKind.DELETE:
+            with self._lock:
+                self._daq_gone = True
+            log.warning("daq gone", extra={"last_sample": self.loop.last_sample})
+
+    def _follow_restart(self, seq: int) -> None:
+        """Start the loop afresh if ``seq`` begins a new daq's sequence; caller holds the lock."""
+        restarted = self._daq_gone and seq <= self.loop.last_sample
+        self._daq_gone = False
+        if not restarted:
+            return
+        old = self.loop
+        self._carried.update(missing=old.missing, repeated=old.repeated,
+                             interruptions=old.interruptions + self._enabled)
+        self.loop = ControlLoop(old.cfg)
+        self.resyncs += 1
+        log.warning("new sample sequence: the daq restarted, controller reset",
+                    extra={"last_sample": old.last_sample, "first_sample": seq})
 
     def _on_run_query(self, query: zenoh.Query) -> None:
         query.reply(self.keys.run, self.descriptor)
@@ -74,6 +108,8 @@ class ControllerService:
         with self._lock:  # zenoh may call back from several threads
             if self.loop.finished:
                 return
+            self._follow_restart(sample.seq)
+            self._enabled = bool(sample.status & BenchStatus.ENABLED)
             answer = self.loop.answer(sample)
             if answer is None:
                 return
@@ -89,6 +125,9 @@ class ControllerService:
                 self.late += 1
 
     def counters(self) -> dict[str, int]:
-        return {"answered": self.answered, "late": self.late, "missing": self.loop.missing,
-                "repeated": self.loop.repeated, "malformed": self.malformed,
-                "interruptions": self.loop.interruptions}
+        loop, past = self.loop, self._carried
+        return {"answered": self.answered, "late": self.late,
+                "missing": loop.missing + past["missing"],
+                "repeated": loop.repeated + past["repeated"], "malformed": self.malformed,
+                "interruptions": loop.interruptions + past["interruptions"],
+                "resyncs": self.resyncs}
