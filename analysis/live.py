@@ -3,7 +3,8 @@
 Subscribes to the controller state (reference, measured error, v̂) and the simulated bench's
 ground truth when there is one, and publishes JSON on ``<root>/analysis/metrics``: one message
 per reference window (``--window``, the paper sine's 20 s period by default) and one for the
-whole run when the run ends (no state for ``--idle`` seconds, or the service stops). The figures
+whole run when the run ends (no state for ``--idle`` seconds, the bench's time starting again
+after a daq restart, or the service stops). The figures
 are :func:`analysis.run.run_metrics`, the same as the batch analysis computes.
 """
 
@@ -35,7 +36,8 @@ class LiveAnalysis:
     """Accumulates one run's signals; publishes window and run metrics through ``publish``.
 
     Truth and state arrive on different links, so they are joined by bench stamp when a
-    window is evaluated, not on arrival.
+    window is evaluated, not on arrival. A stamp earlier than the last one (a restarted daq's
+    bench time, on either stream) ends the run.
     """
 
     def __init__(self, publish, window_s: float = 20.0, opts: MetricOptions = MetricOptions()):
@@ -55,12 +57,16 @@ class LiveAnalysis:
 
     def on_truth(self, t) -> None:
         with self._lock:
+            if self._truth_stamps and t.stamp_ns < self._truth_stamps[-1]:  # the daq restarted
+                self._end_run()
             self._truth_stamps.append(t.stamp_ns)
             self._truth["x_true"].append(t.position_m)
             self._truth["v_true"].append(t.velocity_m_s)
 
     def on_state(self, s) -> None:
         with self._lock:
+            if self._stamps and s.stamp_ns < self._stamps[-1]:  # the daq restarted
+                self._end_run()
             if self._t0_ns is None:
                 self._t0_ns = s.stamp_ns
             row = ((s.stamp_ns - self._t0_ns) * 1e-9, s.x_ref_m, s.v_ref_m_s,
@@ -77,9 +83,12 @@ class LiveAnalysis:
     def end_run(self) -> None:
         """Publish the whole run's metrics (if any) and start afresh."""
         with self._lock:
-            if self._stamps:
-                self._emit("run", 0, len(self._stamps))
-            self._reset()
+            self._end_run()
+
+    def _end_run(self) -> None:
+        if self._stamps:
+            self._emit("run", 0, len(self._stamps))
+        self._reset()
 
     def _frame(self, i0: int, i1: int) -> pd.DataFrame:
         frame = pd.DataFrame({c: self.cols[c][i0:i1] for c in COLUMNS[1:5]},

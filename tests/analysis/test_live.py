@@ -51,3 +51,17 @@ def test_without_ground_truth_the_measured_figures_lead():
     (run,) = out
     assert run["ground_truth"] is False
     assert run["error_band_m"] == pytest.approx([2e-6, 2e-6], abs=1e-12)
+
+
+def test_a_restarted_bench_time_ends_the_run_and_starts_a_new_one():
+    out = []
+    live = LiveAnalysis(out.append, window_s=100.0, opts=MetricOptions(settle_s=0.5))
+    for run_error in (2e-6, 4e-6):  # two runs, the second from a restarted daq (stamps from 0)
+        for k in range(3000):
+            live.on_truth(truth(k, 1e-6 * k + run_error, 1e-3))
+            live.on_state(state(k, 1e-6 * k, 1e-3, run_error))
+    live.end_run()
+    assert [m["kind"] for m in out] == ["run", "run"]
+    assert [m["ground_truth"] for m in out] == [True, True]
+    assert out[0]["error_band_m"] == pytest.approx([2e-6, 2e-6], abs=1e-12)
+    assert out[1]["error_band_m"] == pytest.approx([4e-6, 4e-6], abs=1e-12)
