@@ -7,14 +7,13 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import zenoh
 
 from daq.wire import BenchKeys
 from tests.conftest import free_port
-from tests.deploy.stack import alive, make_secrets, procs, role_config, wait_for
+from tests.deploy.stack import alive, make_secrets, open_role, procs, wait_for
 
 KEYS = BenchKeys("lab-ns")
 
@@ -38,23 +37,25 @@ def main(folder: Path) -> dict:
     tls = make_secrets(folder, free_port())
     out: dict = {}
     with procs(folder / "logs") as p:
-        p.start("router", "router", "--config", str(tls / "router.json5"))
+        router = p.start("router", "router", "--config", str(tls / "router.json5"))
         p.start("daq", "daq", "--bench-id", KEYS.bench_id, "--config",
                 str(tls / "users" / "daq.json5"))
-        with zenoh.open(role_config(tls, "monitor", 20000)) as mon:
-            out["monitor_sees_daq"] = wait_for(lambda: "daq" in alive(mon, KEYS.alive_all), 30)
+        with open_role(tls, "monitor", router) as mon:
+            out["monitor_sees_daq"] = wait_for(lambda: "daq" in alive(mon, KEYS.alive_all))
             got: list[str] = []
             sub = mon.declare_subscriber(KEYS.sample, lambda s: got.append(1))
-            out["monitor_samples"] = wait_for(lambda: len(got) > 10, 10) and len(got)
+            out["monitor_samples"] = wait_for(lambda: len(got) > 10) and len(got)
             sub.undeclare()
         a, b = rogue_peer(), rogue_peer()
         seen: list[str] = []
         a.declare_subscriber("valvebench/**", lambda s: seen.append(str(s.key_expr)))
-        time.sleep(3.0)  # scouting period
-        for _ in range(20):
+
+        def hello() -> bool:
             b.put("valvebench/rogue/hello", b"x")
-            time.sleep(0.05)
-        out["rogue_peers_found_each_other"] = "valvebench/rogue/hello" in seen
+            return "valvebench/rogue/hello" in seen
+
+        # once the rogues found each other by scouting, they would have found the bench too
+        out["rogue_peers_found_each_other"] = wait_for(hello, step=0.05)
         out["rogue_saw_bench"] = sorted({k for k in seen if k.startswith(KEYS.root)})
         out["rogue_alive"] = sorted(alive(a, KEYS.alive_all))
         out["rogue_status_replies"] = len(list(a.get(KEYS.status, timeout=1.0)))

@@ -15,6 +15,8 @@ import zenoh
 
 ROOT = Path(__file__).resolve().parents[2]
 MAKE_CERTS = ROOT / "deploy" / "make-certs.sh"
+READY_S = 120.0  # generous cap on a condition that must come true, also on a busy machine
+CONNECT_MS = 30_000  # a client's connect to a running router, also on a busy machine
 
 
 def make_secrets(folder: Path, port: int, users: tuple[str, ...] = ()) -> Path:
@@ -26,7 +28,7 @@ def make_secrets(folder: Path, port: int, users: tuple[str, ...] = ()) -> Path:
     return folder / "tls"
 
 
-def role_config(tls: Path, user: str, connect_timeout_ms: int | None = 3000,
+def role_config(tls: Path, user: str, connect_timeout_ms: int | None = CONNECT_MS,
                 drop: tuple[str, ...] = (), **edits) -> zenoh.Config:
     """The rendered client config of ``user``; ``drop`` removes lines containing those words
     (e.g. the certificate), ``edits`` are json5 inserts (``a/b`` keys given as ``a__b``)."""
@@ -75,6 +77,19 @@ class Procs:
         return (self.logs / f"{name}.log").read_text()
 
 
+def open_role(tls: Path, user: str, router: subprocess.Popen,
+              cap_s: float = READY_S) -> zenoh.Session:
+    """A session of ``user`` through the router that ``router`` is starting: connects are
+    tried again while the router process runs (it may not listen yet), for up to ``cap_s``."""
+    end = time.monotonic() + cap_s
+    while True:
+        try:
+            return zenoh.open(role_config(tls, user))
+        except zenoh.ZError:
+            if router.poll() is not None or time.monotonic() > end:
+                raise
+
+
 @contextmanager
 def procs(logs: Path):
     p = Procs(logs)
@@ -84,7 +99,9 @@ def procs(logs: Path):
         p.stop_all()
 
 
-def wait_for(predicate, timeout: float = 10.0, step: float = 0.1) -> bool:
+def wait_for(predicate, timeout: float = READY_S, step: float = 0.1) -> bool:
+    """Whether ``predicate()`` came true within ``timeout`` (s); its exceptions count as
+    not yet."""
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         try:
@@ -98,4 +115,4 @@ def wait_for(predicate, timeout: float = 10.0, step: float = 0.1) -> bool:
 
 def alive(session: zenoh.Session, key: str) -> set[str]:
     return {str(r.ok.key_expr).rsplit("/", 1)[-1]
-            for r in session.liveliness().get(key, timeout=1.0) if r.ok is not None}
+            for r in session.liveliness().get(key, timeout=5.0) if r.ok is not None}

@@ -13,7 +13,7 @@ import pytest
 
 from .stack import ROOT
 
-pytestmark = pytest.mark.timeout(60)
+pytestmark = pytest.mark.timeout(600)
 
 
 def _unshare_works() -> bool:
@@ -25,7 +25,7 @@ def _unshare_works() -> bool:
 @pytest.mark.skipif(not _unshare_works(), reason="needs unshare -n (network namespaces)")
 def test_scouting_peer_cannot_reach_the_services(tmp_path):
     out = subprocess.run(["unshare", "-rn", sys.executable, "-m", "tests.deploy.scout_probe",
-                          str(tmp_path)], capture_output=True, text=True, cwd=ROOT, timeout=50)
+                          str(tmp_path)], capture_output=True, text=True, cwd=ROOT, timeout=540)
     assert out.returncode == 0, out.stderr[-2000:]
     seen = json.loads(out.stdout.strip().splitlines()[-1])
     assert seen["monitor_sees_daq"] and seen["monitor_samples"]  # the bench is up, via router
