@@ -68,7 +68,7 @@ class ControllerService:
         if token.kind == zenoh.SampleKind.DELETE:
             with self._lock:
                 self._daq_gone = True
-            log.warning("daq gone", extra={"last_sample": self.loop.last_sample})
+            log.info("daq gone", extra={"last_sample": self.loop.last_sample})
 
     def _follow_restart(self, seq: int) -> None:
         """Start the loop afresh if ``seq`` begins a new daq's sequence; caller holds the lock."""

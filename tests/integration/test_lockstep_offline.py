@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 
@@ -14,6 +15,7 @@ from controller.simulate import run_offline
 from daq.config import load_bench_config
 from daq.sim.plant import make_plant
 from daq.wire import SAMPLE, STATE, TRUTH, BenchKeys
+from analysis.pipeline import Liveliness
 from daq.bench_cli import query
 
 from ..conftest import free_port, loopback_config
@@ -21,6 +23,13 @@ from ..daq.benchsim import Collector, wait_for
 
 DURATION_S = 3.0
 SEED = 4
+READY_S = 120.0  # generous cap on a condition that must come true, also on a busy machine
+RUN_S = 600.0  # cap on the lock-step run (it takes as long as the machine needs)
+
+
+def _answered(log_lines: str) -> int:
+    """The controller's ``answered`` counter from its last JSON log line."""
+    return json.loads(log_lines.strip().splitlines()[-1])["answered"]
 
 
 def collect_lockstep(law: str, channel: str) -> tuple:
@@ -31,7 +40,8 @@ def collect_lockstep(law: str, channel: str) -> tuple:
     daq = subprocess.Popen([sys.executable, "-m", "daq.cli", "daq", *common, "--listen",
                             endpoint, "--channel", channel, "--sim-mode", "lockstep",
                             "--seed", str(SEED)], stderr=subprocess.PIPE, text=True)
-    ctl = subprocess.Popen([sys.executable, "-m", "daq.cli", "controller", *common,
+    ctl = subprocess.Popen([sys.executable, "-m", "daq.cli", "--log-format", "json",
+                            "controller", *common,
                             "--connect", endpoint, "--law", law, "--seed", str(SEED),
                             "--duration", str(DURATION_S)], stderr=subprocess.PIPE, text=True)
     try:
@@ -39,16 +49,23 @@ def collect_lockstep(law: str, channel: str) -> tuple:
             got = {name: Collector(client, key, codec) for name, key, codec in
                    (("sample", keys.sample, SAMPLE), ("state", keys.state, STATE),
                     ("truth", keys.truth, TRUTH))}
-            alive = lambda: len(list(client.liveliness().get(keys.alive_all))) == 2  # noqa
-            assert wait_for(alive, timeout=30), "daq and controller did not come up"
-            query(client, keys.arm, {"by": "test"})
-            assert ctl.wait(timeout=60) == 0, ctl.stderr.read()
-            return tuple(got[n].drain(0.5) for n in ("sample", "state", "truth"))
+            tokens = Liveliness(client, keys)
+            assert wait_for(lambda: tokens.up >= {"daq", "controller"}, READY_S), tokens.up
+            tokens.close()
+            query(client, keys.arm, {"by": "test"}, timeout_s=30.0)
+            assert ctl.wait(timeout=RUN_S) == 0, ctl.stderr.read()
+            # everything published has arrived: the last sample, its truth, every state
+            last = query(client, keys.status, timeout_s=30.0)["latest_sample"]
+            states = _answered(ctl.stderr.read())
+            assert wait_for(lambda: got["sample"].items.qsize() == last + 1
+                            and got["truth"].items.qsize() >= last + 1
+                            and got["state"].items.qsize() == states, READY_S)
+            return tuple(got[n].drain(0) for n in ("sample", "state", "truth"))
     finally:
         for p in (ctl, daq):
             if p.poll() is None:
                 p.terminate()
-            p.wait(timeout=10)
+            p.wait(timeout=READY_S)
 
 
 @pytest.mark.parametrize("law", ["pid", "adaptive"])

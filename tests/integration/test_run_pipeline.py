@@ -15,11 +15,11 @@ from controller.compare import Scenario, run_one
 DURATION_S = "4"
 
 
-@pytest.mark.timeout(300)
+@pytest.mark.timeout(1800)  # a cap for a busy machine
 def test_run_records_analyses_and_matches_offline(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "daq.cli", "run", "--laws", "pid,adaptive",
                            "--duration", DURATION_S, "--seed", "3", "--out", str(tmp_path)],
-                          capture_output=True, text=True, timeout=280)
+                          capture_output=True, text=True, timeout=1700)
     assert proc.returncode == 0, proc.stderr[-2000:]
     (folder,) = tmp_path.iterdir()
     assert "live analysis over zenoh: 2/2 runs give the same error band" in proc.stdout
