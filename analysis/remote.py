@@ -19,22 +19,27 @@ from daq.wire import BenchKeys
 from daq.zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, zenoh_config
 
 ACTIONS = ("status", "start", "stop", "runs", "summary")
+QUERY_S = 30.0  # a query answered at once by a live service, on a busy machine
+#: requests that do work first: start (the supervisor brings the controller up), summary
+#: (it analyses the archive), stop (it waits for the controller to end)
+WORK_S = {"start": 600.0, "summary": 600.0, "stop": 60.0}
 
 
 def request(session: zenoh.Session, keys: BenchKeys, action: str, payload: dict | None = None,
-            timeout_s: float = 5.0) -> dict:
+            timeout_s: float | None = None) -> dict:
+    """The supervisor's answer to ``action`` (timeout: :data:`WORK_S` or :data:`QUERY_S`)."""
     key = {"status": keys.run_status, "start": keys.run_start, "stop": keys.run_stop,
            "runs": keys.run_list, "summary": keys.run_summary}[action]
-    return query(session, key, payload or {}, timeout_s)
+    return query(session, key, payload or {}, timeout_s or WORK_S.get(action, QUERY_S))
 
 
 def remote_run(session: zenoh.Session, keys: BenchKeys, run: dict, poll_s: float = 1.0) -> dict:
     """Start ``run`` on the remote bench, wait for its end; the supervisor's ``last_run`` and
     the daq's watchdog state at the end (a trip during the run shows in ``trip_reason``)."""
-    request(session, keys, "start", run, timeout_s=60.0)
+    request(session, keys, "start", run)
     while (status := request(session, keys, "status"))["state"] == "running":
         time.sleep(poll_s)
-    daq = query(session, keys.status)
+    daq = query(session, keys.status, timeout_s=QUERY_S)
     return {**status["last_run"], "daq": {k: daq.get(k) for k in
                                           ("armed", "trip_reason", "watchdog_trips")}}
 
@@ -50,18 +55,25 @@ def add_subparser(subparsers) -> None:
     p.add_argument("--duration", type=float, help="run length (s)")
     p.add_argument("--run", help="the archived run of `summary` (a name from `runs`)")
     p.add_argument("--by", default="operator", help="who asks (recorded)")
+    p.add_argument("--timeout", type=float, metavar="S",
+                   help="how long to wait for the answer (default: 600 s for start and summary, "
+                        "60 s for stop, 30 s otherwise)")
     add_zenoh_arguments(p)
     p.set_defaults(func=run_remote)
 
 
 def run_remote(args: argparse.Namespace) -> int:
+    from controller.cli import check_count, check_duration
+
+    check_duration(args.duration)
+    check_duration(args.timeout, "--timeout")
+    check_count(args.seed, "--seed", lo=0)
     keys = BenchKeys(args.bench_id)
     payload = {"start": {"law": args.law, "profile": args.profile, "seed": args.seed,
                          "duration_s": args.duration, "by": args.by},
                "stop": {"by": args.by}, "summary": {"run": args.run}}.get(args.action)
     with zenoh.open(zenoh_config(args, default_connect=[EMBEDDED_ENDPOINT])) as session:
-        answer = request(session, keys, args.action, payload,
-                         timeout_s={"start": 60.0, "summary": 60.0, "stop": 20.0}.get(args.action, 5.0))
+        answer = request(session, keys, args.action, payload, args.timeout)
     print(json.dumps(answer, indent=1))
     return 0
 
@@ -82,10 +94,15 @@ def add_run_subparser(subparsers) -> None:
 def _run_job(args: argparse.Namespace, local) -> int:
     if not (args.config or args.connect):
         return local(args)
+    from controller.cli import check_count, check_duration, parse_laws
+
+    laws = parse_laws(args.laws)
+    check_duration(args.duration)
+    check_count(args.seed, "--seed", lo=0)
     keys = BenchKeys(args.bench_id)
     zargs = argparse.Namespace(config=args.config, connect=args.connect, listen=[], mode=None)
     with zenoh.open(zenoh_config(zargs)) as session:
-        for law in [x.strip() for x in args.laws.split(",") if x.strip()]:
+        for law in laws:
             last = remote_run(session, keys, {"law": law, "profile": args.profile,
                                               "seed": args.seed, "duration_s": args.duration})
             print(json.dumps({"law": law, "run": last}, indent=1), flush=True)

@@ -76,3 +76,19 @@ def test_controller_refuses_bad_input_before_opening_zenoh(valvebench, args, nam
     code, err = valvebench("controller", *args)
     assert code == 2
     assert len(err) == 1 and named in err[0], err
+
+
+@pytest.mark.parametrize("args, named", [
+    (["status", "--timeout", "0"], "--timeout"), (["start", "--duration", "nan"], "--duration"),
+    (["start", "--seed", "-3"], "--seed"),
+])
+def test_remote_refuses_bad_input_before_connecting(valvebench, args, named):
+    code, err = valvebench("remote", *args)
+    assert code == 2
+    assert len(err) == 1 and named in err[0], err
+
+
+def test_remote_run_refuses_unknown_laws_before_connecting(valvebench):
+    code, err = valvebench("run", "--connect", "tcp/127.0.0.1:9", "--laws", "pid,foo")
+    assert code == 2
+    assert len(err) == 1 and "'foo'" in err[0], err

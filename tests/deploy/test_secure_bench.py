@@ -138,7 +138,9 @@ def test_remote_run_and_remote_cli(bench):
     out = cli("operator", "run", "--laws", "pid", "--profile", "steps", "--duration", "3")
     assert out.returncode == 0, out.stderr[-1000:]
     assert '"returncode": 0' in out.stdout and '"runs"' in out.stdout
-    denied = cli("monitor", "remote", "start", "--law", "pid", "--profile", "steps")
+    # denied: no answer ever comes, so a short wait is enough to see it
+    denied = cli("monitor", "remote", "start", "--law", "pid", "--profile", "steps",
+                 "--timeout", "10")
     assert denied.returncode == 1 and "no answer" in denied.stderr
     assert '"state": "idle"' in cli("monitor", "remote", "status").stdout
 
