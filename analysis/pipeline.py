@@ -168,21 +168,20 @@ class Liveliness:
 def wait_ready(tokens: Liveliness, children: dict[str, Child], stall_s: float = STARTUP_STALL_S,
                cap_s: float = STARTUP_CAP_S, poll_s: float = 0.5) -> None:
     """Return once every child's liveliness token is up. :class:`PipelineError` naming the
-    services not up, with their log tails, when one exits, when one not yet up has shown no
-    progress (CPU time, log output) for ``stall_s``, or after ``cap_s`` in all."""
-    started = time.monotonic()
-    seen = {n: (c.progress(), started) for n, c in children.items()}
+    services not up, with their log tails, when one exits, when none of those not yet up has
+    shown progress (CPU time, log output) for ``stall_s`` (one may wait for another, e.g. for
+    the daq it connects to), or after ``cap_s`` in all."""
+    started = last_progress = time.monotonic()
+    seen = {n: c.progress() for n, c in children.items()}
     while missing := sorted(set(children) - tokens.up):
         _check_running(children)
         now = time.monotonic()
         for name in missing:
-            progress = children[name].progress()
-            if progress != seen[name][0]:
-                seen[name] = (progress, now)
-        stalled = [n for n in missing if now - seen[n][1] > stall_s]
-        if stalled or now - started > cap_s:
-            why = (f"no progress for {stall_s:.0f} s" if stalled
-                   else f"not up within {cap_s:.0f} s")
+            if (progress := children[name].progress()) != seen[name]:
+                seen[name], last_progress = progress, now
+        if now - last_progress > stall_s or now - started > cap_s:
+            why = (f"not up within {cap_s:.0f} s" if now - started > cap_s
+                   else f"no progress for {stall_s:.0f} s")
             raise PipelineError(f"{', '.join(missing)} not up ({why}): " + "; ".join(
                 f"{n}: {children[n].tail()}" for n in missing))
         tokens.wait_change(poll_s)

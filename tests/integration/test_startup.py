@@ -6,6 +6,7 @@ from __future__ import annotations
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -76,3 +77,30 @@ def test_a_service_that_hangs_is_named_once_it_stops_making_progress(zenoh_pair,
             wait_ready(tokens, kids, stall_s=1.0, cap_s=120)
     finally:
         tokens.close()
+
+
+def test_a_service_waiting_for_another_that_progresses_is_not_a_stall(zenoh_pair, children):
+    """The recorder waits idle for the daq, which is still busy starting: no stall."""
+    service, client = zenoh_pair
+    busy = ("import time\nend = time.monotonic() + 3\nwhile time.monotonic() < end: pass\n"
+            "print('up', flush=True)\ntime.sleep(120)")
+    kids = {"daq": children("daq", busy), "recorder": children("recorder", IDLE)}
+    tokens = Liveliness(client, KEYS)
+    declared = []
+
+    def up_when_the_daq_printed() -> None:
+        end = time.monotonic() + 120
+        while "up" not in kids["daq"].log_path.read_text():
+            if time.monotonic() > end:
+                return
+            tokens.wait_change(0.1)
+        declared.extend(service.liveliness().declare_token(KEYS.alive(n)) for n in kids)
+    waiter = threading.Thread(target=up_when_the_daq_printed)
+    waiter.start()
+    try:
+        wait_ready(tokens, kids, stall_s=5.0, cap_s=120)
+    finally:
+        waiter.join()
+        tokens.close()
+        for token in declared:
+            token.undeclare()
