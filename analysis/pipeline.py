@@ -35,7 +35,7 @@ from daq.wire import BenchKeys
 
 log = logging.getLogger("run")
 SERVICES = ("daq", "recorder", "analysis", "controller")
-STARTUP_STALL_S = 60.0  # a service not up that shows no progress (CPU, log) for this long failed
+STARTUP_STALL_S = 60.0  # start-up failed when no service not yet up progressed (CPU, log) so long
 STARTUP_CAP_S = 900.0  # the longest any start-up may take, progress or not
 QUERY_TIMEOUT_S = 30.0  # a query to a live service on a busy machine
 METRICS_CAP_S = 300.0  # the longest to wait for the live analysis' run metrics after a run
