@@ -1,7 +1,7 @@
 """Benchmark: the main job and the identification on a busy machine.
 
 Measures, in one command: ``valvebench run --duration 12`` and ``valvebench identify`` (through
-the pipeline) on the idle machine, then starts ``--busy`` processes that spin on a core each
+the pipeline) without added load (the "idle run"; whatever else the machine does goes on), then starts ``--busy`` processes that spin on a core each
 (default 2 per core; each ends by itself after ``--busy-cap`` s and all are killed at the end
 in any case), runs ``valvebench run --duration 12`` ``--runs`` times and ``valvebench
 identify`` once under them, and prints how many completed and whether their figures equal the
@@ -105,7 +105,7 @@ def main() -> int:
     work = Path(args.out or tempfile.mkdtemp(prefix="under_load-"))
     print(f"{os.cpu_count()} cores, work folder {work}", flush=True)
 
-    print("idle:", flush=True)
+    print(f"without added load (load {os.getloadavg()[0]:.1f}):", flush=True)
     idle_run = main_job(work / "idle-run", args.laws)
     idle_ident = None if args.no_identify else identification(work / "idle-identify")
     runs: list[str | None] = []
