@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import subprocess
 import sys
 import tempfile
@@ -46,17 +47,22 @@ def busy(n: int, cap_s: float) -> Iterator[list[subprocess.Popen]]:
 
 
 def valvebench(*args: str) -> tuple[bool, str, float]:
-    """``valvebench ARGS…`` as a child: (exit code 0, stdout, wall time in s)."""
+    """``valvebench ARGS…`` as a child: (exit code 0, stdout, wall time in s). Interrupted,
+    the child gets SIGTERM, so that it stops its own services."""
     started = time.monotonic()
+    proc = subprocess.Popen([sys.executable, "-m", "daq.cli", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
     try:
-        out = subprocess.run([sys.executable, "-m", "daq.cli", *args], capture_output=True,
-                             text=True, timeout=RUN_CAP_S)
+        stdout, stderr = proc.communicate(timeout=RUN_CAP_S)
     except subprocess.TimeoutExpired:
+        stop_process(proc)
         return False, "", time.monotonic() - started
-    if out.returncode != 0:
-        print(f"  failed ({out.returncode}): {out.stdout[-600:]} {out.stderr[-600:]}",
-              flush=True)
-    return out.returncode == 0, out.stdout, time.monotonic() - started
+    except BaseException:
+        stop_process(proc)
+        raise
+    if proc.returncode != 0:
+        print(f"  failed ({proc.returncode}): {stdout[-600:]} {stderr[-600:]}", flush=True)
+    return proc.returncode == 0, stdout, time.monotonic() - started
 
 
 def canonical(values: dict) -> str:
@@ -102,6 +108,7 @@ def main() -> int:
     p.add_argument("--no-identify", action="store_true", help="skip the identification")
     p.add_argument("--out", help="work folder (default: a temporary one)")
     args = p.parse_args()
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # clean up as on Ctrl-C
     work = Path(args.out or tempfile.mkdtemp(prefix="under_load-"))
     print(f"{os.cpu_count()} cores, work folder {work}", flush=True)
 
