@@ -15,7 +15,6 @@ import json
 import logging
 import queue
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -32,6 +31,7 @@ from controller.cli import (add_tuning_arguments, check_count, check_duration, p
 from controller.setup import load_named_profile
 from daq.bench_cli import NoReply, query
 from daq.wire import BenchKeys
+from daq.zconf import free_loopback_port, loopback_peer
 
 log = logging.getLogger("run")
 SERVICES = ("daq", "recorder", "analysis", "controller")
@@ -43,21 +43,6 @@ METRICS_CAP_S = 300.0  # the longest to wait for the live analysis' run metrics 
 
 class PipelineError(ChildProcessError):
     """A service of the pipeline failed; the message names it and its last log lines."""
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _client(endpoint: str) -> zenoh.Config:
-    conf = zenoh.Config()
-    conf.insert_json5("mode", '"peer"')
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    conf.insert_json5("listen/endpoints", '["tcp/127.0.0.1:0"]')
-    conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
-    return conf
 
 
 @dataclass
@@ -192,13 +177,13 @@ def run_law(law: str, args: argparse.Namespace, folder: Path,
     """One controller's run through the whole pipeline, recorded into ``folder/NAME``
     (default: the law); returns the live run metrics."""
     keys = BenchKeys(args.bench_id)
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
     name = name or law
     logs = folder / "logs" / name
     logs.mkdir(parents=True, exist_ok=True)
     cmds = _commands(law, args, keys, endpoint, folder / name)
     with ExitStack() as stack:
-        client = stack.enter_context(zenoh.open(_client(endpoint)))
+        client = stack.enter_context(zenoh.open(loopback_peer(connect=endpoint)))
         metrics: queue.Queue = queue.Queue()
         client.declare_subscriber(keys.metrics, lambda s: metrics.put(
             json.loads(s.payload.to_bytes())))

@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -25,6 +24,7 @@ import zenoh
 
 from daq.bench_cli import query
 from daq.wire import COMMAND, SAMPLE, AmplifierCommand, BenchKeys
+from daq.zconf import free_loopback_port, loopback_peer
 
 KEYS = BenchKeys("flood")
 
@@ -50,21 +50,6 @@ with zenoh.open(conf) as s:
         time.sleep(0.0005)
     print(sent, flush=True)
 """
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def zconfig(endpoint: str) -> zenoh.Config:
-    conf = zenoh.Config()
-    conf.insert_json5("mode", '"peer"')
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    conf.insert_json5("listen/endpoints", '["tcp/127.0.0.1:0"]')
-    conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
-    return conf
 
 
 def cpu_s(pid: int) -> float:
@@ -104,7 +89,7 @@ def window(daq_pid: int, controller: Controller, seconds: float) -> dict:
 
 
 def run(rate: float, seconds: float) -> dict:
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
     daq = subprocess.Popen([sys.executable, "-m", "daq.cli", "daq", "--bench-id", KEYS.bench_id,
                             "--listen", endpoint, "--channel", f"flood-{os.getpid()}",
                             "--duration", str(4 * seconds + 60)],
@@ -113,7 +98,7 @@ def run(rate: float, seconds: float) -> dict:
                                 str(rate), str(seconds)], stdin=subprocess.PIPE,
                                stdout=subprocess.PIPE, text=True)
     try:
-        with zenoh.open(zconfig(endpoint)) as session:
+        with zenoh.open(loopback_peer(connect=endpoint)) as session:
             end = time.monotonic() + 60
             while not list(session.liveliness().get(KEYS.alive("daq"))):
                 if time.monotonic() > end:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import socket
 from typing import Sequence
 
 import zenoh
@@ -51,6 +52,25 @@ def zenoh_config(args: argparse.Namespace, default_listen: Sequence[str] = (),
         _insert(conf, "listen/endpoints", listen)
     if connect:
         _insert(conf, "connect/endpoints", connect)
+    return conf
+
+
+def free_loopback_port() -> int:
+    """A TCP port on 127.0.0.1 that is free now (for a listener started right after)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def loopback_peer(listen: str | None = None, connect: str | None = None) -> zenoh.Config:
+    """A peer on 127.0.0.1 only, multicast scouting off (as the embedded default), listening on
+    ``listen`` (default: any free port) and connecting to ``connect``."""
+    conf = zenoh.Config()
+    _insert(conf, "mode", "peer")
+    _insert(conf, "scouting/multicast/enabled", False)
+    _insert(conf, "listen/endpoints", [listen or LOOPBACK_ANY_PORT])
+    if connect:
+        _insert(conf, "connect/endpoints", [connect])
     return conf
 
 

@@ -2,30 +2,14 @@
 
 from __future__ import annotations
 
-import json
-import socket
 import threading
 import uuid
 
 import pytest
 import zenoh
 
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def loopback_config(listen: str | None = None, connect: str | None = None) -> zenoh.Config:
-    """A peer on 127.0.0.1 only, multicast scouting off (as the embedded default)."""
-    conf = zenoh.Config()
-    conf.insert_json5("mode", '"peer"')
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    conf.insert_json5("listen/endpoints", json.dumps([listen or "tcp/127.0.0.1:0"]))
-    if connect:
-        conf.insert_json5("connect/endpoints", json.dumps([connect]))
-    return conf
+from daq.zconf import free_loopback_port as free_port
+from daq.zconf import loopback_peer as loopback_config
 
 
 @pytest.fixture

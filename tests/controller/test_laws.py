@@ -203,13 +203,13 @@ def test_identify_lead_acts_on_the_pid_output_only_while_sliding() -> None:
     for v_d, gain in ((2 * p.pid.d_speed_m_s, p.lead_s / T),
                       (p.pid.d_speed_m_s / 2, p.lead_s / T / 2), (0.0, 0.0)):
         s = r = identify.IdentifyState()
+        prev = 0.0  # the PID output before the first step
         for x_hat in (1e-3, 1e-3 + 2e-6, 1e-3 - 3e-6):
             m = common.Meas(x_hat, x_hat, 0.0, 1e-3, v_d, 0.0, 1e-3, v_d, 0.0)
             u, s = identify.step(0.0, T, m, s, p)
             u_pid, r = identify.step(0.0, T, m, r, no_lead)
             assert s.u_pid == pytest.approx(u_pid)  # the lead does not feed back into the PID
-            assert u - u_pid == pytest.approx(gain * (u_pid - prev) if x_hat != 1e-3 else
-                                              gain * u_pid)
+            assert u - u_pid == pytest.approx(gain * (u_pid - prev))
             prev = u_pid
 
 
