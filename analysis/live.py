@@ -23,7 +23,7 @@ import zenoh
 from daq.service_cli import add_bench_arguments
 from daq.shutdown import stop_on_signals
 from daq.wire import STATE, TRUTH, BenchKeys, CodecError
-from daq.zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, zenoh_config
+from daq.zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, open_session, zenoh_config
 
 from analysis.metrics import MetricsError
 from analysis.run import MetricOptions, json_safe, run_metrics
@@ -129,7 +129,8 @@ def run(args: argparse.Namespace) -> int:
     bench_id = args.bench_id or load_bench_config(args.bench_config).bench_id
     keys = BenchKeys(bench_id)
     stop = stop_on_signals()
-    with zenoh.open(zenoh_config(args, default_connect=[EMBEDDED_ENDPOINT])) as session:
+    conf = zenoh_config(args, default_connect=[EMBEDDED_ENDPOINT])
+    with open_session(conf, args.config) as session:
         pub = session.declare_publisher(keys.metrics)
         live = LiveAnalysis(lambda m: pub.put(json.dumps(json_safe(m))),
                             args.window, MetricOptions(args.dead_band, args.dwell_threshold))

@@ -16,7 +16,8 @@ import zenoh
 
 from daq.bench_cli import query
 from daq.wire import BenchKeys
-from daq.zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, zenoh_config
+from daq.zconf import (EMBEDDED_ENDPOINT, TOOL_CONNECT_S, add_zenoh_arguments, open_session,
+                       zenoh_config)
 
 ACTIONS = ("status", "start", "stop", "runs", "summary")
 QUERY_S = 30.0  # a query answered at once by a live service, on a busy machine
@@ -72,7 +73,8 @@ def run_remote(args: argparse.Namespace) -> int:
     payload = {"start": {"law": args.law, "profile": args.profile, "seed": args.seed,
                          "duration_s": args.duration, "by": args.by},
                "stop": {"by": args.by}, "summary": {"run": args.run}}.get(args.action)
-    with zenoh.open(zenoh_config(args, default_connect=[EMBEDDED_ENDPOINT])) as session:
+    conf = zenoh_config(args, default_connect=[EMBEDDED_ENDPOINT])
+    with open_session(conf, args.config, connect_within_s=TOOL_CONNECT_S) as session:
         answer = request(session, keys, args.action, payload, args.timeout)
     print(json.dumps(answer, indent=1))
     return 0
@@ -101,7 +103,8 @@ def _run_job(args: argparse.Namespace, local) -> int:
     check_count(args.seed, "--seed", lo=0)
     keys = BenchKeys(args.bench_id)
     zargs = argparse.Namespace(config=args.config, connect=args.connect, listen=[], mode=None)
-    with zenoh.open(zenoh_config(zargs)) as session:
+    conf = zenoh_config(zargs)
+    with open_session(conf, args.config, connect_within_s=TOOL_CONNECT_S) as session:
         for law in laws:
             last = remote_run(session, keys, {"law": law, "profile": args.profile,
                                               "seed": args.seed, "duration_s": args.duration})

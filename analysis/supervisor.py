@@ -33,7 +33,7 @@ from daq.shutdown import stop_on_signals
 from daq.wire import BenchKeys
 
 from analysis.pipeline import stop_process
-from daq.zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, zenoh_config
+from daq.zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, open_session, zenoh_config
 
 log = logging.getLogger("supervisor")
 _NAME = re.compile(r"^[A-Za-z0-9_.-]+$")
@@ -239,7 +239,8 @@ def run(args: argparse.Namespace) -> int:
     ctl = ["--config", args.controller_config] if args.controller_config else \
         ["--connect", (args.connect or [EMBEDDED_ENDPOINT])[0]]
     stop = stop_on_signals()
-    with zenoh.open(zenoh_config(args, default_connect=[EMBEDDED_ENDPOINT])) as session:
+    conf = zenoh_config(args, default_connect=[EMBEDDED_ENDPOINT])
+    with open_session(conf, args.config) as session:
         sup = Supervisor(session, keys, Path(args.archive).resolve(), ctl, Path(args.logs))
         log.info("supervisor running", extra={"bench_id": keys.bench_id})
         try:

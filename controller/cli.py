@@ -7,13 +7,12 @@ import logging
 import math
 from collections.abc import Sequence
 
-import zenoh
 
 from daq.config import load_bench_config
 from daq.realtime import freeze_startup_heap, tune_for_realtime
 from daq.service_cli import add_bench_arguments
 from daq.shutdown import stop_on_signals
-from daq.zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, zenoh_config
+from daq.zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, open_session, zenoh_config
 
 from controller.service import ControllerService
 from controller.setup import DEFAULT_PROFILE, FIDELITIES, load_named_profile, make_loop
@@ -107,7 +106,7 @@ def run_controller(args: argparse.Namespace) -> int:
     connect = [] if args.with_daq else [EMBEDDED_ENDPOINT]
     stop = stop_on_signals()
     descriptor = run_descriptor(args, tuning, bench.bench_id)
-    with zenoh.open(zenoh_config(args, listen, connect)) as session, \
+    with open_session(zenoh_config(args, listen, connect), args.config) as session, \
             ControllerService(loop, session, bench.bench_id, tuning.period_s,
                               descriptor) as ctl:
         daq = _colocated_daq(bench, session, args.arm) if args.with_daq else None

@@ -8,7 +8,8 @@ import json
 import zenoh
 
 from .wire import BenchKeys
-from .zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, zenoh_config
+from .zconf import (EMBEDDED_ENDPOINT, TOOL_CONNECT_S, add_zenoh_arguments, open_session,
+                    zenoh_config)
 
 
 class NoReply(ConnectionError):
@@ -40,7 +41,8 @@ def add_subparser(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     keys = BenchKeys(args.bench_id)
-    with zenoh.open(zenoh_config(args, default_connect=[EMBEDDED_ENDPOINT])) as session:
+    conf = zenoh_config(args, default_connect=[EMBEDDED_ENDPOINT])
+    with open_session(conf, args.config, connect_within_s=TOOL_CONNECT_S) as session:
         if args.action == "status":
             answer = query(session, keys.status)
         else:

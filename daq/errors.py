@@ -5,7 +5,11 @@
     DaqError
      ├── ConfigError(ValueError)   a bad bench configuration, option or parameter file
      ├── FrameError(ValueError)    a CAN frame that the bench DBC cannot decode
-     └── BusError(OSError)         the CAN bus could not be opened or failed
+     ├── BusError(OSError)         the CAN bus could not be opened or failed
+     ├── ZenohStartError(ConfigError)        a zenoh session's configuration cannot work
+     │                                       (an unknown endpoint protocol, a bad setting)
+     └── ZenohConnectError(ConnectionError)  a zenoh session could not be opened: a port in
+                                             use, no router within the bound
 
 The wire codec's :class:`daq.wire.CodecError` is a plain ``ValueError`` (the wire contract
 depends on nothing of ours).
@@ -34,3 +38,12 @@ class FrameError(DaqError, ValueError):
 
 class BusError(DaqError, OSError):
     """The CAN bus could not be opened, or failed while running."""
+
+
+class ZenohStartError(ConfigError):
+    """A zenoh session could not be opened; the message names the endpoint, port or setting."""
+
+
+class ZenohConnectError(DaqError, ConnectionError):
+    """A zenoh session could not be opened for a reason outside its configuration: a port in
+    use, or no router reachable within the bound."""

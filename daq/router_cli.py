@@ -15,7 +15,7 @@ import zenoh
 
 from .errors import ConfigError
 from .shutdown import stop_on_signals
-from .zconf import add_zenoh_arguments, zenoh_config
+from .zconf import add_zenoh_arguments, open_session, zenoh_config
 
 log = logging.getLogger("router")
 
@@ -44,7 +44,7 @@ def router_config(args: argparse.Namespace) -> zenoh.Config:
 def run(args: argparse.Namespace) -> int:
     conf = router_config(args)
     stop = stop_on_signals()
-    with zenoh.open(conf) as session:
+    with open_session(conf, args.config) as session:
         log.info("router running", extra={"zid": str(session.info.zid()),
                                           "config": args.config or "insecure"})
         while not stop.wait(5.0):

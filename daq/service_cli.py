@@ -7,14 +7,13 @@ import logging
 import math
 import time
 
-import zenoh
 
 from .config import load_bench_config
 from .errors import ConfigError
 from .realtime import freeze_startup_heap, tune_for_realtime
 from .service import DaqService
 from .shutdown import stop_on_signals
-from .zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, zenoh_config
+from .zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, open_session, zenoh_config
 
 log = logging.getLogger("daq")
 
@@ -81,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
     tune_for_realtime()
     conf = zenoh_config(args, default_listen=[EMBEDDED_ENDPOINT])
     stop = stop_on_signals()
-    with zenoh.open(conf) as session, DaqService(cfg, session) as daq:
+    with open_session(conf, args.config) as session, DaqService(cfg, session) as daq:
         log.info("daq running", extra={"bench_id": cfg.bench_id, "bus": daq.bus.channel_info,
                                        "sim": cfg.sim.mode if daq.sim else "off"})
         freeze_startup_heap()

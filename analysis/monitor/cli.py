@@ -19,7 +19,7 @@ from daq.bench_cli import NoReply, query
 from daq.service_cli import add_bench_arguments
 from daq.shutdown import stop_on_signals
 from daq.wire import EVENT, SAMPLE, STATE, BenchKeys
-from daq.zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, zenoh_config
+from daq.zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, open_session, zenoh_config
 
 from analysis.live import decoding
 
@@ -97,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
     conf = zenoh_config(args, default_connect=[EMBEDDED_ENDPOINT])
     print(f"connecting to the bench router ({args.config or args.connect or EMBEDDED_ENDPOINT})…",
           flush=True)
-    with zenoh.open(conf) as session:
+    with open_session(conf, args.config) as session:
         mon = Monitor(session, keys, state)
         poller = threading.Thread(target=_poll, args=(mon, stop), name="monitor-poll",
                                   daemon=True)

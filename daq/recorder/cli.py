@@ -7,12 +7,11 @@ import logging
 import time
 from pathlib import Path
 
-import zenoh
 
 from ..config import load_bench_config
 from ..service_cli import add_bench_arguments
 from ..shutdown import stop_on_signals
-from ..zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, zenoh_config
+from ..zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, open_session, zenoh_config
 from .service import JSON_MAX_PAYLOAD, RecorderLimits, RecorderService
 from .writer import WriterOptions, check_folder
 
@@ -75,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
     check_folder(args.out)  # before zenoh: a bad folder is an immediate, clear error
     conf = zenoh_config(args, default_connect=[EMBEDDED_ENDPOINT])
     stop = stop_on_signals()
-    with zenoh.open(conf) as session, \
+    with open_session(conf, args.config) as session, \
             RecorderService(session, bench.bench_id, args.out, options, attachments,
                             limits) as rec:
         _wait(stop, rec, args.duration)
