@@ -169,3 +169,30 @@ def test_monitor_refuses_a_missing_certificate_but_waits_for_a_router_down(secre
         time.sleep(BOUND_S)
         assert mon.poll() is None, p.log("monitor")
         assert "error:" not in p.log("monitor")
+
+
+def test_only_the_named_subcommand_is_loaded():
+    from importlib.metadata import entry_points
+
+    from daq.cli import GROUP, build_parser, command_of
+
+    assert command_of(["--log-level", "DEBUG", "--debug", "bench", "status"]) == "bench"
+    assert command_of(["--log-format=json", "router", "--help"]) == "router"
+    assert command_of(["--help", "bench"]) is None and command_of([]) is None
+    for ep in entry_points(group=GROUP):  # each entry point defines the command of its name
+        sub = build_parser(ep.name)._subparsers._group_actions[0]
+        assert ep.name in sub.choices and len(sub.choices) < 3, (ep.name, list(sub.choices))
+    everything = build_parser("no-such")._subparsers._group_actions[0].choices
+    assert {"bench", "monitor", "router"} <= set(everything)
+
+
+def test_a_user_without_password_is_refused():
+    import zenoh
+
+    from daq.errors import ConfigError
+    from daq.zconf import check_config_files
+
+    conf = zenoh.Config()
+    conf.insert_json5("transport/auth/usrpwd/user", '"alice"')
+    with pytest.raises(ConfigError, match="transport/auth/usrpwd/password is not set"):
+        check_config_files(conf, "alice.json5")
