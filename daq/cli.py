@@ -17,7 +17,10 @@ import sys
 from importlib.metadata import entry_points
 from typing import Sequence
 
+import zenoh
+
 from .logs import setup_logging
+from .zconf import zenoh_message
 
 GROUP = "valvebench.commands"
 
@@ -73,6 +76,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         print(f"error: {err}", file=sys.stderr)
         return 2 if isinstance(err, ValueError) else 1
+    except zenoh.ZError as err:  # after start-up (daq.zconf.open_session translates those)
+        if args.debug:
+            raise
+        print(f"error: zenoh: {zenoh_message(err)}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

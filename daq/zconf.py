@@ -166,7 +166,7 @@ def check_config_files(conf: zenoh.Config, source: str | None = None) -> None:
 def start_error(conf: zenoh.Config, err: Exception, source: str | None = None,
                 connect_within_s: float | None = None) -> DaqError:
     """zenoh's error at session open, as the project's error naming the port or endpoint."""
-    text = _ZENOH_LOCATION.sub("", str(err)).strip()
+    text = zenoh_message(err)
     listen, connect = endpoints(conf, "listen"), endpoints(conf, "connect")
     where = f" (zenoh config {source})" if source else ""
     in_use = re.search(r"(\[[^\]]+\]|[\w.-]+):(\d+): Address already in use", text)
@@ -192,6 +192,11 @@ def start_error(conf: zenoh.Config, err: Exception, source: str | None = None,
             "(see the router's log)?")
     return ZenohStartError(f"zenoh session{where}: {text} (listen: {', '.join(listen) or '-'}"
                            f"; connect: {', '.join(connect) or '-'})")
+
+
+def zenoh_message(err: Exception) -> str:
+    """zenoh's error message on one line, without its Rust source locations."""
+    return " ".join(_ZENOH_LOCATION.sub("", str(err)).split())
 
 
 def endpoints(conf: zenoh.Config, which: str) -> list[str]:

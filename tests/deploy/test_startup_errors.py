@@ -196,3 +196,21 @@ def test_a_user_without_password_is_refused():
     conf.insert_json5("transport/auth/usrpwd/user", '"alice"')
     with pytest.raises(ConfigError, match="transport/auth/usrpwd/password is not set"):
         check_config_files(conf, "alice.json5")
+
+
+def test_a_later_zenoh_error_is_one_line_too(monkeypatch, capsys):
+    import zenoh
+
+    from daq import cli
+
+    def fail(args):
+        raise zenoh.ZError("Bad key\nexpression at /root/.cargo/x/src/lib.rs:12.")
+    parser_func = cli.build_parser
+
+    def patched(command=None):
+        parser = parser_func(command)
+        parser._subparsers._group_actions[0].choices["bench"].set_defaults(func=fail)
+        return parser
+    monkeypatch.setattr(cli, "build_parser", patched)
+    assert cli.main(["bench", "status"]) == 1
+    assert capsys.readouterr().err == "error: zenoh: Bad key expression\n"
