@@ -19,9 +19,7 @@ from daq.bench_cli import NoReply, query
 from daq.service_cli import add_bench_arguments
 from daq.shutdown import stop_on_signals
 from daq.wire import EVENT, SAMPLE, STATE, BenchKeys
-from daq.zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, zenoh_config
-
-from analysis.live import decoding
+from daq.zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, open_session, zenoh_config
 
 from .state import MonitorState
 
@@ -44,6 +42,10 @@ class Monitor:
     """The subscriptions and the polling of one bench on an open session."""
 
     def __init__(self, session: zenoh.Session, keys: BenchKeys, state: MonitorState):
+        # here, not at the top: analysis.live imports pandas and scipy (seconds on a busy
+        # machine), and a config that cannot work must be refused before that
+        from analysis.live import decoding
+
         self.session, self.keys, self.state = session, keys, state
         s, k = session, keys
         self._entities = [
@@ -97,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
     conf = zenoh_config(args, default_connect=[EMBEDDED_ENDPOINT])
     print(f"connecting to the bench router ({args.config or args.connect or EMBEDDED_ENDPOINT})…",
           flush=True)
-    with zenoh.open(conf) as session:
+    with open_session(conf, args.config) as session:
         mon = Monitor(session, keys, state)
         poller = threading.Thread(target=_poll, args=(mon, stop), name="monitor-poll",
                                   daemon=True)
