@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from contextlib import contextmanager
 
 import pytest
 import zenoh
@@ -31,20 +32,30 @@ def scripted_config(channel: str, **extra):
     return load_bench_config(None, **{"bus.channel": channel, "sim.enabled": False, **extra})
 
 
-@pytest.fixture
-def scripted(zenoh_pair, channel):
-    """(daq service armed on a scripted bench, bench, client session, sample collector)."""
+@contextmanager
+def armed_scripted(zenoh_pair, channel: str, **extra):
+    """(daq service armed on a scripted bench, bench, client session, sample collector);
+    ``extra`` overrides SLOW_BENCH."""
     service_session, client = zenoh_pair
-    cfg = scripted_config(channel, **SLOW_BENCH)
+    cfg = scripted_config(channel, **{**SLOW_BENCH, **extra})
     bench = ScriptedBench(channel)
     samples = Collector(client, KEYS.sample, SAMPLE)
-    with DaqService(cfg, service_session) as daq:
-        wait_subscribed(service_session, KEYS.sample)
-        wait_subscribed(client, KEYS.command)
-        daq.arm("test")
-        yield daq, bench, client, samples
-    samples.close()
-    bench.close()
+    try:
+        with DaqService(cfg, service_session) as daq:
+            wait_subscribed(service_session, KEYS.sample)
+            wait_subscribed(client, KEYS.command)
+            daq.arm("test")
+            yield daq, bench, client, samples
+    finally:
+        samples.close()
+        bench.close()
+
+
+@pytest.fixture
+def scripted(zenoh_pair, channel):
+    """:func:`armed_scripted` with SLOW_BENCH."""
+    with armed_scripted(zenoh_pair, channel) as parts:
+        yield parts
 
 
 def command(seq, sample_seq, current=0.1, enable=True):
@@ -287,14 +298,8 @@ def test_a_hostile_sequence_number_does_not_lock_out_the_next_legitimate_command
 def test_a_flood_beyond_the_budget_per_sample_is_dropped_unread_and_counted(zenoh_pair, channel):
     """Issue 19: commands beyond ``command.per_sample`` since the latest sample cost nothing
     but a count; the next sample opens the budget again."""
-    service_session, client = zenoh_pair
-    cfg = scripted_config(channel, **{**SLOW_BENCH, "command.per_sample": 4})
-    bench = ScriptedBench(channel)
-    samples = Collector(client, KEYS.sample, SAMPLE)
-    with DaqService(cfg, service_session) as daq:
-        wait_subscribed(service_session, KEYS.sample)
-        wait_subscribed(client, KEYS.command)
-        daq.arm("test")
+    with armed_scripted(zenoh_pair, channel, **{"command.per_sample": 4}) as parts:
+        daq, bench, client, samples = parts
         seq = bench.send_cycle()
         samples.get()
         for n in range(1, 51):
@@ -309,5 +314,3 @@ def test_a_flood_beyond_the_budget_per_sample_is_dropped_unread_and_counted(zeno
         (frame,) = bench.commands(2.0, count=1)
         assert frame["CurrentDemand"] == pytest.approx(0.5, abs=1e-4)
         assert query_json(client, KEYS.status)["commands_dropped"] == 46
-    samples.close()
-    bench.close()
