@@ -107,9 +107,12 @@ def test_enable_drops_within_n_periods_plus_1_ms_of_the_last_command_by_the_benc
         f"tripped before the controller stopped: {status['trip_reason']}"
     # sample m reports the current held since boundary m - 1: the boundary where the last
     # command took effect; enable drops at boundary first_disabled (its status)
+    # (a last command that never took effect, late on a loaded machine, counts from the
+    # earliest boundary it could have: the bound is then stricter, not looser)
     last_current = current_for(controller.last)
-    took_effect = min(seq for seq, s in got.items() if seq > controller.last and
-                      abs(s.pilot_current_a - last_current) < 5e-4) - 1
+    took_effect = min((seq for seq, s in got.items() if seq > controller.last and
+                       abs(s.pilot_current_a - last_current) < 5e-4),
+                      default=controller.last + 1) - 1
     # held at most PERIODS periods + 1 ms (one period) of bench time
     assert first_disabled - took_effect <= PERIODS + 1, status["trip_reason"]
     assert status["watchdog_trips"] == 1 and not status["armed"]
