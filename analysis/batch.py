@@ -33,7 +33,9 @@ COUNTED = ("dead_zone_lag_s", "reversal_dwell_s")
 #: the figures compared side by side, per law: mean, min, max over runs
 MAIN_FIGURES = ("error_band_lo_m", "error_band_hi_m", "error_rms_m", "error_max_abs_m",
                 "measured_error_band_lo_m", "measured_error_band_hi_m", "measured_error_rms_m",
-                "dead_zone_lag_max_s", "reversal_dwell_max_s", "deadline_misses",
+                "dead_zone_lag_max_s", "reversal_dwell_max_s",
+                "sliding_velocity_error_rms_m_s", "reverse_motion_share", "chatter_freq_hz",
+                "chatter_amplitude_m", "current_ripple_a", "deadline_misses",
                 "watchdog_trips", "seq_missing")
 Progress = Callable[[int, int, str], None]  # (runs done, runs in all, current label)
 
