@@ -225,12 +225,15 @@ class DaqService:
                 self._tripped(latest)
 
     def _until_deadline_s(self) -> float:
-        """How long the timer may sleep (s): until the gate's clock deadline, at most a period."""
+        """How long the timer may sleep (s): until the gate's clock deadline, at most a period in
+        real time (the keep-alive), at most LOCKSTEP_POLL_S in lock-step (no keep-alive there;
+        waking every period took the lock 1000 times a second for nothing)."""
+        cap = LOCKSTEP_POLL_S if self._lockstep else self.cfg.period_s
         with self._lock:
             deadline = self.gate.clock_deadline_s()
         if deadline is None:
-            return self.cfg.period_s
-        return min(self.cfg.period_s, max(deadline - time.monotonic(), 0.0))
+            return cap
+        return min(cap, max(deadline - time.monotonic(), 0.0))
 
     def _on_controller_alive(self, sample: zenoh.Sample) -> None:
         """The controller's token withdrawn while armed: a dead controller, a trip."""
@@ -346,6 +349,9 @@ class DaqService:
         }
 
 
+#: lock-step: the longest the timer sleeps (s) before it looks at the gate's deadline again (the
+#: stall limit is at least 1 s, so this adds at most a tenth of it)
+LOCKSTEP_POLL_S = 0.1
 #: SCHED_FIFO priority of the watchdog timer thread: above every normal thread, below the
 #: kernel's own real-time threads (50)
 WATCHDOG_PRIORITY = 10
