@@ -62,6 +62,20 @@ class Collector:
             out.append(self.items.get_nowait())
         return out
 
+    def until(self, done, timeout: float = 20.0) -> list:
+        """Everything received until ``done(received)`` holds (readiness, not a guessed
+        settle time); AssertionError naming the count if it does not within ``timeout`` s."""
+        out: list = []
+        end = time.monotonic() + timeout
+        while not done(out):
+            left = end - time.monotonic()
+            assert left > 0, f"{len(out)} items after {timeout} s, not yet what was expected"
+            try:
+                out.append(self.items.get(timeout=min(left, 0.1)))
+            except queue.Empty:
+                pass
+        return out
+
     def close(self) -> None:
         self._sub.undeclare()
 

@@ -38,8 +38,7 @@ def test_daq_process_publishes_and_stops_cleanly_on_signal(sig, channel):
             assert alive == [KEYS.alive("daq")]
             proc.send_signal(sig)
             assert proc.wait(timeout=10) == 0
-            kinds = [e.kind for e in events.drain(0.3)]
-            assert EventKind.SERVICE_STOP in kinds
+            events.until(lambda got: any(e.kind == EventKind.SERVICE_STOP for e in got))
             assert list(client.liveliness().get(KEYS.alive_all)) == []
             samples.close()
             events.close()

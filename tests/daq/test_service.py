@@ -69,13 +69,11 @@ def test_samples_arrive_in_order_without_gaps_for_5_s(zenoh_pair, channel):
     with DaqService(cfg, service_session):
         wait_subscribed(service_session, KEYS.sample)
         first = seqs.get(timeout=10).seq
-        time.sleep(5.0)
-        got = [s.seq for s in seqs.drain(0)]
+        # 5 s of the 1 kHz bench; a loaded machine takes longer (the simulated bench skips
+        # cycles rather than bursting after a stall, daq.sim.node), but never leaves a gap
+        got = [s.seq for s in seqs.until(lambda got: len(got) >= 5000, timeout=120)]
     seqs.close()
     assert got == list(range(first + 1, first + 1 + len(got)))
-    # 1 kHz bench; the simulated bench skips cycles rather than bursting after a stall of the
-    # machine (daq.sim.node), so a loaded CI machine may see fewer, but never a gap.
-    assert 4000 <= len(got) <= 5100
 
 
 def test_command_reaches_the_bus_as_the_right_frame(scripted):

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import logging
-import time
 
 from mcap.reader import make_reader
 
@@ -74,7 +73,9 @@ def test_records_the_real_daq_sample_flow(zenoh_pair, channel, tmp_path):
         with DaqService(cfg, service):
             wait_subscribed(service, keys.sample)
             probe.get(timeout=10)
-            time.sleep(1.5)
+            # readiness, not a guessed duration: a busy machine delivers 1 kHz more slowly
+            assert wait_for(lambda: rec.messages[keys.sample] >= 1000
+                            and rec.messages[keys.truth] >= 1000, timeout=60)
         probe.close()
         assert wait_for(lambda: rec.status()["backlog"] == 0)
     got = decoded(rec.writer.path)
