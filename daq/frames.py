@@ -24,6 +24,8 @@ _BY_ID = {m.frame_id: m for m in _DB.messages}
 _BENCH_TIME_WRAP_NS = 2**32 * 1000  # BenchTime counts µs in 32 bits
 _STATUS_BITS = (("StatusEnabled", BenchStatus.ENABLED), ("StatusFault", BenchStatus.FAULT),
                 ("StatusOverrange", BenchStatus.OVERRANGE))
+_SENSORS = ("SpoolPosition", "PressureA", "PressureB", "PilotCurrent")
+_RANGE = {s.name: (s.minimum, s.maximum) for m in (SPOOL, HYDRAULICS) for s in m.signals}
 
 
 def decode(msg: can.Message) -> tuple[str, dict[str, float]]:
@@ -43,9 +45,27 @@ def decode(msg: can.Message) -> tuple[str, dict[str, float]]:
         raise FrameError(BadFrame.UNDECODABLE, f"{spec.name}: {err}") from err
 
 
-def _frame(spec, values: dict[str, float]) -> can.Message:
-    return can.Message(arbitration_id=spec.frame_id, data=spec.encode(values),
+def _frame(spec, values: dict[str, float], strict: bool = True) -> can.Message:
+    return can.Message(arbitration_id=spec.frame_id, data=spec.encode(values, strict=strict),
                        is_extended_id=spec.is_extended_frame)
+
+
+def _bench_frame(spec, values: dict[str, float]) -> can.Message:
+    """A bench frame, every value clipped to its DBC range first (so cantools' own range
+    check, a third of a simulated cycle's time, is not needed)."""
+    for name, value in values.items():
+        lo, hi = _RANGE[name]
+        values[name] = min(max(value, lo), hi)
+    return _frame(spec, values, strict=False)
+
+
+def clip_sensors(position_m: float, p_a_pa: float, p_b_pa: float,
+                 pilot_current_a: float) -> tuple[float, float, float, float]:
+    """The bench's sensor values clipped to their DBC ranges (m, Pa, Pa, A), as its converters
+    saturate."""
+    values = (position_m, p_a_pa, p_b_pa, pilot_current_a)
+    return tuple(min(max(v, _RANGE[n][0]), _RANGE[n][1])  # type: ignore[return-value]
+                 for n, v in zip(_SENSORS, values))
 
 
 def command_frame(current_a: float, enable: bool, counter: int, answers_alive: int) -> can.Message:
@@ -57,7 +77,7 @@ def command_frame(current_a: float, enable: bool, counter: int, answers_alive: i
 def spool_frame(position_m: float, bench_time_s: float) -> can.Message:
     """The ``BenchSpool`` frame; the bench clock wraps in the frame as on a real bench."""
     wrapped = (bench_time_s * 1e6) % 2**32 / 1e6
-    return _frame(SPOOL, {"SpoolPosition": position_m, "BenchTime": wrapped})
+    return _bench_frame(SPOOL, {"SpoolPosition": position_m, "BenchTime": wrapped})
 
 
 def hydraulics_frame(p_a_pa: float, p_b_pa: float, pilot_current_a: float, alive: int,
@@ -66,7 +86,7 @@ def hydraulics_frame(p_a_pa: float, p_b_pa: float, pilot_current_a: float, alive
     values = {"PressureA": p_a_pa, "PressureB": p_b_pa, "PilotCurrent": pilot_current_a,
               "AliveCounter": alive & 0xFF}
     values.update({name: int(bool(status & bit)) for name, bit in _STATUS_BITS})
-    return _frame(HYDRAULICS, values)
+    return _bench_frame(HYDRAULICS, values)
 
 
 class SampleAssembler:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
-from scipy.signal import savgol_filter
 
 from ._signals import require_finite, unpack
 
@@ -31,6 +30,7 @@ def smoothed_slope(t: np.ndarray, x: np.ndarray, smoothing_s: float) -> np.ndarr
     dt = float(np.median(np.diff(t)))
     n = max(3, int(round(smoothing_s / dt)) | 1)
     n = min(n, x.size if x.size % 2 else x.size - 1)
+    from scipy.signal import savgol_filter  # here: scipy.signal takes ~1.5 s to import
     return savgol_filter(x, n, polyorder=1, deriv=1, delta=dt, mode="interp")
 
 

@@ -13,10 +13,6 @@ from .. import frames
 from ..wire.messages import BenchStatus, SimTruth
 from .api import Plant
 
-_POSITION_RANGE_M = 0.1  # DBC SpoolPosition range
-_PRESSURE_RANGE_PA = (0.0, 32_767_500.0)  # DBC PressureA/B range
-_CURRENT_RANGE_A = 3.2767  # DBC PilotCurrent range
-
 
 class BenchCycle:
     """Plant + latched amplifier command + the bench's CAN frames, cycle by cycle."""
@@ -48,12 +44,9 @@ class BenchCycle:
         """The cycle's two frames (``BenchSpool`` first), sensor values clipped to DBC ranges."""
         m = self.plant.measure()
         status = BenchStatus.ENABLED if self._held[1] else BenchStatus(0)
-        position = _clip(m.position_m, -_POSITION_RANGE_M, _POSITION_RANGE_M)
-        p_a = _clip(m.p_a_pa, *_PRESSURE_RANGE_PA)
-        p_b = _clip(m.p_b_pa, *_PRESSURE_RANGE_PA)
-        current = _clip(m.pilot_current_a, -_CURRENT_RANGE_A, _CURRENT_RANGE_A)
-        if (position, p_a, p_b, current) != (m.position_m, m.p_a_pa, m.p_b_pa,
-                                             m.pilot_current_a):
+        measured = (m.position_m, m.p_a_pa, m.p_b_pa, m.pilot_current_a)
+        position, p_a, p_b, current = clipped = frames.clip_sensors(*measured)
+        if clipped != measured:
             status |= BenchStatus.OVERRANGE
         return [frames.spool_frame(position, self.stamp_ns * 1e-9),
                 frames.hydraulics_frame(p_a, p_b, current, self.k, status)]
@@ -67,7 +60,3 @@ class BenchCycle:
         """Ground truth now, as the wire message (fields matched by name with :class:`Truth`)."""
         t = self.plant.truth()
         return SimTruth(self.stamp_ns, **{name: getattr(t, name) for name in SimTruth._fields[1:]})
-
-
-def _clip(value: float, lo: float, hi: float) -> float:
-    return min(max(value, lo), hi)

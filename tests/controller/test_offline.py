@@ -24,6 +24,9 @@ SCENARIOS = {
     "plus30": Scenario(duration_s=6.0, friction_scale=1.3),
 }
 SEEDS = range(20)
+#: seeds 0-2 in the quick suite, the rest with ``-m slow`` (README: the full suite)
+SEED_GROUPS = [pytest.param(SEEDS[:3], id="seeds0-2"),
+               pytest.param(SEEDS[3:], id="seeds3-19", marks=pytest.mark.slow)]
 
 
 def extremes(job: tuple[str, str, int]) -> dict[str, float]:
@@ -52,11 +55,12 @@ CASES = [(law, scn) for law in ("pid", "adaptive") for scn in SCENARIOS] + \
 
 
 @pytest.mark.timeout(600)
-def test_no_divergence_over_20_seeds_and_four_benches():
+@pytest.mark.parametrize("seeds", SEED_GROUPS)
+def test_no_divergence_over_20_seeds_and_four_benches(seeds: range):
     """Bounded command, error and estimates for every law, bench and seed (6 s: a reversal or
     a zero crossing in each, random phase). Fixed feed-forward on the −30 % bench is left out:
     it over-compensates into a limit cycle at the end stops for some phases (see the README)."""
-    jobs = [(law, scn, seed) for law, scn in CASES for seed in SEEDS]
+    jobs = [(law, scn, seed) for law, scn in CASES for seed in seeds]
     with ProcessPoolExecutor(2) as pool:
         results = list(pool.map(extremes, jobs, chunksize=4))
     for (law, scn, seed), r in zip(jobs, results):
@@ -72,10 +76,13 @@ def test_no_divergence_over_20_seeds_and_four_benches():
 # spectral radius 1.4-1.9) and sits in a ~140 Hz limit cycle that re-sticks every period;
 # softer, linearly stable loops slide smoothly but slip ~230 um at the preloaded centre crossing.
 # strict: when a change meets them, these fail and must be unmarked.
-TARGET_MISSED = pytest.mark.xfail(strict=True, reason="#14: chatter / crossing slips at 1 kHz")
+def target_missed(test):
+    """Strict xfail, in the slow tier (~90 s of simulation for targets known to be missed)."""
+    xfail = pytest.mark.xfail(strict=True, reason="#14: chatter / crossing slips at 1 kHz")
+    return pytest.mark.slow(xfail(test))
 
 
-@TARGET_MISSED
+@target_missed
 @pytest.mark.parametrize("law", ["pid", "feedforward", "adaptive"])
 def test_every_law_slides_smoothly(law: str):
     """Sliding (|v_ref| > 1 mm/s, outside the centre band), on the bench's true velocity: at
@@ -85,7 +92,7 @@ def test_every_law_slides_smoothly(law: str):
     assert m["sliding_velocity_error_rms_m_s"] <= 0.3e-3
 
 
-@TARGET_MISSED
+@target_missed
 def test_adaptive_beats_feedforward_under_drift():
     """Bench F_s, F_c +30 % over 10..15 s; feed-forward keeps the identified values, the
     adaptive estimates start 30 % low. 3 seeds x 20 s: within 25 µm, 1.5x better."""
@@ -96,7 +103,7 @@ def test_adaptive_beats_feedforward_under_drift():
     assert worst["feedforward"] > 1.5 * worst["adaptive"]
 
 
-@TARGET_MISSED
+@target_missed
 @pytest.mark.parametrize("start", [0.7, 1.3])
 def test_adaptive_estimate_converges_and_stays_off_its_bounds(start: float):
     """From a start 30 % off, σ̂0 moves towards the truth over 30 s and is not parked on a

@@ -17,7 +17,8 @@ from tests.conftest import free_port
 
 from .stack import alive, make_secrets, open_role, procs, role_config, wait_for
 
-pytestmark = pytest.mark.timeout(900)  # a cap for a busy machine; the waits are on conditions
+# a cap for a busy machine (the waits are on conditions); one worker: the bench starts once
+pytestmark = [pytest.mark.timeout(900), pytest.mark.xdist_group("secure_bench")]
 QUERY_S = 30.0  # a query to a running service through the router, on a busy machine
 CLI_S = 300.0  # a CLI command against the running bench
 KEYS = BenchKeys("lab-t")

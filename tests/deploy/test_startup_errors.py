@@ -18,7 +18,8 @@ from tests.conftest import free_port
 
 from .stack import ROOT, make_secrets, open_role, procs
 
-pytestmark = pytest.mark.timeout(600)
+# one worker: the module's router and certificates are made once
+pytestmark = [pytest.mark.timeout(600), pytest.mark.xdist_group("startup_errors")]
 #: a generous bound under load (the CLI's own start-up takes seconds on a busy machine): it only
 #: guards against hangs, the assertions are on the behaviour
 BOUND_S = 10.0

@@ -8,25 +8,15 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
 from controller.laws.friction import load_friction
 
+from .conftest import identify
 
-def identify(*args: str, timeout: float = 280) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "daq.cli", "identify", *args],
-                          capture_output=True, text=True, timeout=timeout)
-
-
-@pytest.fixture(scope="module")
-def offline(tmp_path_factory) -> tuple[Path, dict]:
-    out = tmp_path_factory.mktemp("offline")
-    proc = identify("--offline", "--json", "--out", str(out))
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    (folder,) = out.iterdir()
-    return folder, json.loads(proc.stdout)
+# the first setup identifies the paper bench (conftest); test_identify_sim shares it: one worker
+pytestmark = [pytest.mark.timeout(600), pytest.mark.xdist_group("identification")]
 
 
 def test_offline_run_writes_friction_file_json_and_report(offline) -> None:
@@ -84,6 +74,7 @@ def test_runs_without_identification_experiments_are_refused(tmp_path) -> None:
     assert proc.returncode == 2 and "no steady constant-velocity segment" in proc.stderr
 
 
+@pytest.mark.slow  # ~4 min idle: 153 s of experiments, lock-step through four processes
 @pytest.mark.timeout(900)
 def test_pipeline_run_equals_offline(offline, tmp_path) -> None:
     """daq, recorder, live analysis and controller as processes over zenoh (lock-step): the

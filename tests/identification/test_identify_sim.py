@@ -4,7 +4,6 @@ issue's tolerances, σ1 from the step response agrees with the bench's, and bad 
 data gives an error naming what is missing."""
 
 import re
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -19,12 +18,22 @@ from controller.tuning import load_tuning
 from daq.config import load_bench_config
 from daq.sim.params import DEFAULT_FILE, load_params, random_friction
 
-pytestmark = pytest.mark.timeout(900)  # the module's fixture: 6 identifications, 2 processes
+# one identification: ~100 s idle; the paper bench's is test_identify_cli's too: one worker
+pytestmark = [pytest.mark.timeout(600), pytest.mark.xdist_group("identification")]
 TOLERANCE = {"F_s": 0.02, "F_c": 0.02, "v_s": 0.10, "sigma2": 0.10, "sigma0": 0.10,
              "sigma1": 0.20}
 RANDOM = [1, 2, 3, 4, 5]  # random_friction seeds, within ±40 % of the paper's
-CASES = [None, *RANDOM]  # None: the paper's parameters
-STEP_CASES = [None, 2]  # σ1 from the step response checked against the bench's
+QUICK = {None}  # the quick suite: the paper's bench (its identification is the CLI tests' too)
+
+
+def cases(*numbers: int | None) -> list:
+    """``numbers`` as parameters; those not in QUICK in the slow tier (~100 s each)."""
+    return [pytest.param(c, id="paper" if c is None else f"random{c}",
+                         marks=() if c in QUICK else pytest.mark.slow) for c in numbers]
+
+
+CASES = cases(None, *RANDOM)
+STEP_CASES = cases(None, 2)  # σ1 from the step response checked against the bench's
 # random bench 4 is refused, not fitted out of tolerance (issue #5): its slow segments (0.5-0.8
 # mm/s) read the friction 1.7-3.1 % low and no speed between 0.8 and 20 mm/s (positive; 12.5 and
 # 16 oscillate at the sample rate) or 1 and 32 mm/s (negative) slides steadily. Before the
@@ -37,10 +46,9 @@ VALVE = valve_from(load_tuning(), load_bench_config().command.current_limit_a)
 SIM = Path(__file__).parents[2] / "daq" / "sim"
 
 
-def _identify(case, folder: str):
-    """(identification or the IdentificationError that refused it, reader notes); each bench
-    with its own noise (seed = its number), as bench/identification_study.py."""
-    runs, notes = read_runs(run_offline(Path(folder), seed=case or 0, random_friction=case))
+def _identify(runs: list[Path]):
+    """(identification or the IdentificationError that refused it, reader notes)."""
+    runs, notes = read_runs(runs)
     try:
         return identify(runs, VALVE), notes
     except IdentificationError as err:
@@ -48,10 +56,22 @@ def _identify(case, folder: str):
 
 
 @pytest.fixture(scope="module")
-def identified(tmp_path_factory):
-    folders = [str(tmp_path_factory.mktemp(f"case{c}")) for c in CASES]
-    with ProcessPoolExecutor(2) as pool:
-        return dict(zip(CASES, pool.map(_identify, CASES, folders)))
+def identified(offline, tmp_path_factory):
+    """``identified(case)``: each bench run once (lazily: ``-m`` may deselect it) with its own
+    noise (seed = its number), as bench/identification_study.py; the paper bench is the CLI's
+    run (conftest)."""
+    cache: dict = {}
+
+    def get(case):
+        if case not in cache:
+            if case is None:
+                runs = [offline[0] / "experiments"]
+            else:
+                folder = tmp_path_factory.mktemp(f"case{case}")
+                runs = run_offline(folder, seed=case, random_friction=case)
+            cache[case] = _identify(runs)
+        return cache[case]
+    return get
 
 
 def truth(case, direction: str) -> dict[str, float]:
@@ -61,14 +81,13 @@ def truth(case, direction: str) -> dict[str, float]:
             "sigma2": r.sigma2_n_s_m, "sigma0": r.sigma0_n_m, "sigma1": r.sigma1_n_s_m}
 
 
-@pytest.mark.parametrize("case", CASES,
-                         ids=lambda c: "paper" if c is None else f"random{c}")
+@pytest.mark.parametrize("case", CASES)
 @pytest.mark.parametrize("direction", ["positive", "negative"])
 def test_parameters_are_recovered_or_refused(identified, case, direction: str) -> None:
     """Within the issue's tolerances, or a refusal naming what is missing: never a silent
     poor fit. (Refusals: a bench whose Stribeck minimum the stroke cannot reach in steady
     sliding, docs/identification.md.)"""
-    ident, notes = identified[case]
+    ident, notes = identified(case)
     assert notes == []
     if case in REFUSED:
         assert isinstance(ident, IdentificationError), ident
@@ -87,18 +106,18 @@ def test_parameters_are_recovered_or_refused(identified, case, direction: str) -
     assert len(ident.presliding.steps) >= 6
 
 
+@pytest.mark.slow
 def test_most_random_benches_are_identified(identified) -> None:
-    refused = [c for c in RANDOM if isinstance(identified[c][0], IdentificationError)]
-    assert len(refused) <= 1, {c: str(identified[c][0]) for c in refused}
+    refused = [c for c in RANDOM if isinstance(identified(c)[0], IdentificationError)]
+    assert len(refused) <= 1, {c: str(identified(c)[0]) for c in refused}
 
 
-@pytest.mark.parametrize("case", STEP_CASES,
-                         ids=lambda c: "paper" if c is None else f"random{c}")
+@pytest.mark.parametrize("case", STEP_CASES)
 def test_sigma1_from_the_step_response_matches_the_bench(identified, case) -> None:
     """The cross-check of eq. (36): within its 95 % interval of the bench's σ1, the interval
     within 25 %, and the LuGre model explains the kicks to the noise (RMS of the scaled
     residuals about 1)."""
-    ident, _ = identified[case]
+    ident, _ = identified(case)
     step = ident.step_response
     assert isinstance(step, StepResponse), step
     true = truth(case, "positive")["sigma1"]
@@ -108,9 +127,9 @@ def test_sigma1_from_the_step_response_matches_the_bench(identified, case) -> No
     assert step.tau_s == pytest.approx(load_params().actuator.lag_s, rel=0.15)
 
 
-@pytest.mark.parametrize("case", CASES, ids=lambda c: "paper" if c is None else f"random{c}")
+@pytest.mark.parametrize("case", CASES)
 def test_every_identified_bench_gets_the_step_response_cross_check(identified, case) -> None:
-    ident, _ = identified[case]
+    ident, _ = identified(case)
     if isinstance(ident, IdentificationError):
         return
     step = ident.step_response
@@ -168,5 +187,6 @@ def test_a_stribeck_minimum_beyond_the_fastest_speed_is_reported(tmp_path: Path)
     text = text.replace("sigma2_n_s_m = 547.5", "sigma2_n_s_m = 394.6")
     params = tmp_path / "bench_params.toml"
     params.write_text(text)
-    with pytest.raises(IdentificationError, match="not determined|not inside|at least 5"):
-        _fit_one("identify_sweep", bench_params=str(params))
+    speeds = [0.5e-3, 0.8e-3, 1.3e-3, 2e-3, 3.2e-3, 5e-3, 8e-3, 12.5e-3, 20e-3, 32e-3, 40e-3]
+    with pytest.raises(IdentificationError, match=r"needs at least 5.*stick-slip"):
+        _fit_one(_write_profile(tmp_path, speeds), bench_params=str(params))

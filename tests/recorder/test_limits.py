@@ -70,28 +70,34 @@ def test_the_writer_queue_never_exceeds_its_bound(zenoh_pair, tmp_path, bound):
             return stamp(*args)
 
         rec._publish_time = held_up
-        wait_subscribed(client, keys.sample)
-        pub = client.declare_publisher(keys.sample,
-                                       congestion_control=zenoh.CongestionControl.BLOCK)
-        for i in range(200):
-            pub.put(sample(i))
-        pub.undeclare()
+        try:
+            wait_subscribed(client, keys.sample)
+            pub = client.declare_publisher(keys.sample,
+                                           congestion_control=zenoh.CongestionControl.BLOCK)
+            for i in range(200):
+                pub.put(sample(i))
+            pub.undeclare()
 
-        def accounted() -> int:
-            s = rec.status()
-            return s["backlog"] + sum(s["dropped"]["queue_full"].values())
+            def accounted() -> int:
+                s = rec.status()
+                return s["backlog"] + sum(s["dropped"]["queue_full"].values())
 
-        assert wait_for(lambda: accounted() >= 199, timeout=10)  # one is in the writer's hands
-        status = rec.status()
-        assert status["max_backlog"] <= 10 and status["max_backlog_bytes"] <= 10 * 70
-        assert status["backlog"] == 10
-        release.set()
-        assert wait_for(lambda: rec.status()["total"] == 11, timeout=10)
+            # one is in the writer's hands, taken before the last arrival (backlog 10) or
+            # after it (9), as the threads happen to run
+            assert wait_for(lambda: accounted() == 199, timeout=10), rec.status()
+            status = rec.status()
+            assert status["max_backlog"] <= 10 and status["max_backlog_bytes"] <= 10 * 70
+            assert status["backlog"] in (9, 10)
+        finally:
+            release.set()
+        dropped = 199 - status["backlog"]  # the rest was written
+        kept = 200 - dropped
+        assert wait_for(lambda: rec.status()["total"] == kept, timeout=10)
     status = rec.status()
-    assert status["dropped"]["queue_full"] == {keys.sample: 189}
+    assert status["dropped"]["queue_full"] == {keys.sample: dropped}
     assert status["max_backlog"] == 10
     seqs = [s.seq for s in decoded(rec.writer.path)[keys.sample]]
-    assert len(seqs) == 11 and seqs == sorted(seqs)
+    assert len(seqs) == kept and seqs == sorted(seqs)
 
 
 def test_keys_beyond_max_keys_are_dropped_and_counted(zenoh_pair, tmp_path):
