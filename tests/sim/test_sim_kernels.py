@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from daq.sim import lugre, main_stage, two_stage
@@ -20,6 +20,7 @@ H = 1e-4
 @settings(max_examples=300, deadline=None)
 @given(x0=st.floats(-2e-3, 2e-3), v0=st.floats(-0.2, 0.2), z0=st.floats(-5e-5, 5e-5),
        force=st.floats(-500.0, 500.0), at_centre=st.booleans(), theta=st.sampled_from([1.0, 0.5]))
+@example(x0=3.979029674398397e-56, v0=0.02, z0=0.0, force=0.0, at_centre=False, theta=1.0)
 def test_spool_step_solves_the_theta_method_with_set_valued_preload(
         x0: float, v0: float, z0: float, force: float, at_centre: bool, theta: float) -> None:
     x0, v0 = (0.0, 0.0) if at_centre else (x0, v0)
@@ -33,7 +34,9 @@ def test_spool_step_solves_the_theta_method_with_set_valued_preload(
         v_row = lugre._solve(p, x0, v0, z0, force, 0.0, H, a, s2)[4]
     assert vm == pytest.approx((x1 - x0) / H, abs=1e-12)
     v1_rule = (vm - (1.0 - theta) * v0) / theta  # the θ-method's end velocity
-    assert v1 == (0.0 if x1 == 0.0 else pytest.approx(v1_rule, rel=1e-9, abs=1e-12))
+    # held at the centre (x1 = 0, v1 = 0), or the rule: also when a step from |x0| ~ 1e-56 m
+    # rounds onto x1 = 0 exactly (found by hypothesis: v1 = -4e-52 m/s there, the rule's value)
+    assert (x1 == 0.0 and v1 == 0.0) or v1 == pytest.approx(v1_rule, rel=1e-9, abs=1e-12)
     z_mean = (1.0 - theta) * z0 + theta * z1
     assert z1 == pytest.approx(z0 + H * (vm - a * z_mean), rel=1e-9, abs=1e-18)
     assert ff == pytest.approx(s0 * z1 + s1 * (v1 - a * z1) + s2 * v1, rel=1e-9, abs=1e-9)
