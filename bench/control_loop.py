@@ -8,8 +8,12 @@
    rate (commands that arrived after the next sample) and the sample→command latency at the
    daq (CAN frame received → command accepted), p50/p99.
 4. Co-located: daq and controller in one process on one zenoh session (``--with-daq``).
+5. ``--table``: 3 and 4 under normal scheduling and with the bench config's opt-in
+   ``[realtime] priority`` (SCHED_FIFO, docs/realtime.md), each idle and with ``--busy``
+   spinning processes: deadline misses (%) and watchdog trips, also per hour (the count over
+   the window, scaled; a trip is counted, then the bench is re-armed).
 
-    python bench/control_loop.py [--seconds 20]
+    python bench/control_loop.py [--seconds 20] [--table --busy 4 --priority 20]
 """
 
 from __future__ import annotations
@@ -20,7 +24,9 @@ import os
 import platform
 import subprocess
 import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 import zenoh
@@ -31,6 +37,7 @@ from daq.config import load_bench_config
 from daq.sim.offline import OfflineBench
 from daq.sim.plant import make_plant
 from daq.wire import BenchKeys
+from under_load import busy  # bench/under_load.py: spinning processes, stopped on exit
 
 PONG = """
 import sys, zenoh, json
@@ -86,17 +93,26 @@ def zenoh_round_trip(endpoint: str, n: int = 2000) -> tuple[float, float]:
     return float(np.median(a)), float(np.percentile(a, 99))
 
 
-def run_loop(seconds: float, colocated: bool, endpoint: str) -> dict:
+def realtime_bench(priority: int) -> str:
+    """A bench config file: the packaged one with ``[realtime] priority`` set."""
+    text = (Path(__file__).parents[1] / "daq" / "default_bench.toml").read_text()
+    path = Path(tempfile.mkdtemp()) / "bench.toml"
+    path.write_text(text.replace("\npriority = 0 ", f"\npriority = {priority} "))
+    return str(path)
+
+
+def run_loop(seconds: float, colocated: bool, endpoint: str, priority: int = 0) -> dict:
     keys = BenchKeys("bench-loop")
     base = [sys.executable, "-m", "daq.cli", "--log-level", "WARNING"]
-    ctl_args = ["controller", "--bench-id", keys.bench_id, "--law", "adaptive",
-                "--duration", str(seconds * 10)]
+    bench = ["--bench-id", keys.bench_id]
+    if priority:
+        bench += ["--bench-config", realtime_bench(priority)]
+    ctl_args = ["controller", *bench, "--law", "adaptive", "--duration", str(seconds * 10)]
     procs = []
     if colocated:
         procs.append(subprocess.Popen(base + ctl_args + ["--with-daq", "--listen", endpoint]))
     else:
-        procs.append(subprocess.Popen(base + ["daq", "--bench-id", keys.bench_id,
-                                              "--listen", endpoint]))
+        procs.append(subprocess.Popen(base + ["daq", *bench, "--listen", endpoint]))
         procs.append(subprocess.Popen(base + ctl_args + ["--connect", endpoint]))
     conf = zenoh.Config()
     conf.insert_json5("mode", '"peer"')
@@ -126,16 +142,41 @@ def run_loop(seconds: float, colocated: bool, endpoint: str) -> dict:
             "latency_us": after.get("latency_us", {})}
 
 
+def table(seconds: float, busy_n: int, priority: int, port: int) -> None:
+    """Misses and trips: {two processes, co-located} × {normal, SCHED_FIFO} × {idle, busy}."""
+    print(f"\n{seconds:g} s per row; busy: {busy_n} spinning processes; SCHED_FIFO {priority}")
+    print("| load | scheduling | layout | samples | misses % | trips | trips per hour |")
+    print("|---|---|---|---|---|---|---|")
+    for load in ("idle", "busy"):
+        with busy(busy_n if load == "busy" else 0, seconds * 5):
+            for prio in (0, priority):
+                for colocated in (False, True):
+                    port += 1
+                    r = run_loop(seconds, colocated, f"tcp/127.0.0.1:{port}", prio)
+                    n = max(r["samples"], 1)
+                    print(f"| {load} | {'FIFO %d' % prio if prio else 'normal'} | "
+                          f"{'co-located' if colocated else 'two processes'} | {r['samples']} | "
+                          f"{100 * r['misses'] / n:.2f} | {r['trips']} | "
+                          f"{r['trips'] * 3600 * 1000 / n:.0f} |", flush=True)
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seconds", type=float, default=20.0)
+    p.add_argument("--table", action="store_true", help="only the scheduling × load table")
+    p.add_argument("--busy", type=int, default=2 * (os.cpu_count() or 1),
+                   help="spinning processes for the table's busy rows")
+    p.add_argument("--priority", type=int, default=20, help="the table's SCHED_FIFO priority")
     args = p.parse_args()
     print(f"machine: {platform.node()} {platform.machine()}, {os.cpu_count()} cores, "
           f"Python {platform.python_version()}")
+    port = 18000 + os.getpid() % 1000
+    if args.table:
+        table(args.seconds, args.busy, args.priority, port)
+        return
     for law in ("pid", "feedforward", "adaptive"):
         med, p99 = step_cost(law)
         print(f"step cost {law:<12} median {med:6.1f} µs   p99 {p99:6.1f} µs")
-    port = 18000 + os.getpid() % 1000
     med, p99 = zenoh_round_trip(f"tcp/127.0.0.1:{port}")
     print(f"raw zenoh round trip (2 processes, 70 B): median {med:.0f} µs  p99 {p99:.0f} µs")
     for colocated in (False, True):

@@ -101,7 +101,7 @@ def run_controller(args: argparse.Namespace) -> int:
     tuning = tuning_from(args)
     loop = make_loop(args.law, load_named_profile(args.profile, args.seed, args.duration),
                      tuning, args.fidelity)
-    tune_for_realtime()
+    tune_for_realtime(bench.realtime)
     listen = [EMBEDDED_ENDPOINT] if args.with_daq else []
     connect = [] if args.with_daq else [EMBEDDED_ENDPOINT]
     stop = stop_on_signals()

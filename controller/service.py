@@ -48,7 +48,8 @@ class ControllerService:
         self._enabled = False  # the last sample showed the amplifier enabled
         self.done = threading.Event()
         self._lock = threading.Lock()
-        self._declared: list = []
+        self._declared: list = []  # the two publishers first
+        self._closed = False
 
     def start(self) -> "ControllerService":
         s, k = self.session, self.keys
@@ -88,8 +89,15 @@ class ControllerService:
         query.reply(self.keys.run, self.descriptor)
 
     def close(self) -> None:
-        for entity in reversed(self._declared):
+        """Undeclare everything; the publishers last, under the lock, once no sample callback
+        can be inside a ``put`` (undeclaring a publisher in use raised "Already borrowed")."""
+        publishers = self._declared[:2]
+        for entity in reversed(self._declared[2:]):
             entity.undeclare()
+        with self._lock:
+            self._closed = True
+            for entity in publishers:
+                entity.undeclare()
         self._declared = []
 
     def __enter__(self) -> "ControllerService":
@@ -106,7 +114,7 @@ class ControllerService:
             log.warning("malformed sample", extra={"error": str(err)})
             return
         with self._lock:  # zenoh may call back from several threads
-            if self.loop.finished:
+            if self._closed or self.loop.finished:
                 return
             self._follow_restart(sample.seq)
             self._enabled = bool(sample.status & BenchStatus.ENABLED)

@@ -54,6 +54,16 @@ class ReplayConfig:
 
 
 @dataclass(frozen=True)
+class RealtimeConfig:
+    """Opt-in process settings of the 1 kHz services, daq and controller (daq/realtime.py;
+    applied at start, before any service thread exists, so that every thread inherits them)."""
+
+    priority: int = 0  # SCHED_FIFO priority of the process's threads (1 … 48); 0 = normal
+    cpus: list[int] = field(default_factory=list)  # CPU affinity; [] = any CPU
+    lock_memory: bool = False  # mlockall: no page fault on the 1 kHz path
+
+
+@dataclass(frozen=True)
 class BenchConfig:
     bench_id: str = "bench0"
     rate_hz: float = 1000.0  # bench cycle rate (Hz)
@@ -65,6 +75,7 @@ class BenchConfig:
     watchdog: WatchdogConfig = field(default_factory=WatchdogConfig)
     sim: SimConfig = field(default_factory=SimConfig)
     replay: ReplayConfig = field(default_factory=ReplayConfig)
+    realtime: RealtimeConfig = field(default_factory=RealtimeConfig)
     source: str = "<defaults>"  # where this configuration came from
 
     @property
@@ -122,6 +133,7 @@ PER_SAMPLE = (1, 100)  # commands: a controller sends one per sample (a late one
 SLEW_LIMIT_A_S = (1.0, 20_000.0)  # A/s: 2 A in 0.1 ms is beyond any pilot amplifier's
 #                                    current loop; faster would be no limit at all
 CURRENT_LIMIT_A = 3.2767  # A: the DBC's CurrentDemand range
+RT_PRIORITY = (0, 48)  # SCHED_FIFO: the watchdog timer runs one above; 50 and up: kernel IRQs
 NOMINAL_BITRATE = 1_000_000  # bit/s: the bench bus when [bus] names none (virtual, or python-can's
 #                              own configuration): the simulated bench stands for the real one
 
@@ -181,6 +193,13 @@ def _validate(cfg: BenchConfig) -> BenchConfig:
         raise ConfigError(f"{where}: sim.mode must be 'realtime' or 'lockstep'")
     if cfg.replay.speed not in ("recorded", "fast"):
         raise ConfigError(f"{where}: replay.speed must be 'recorded' or 'fast'")
+    _check_bound(where, "realtime.priority", cfg.realtime.priority, *RT_PRIORITY,
+                 "0 = normal scheduling; SCHED_FIFO below the kernel's interrupt threads (50), "
+                 "one below the watchdog timer's")
+    if not all(isinstance(c, int) and not isinstance(c, bool) and c >= 0
+               for c in cfg.realtime.cpus):
+        raise ConfigError(f"{where}: realtime.cpus must be CPU numbers >= 0, "
+                          f"got {cfg.realtime.cpus!r}")
     return cfg
 
 

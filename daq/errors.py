@@ -6,6 +6,7 @@
      ├── ConfigError(ValueError)   a bad bench configuration, option or parameter file
      ├── FrameError(ValueError)    a CAN frame that the bench DBC cannot decode
      ├── BusError(OSError)         the CAN bus could not be opened or failed
+     ├── RealtimeError(PermissionError)  opt-in real-time settings the OS refused
      ├── ZenohStartError(ConfigError)        a zenoh session's configuration cannot work
      │                                       (an unknown endpoint protocol, a bad setting)
      └── ZenohConnectError(ConnectionError)  a zenoh session could not be opened: a port in
@@ -38,6 +39,11 @@ class FrameError(DaqError, ValueError):
 
 class BusError(DaqError, OSError):
     """The CAN bus could not be opened, or failed while running."""
+
+
+class RealtimeError(DaqError, PermissionError):
+    """The bench configuration's ``[realtime]`` settings could not be applied (no privilege,
+    no such CPU); the message names the setting and what grants it."""
 
 
 class ZenohStartError(ConfigError):

@@ -45,6 +45,7 @@ from .buses import open_input_bus, open_sim_bus
 from .can_log import CanLog
 from .config import BenchConfig
 from .errors import FrameError
+from .realtime import fifo_priority
 from .events import EventSink
 from .wire import COMMAND, EVENT, SAMPLE, TRUTH, BenchKeys, CodecError
 from .wire.messages import BenchSample, EventKind, RejectReason
@@ -360,7 +361,9 @@ _priority_refused = threading.Event()  # logged once per process
 
 def raise_thread_priority(priority: int = WATCHDOG_PRIORITY) -> bool:
     """Run the calling thread under ``SCHED_FIFO`` where permitted (Linux: pid 0 is the calling
-    thread); without the privilege keep the normal policy and log that once. True if raised."""
+    thread), one above the process's own ``[realtime]`` priority if that is higher; without the
+    privilege keep the normal policy and log that once. True if raised."""
+    priority = max(priority, fifo_priority() + 1)
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
         return True

@@ -77,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
     check_duration(args.duration)
     cfg = load_bench_config(args.bench_config, **overrides(args))
     log.debug("bench configuration", extra={"config": cfg})
-    tune_for_realtime()
+    tune_for_realtime(cfg.realtime)
     conf = zenoh_config(args, default_listen=[EMBEDDED_ENDPOINT])
     stop = stop_on_signals()
     with open_session(conf, args.config) as session, DaqService(cfg, session) as daq:

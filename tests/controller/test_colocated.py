@@ -22,7 +22,7 @@ def test_colocated_mode_freezes_the_heap_once_the_daq_runs_and_handles_commands_
 
     started = DaqService.start
     monkeypatch.setattr(DaqService, "start", lambda self: daqs.append(self) or started(self))
-    monkeypatch.setattr(controller_cli, "tune_for_realtime", lambda: None)
+    monkeypatch.setattr(controller_cli, "tune_for_realtime", lambda *a: None)
     monkeypatch.setattr(controller_cli, "stop_on_signals", lambda: stop)
     monkeypatch.setattr(controller_cli, "freeze_startup_heap", freeze)
     assert cli.main(["controller", "--with-daq", "--bench-id", "colocated-test", "--listen",

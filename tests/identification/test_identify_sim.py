@@ -4,6 +4,7 @@ issue's tolerances, σ1 from the step response agrees with the bench's, and bad 
 data gives an error naming what is missing."""
 
 import re
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -46,8 +47,12 @@ VALVE = valve_from(load_tuning(), load_bench_config().command.current_limit_a)
 SIM = Path(__file__).parents[2] / "daq" / "sim"
 
 
-def _identify(runs: list[Path]):
-    """(identification or the IdentificationError that refused it, reader notes)."""
+def _identify(case: int | None, folder: str):
+    """(identification or the IdentificationError that refused it, reader notes) of ``case``:
+    the paper's experiments already in ``folder`` (None), else a random bench run there with
+    its own noise (seed = its number), as bench/identification_study.py."""
+    runs = [Path(folder)] if case is None else \
+        run_offline(Path(folder), seed=case, random_friction=case)
     runs, notes = read_runs(runs)
     try:
         return identify(runs, VALVE), notes
@@ -57,19 +62,17 @@ def _identify(runs: list[Path]):
 
 @pytest.fixture(scope="module")
 def identified(offline, tmp_path_factory):
-    """``identified(case)``: each bench run once (lazily: ``-m`` may deselect it) with its own
-    noise (seed = its number), as bench/identification_study.py; the paper bench is the CLI's
-    run (conftest)."""
+    """``identified(case)``, lazily (``-m`` may deselect a case): the paper bench from the
+    CLI's run (conftest); the first random case asked for runs all five, two at a time."""
     cache: dict = {}
 
     def get(case):
         if case not in cache:
-            if case is None:
-                runs = [offline[0] / "experiments"]
-            else:
-                folder = tmp_path_factory.mktemp(f"case{case}")
-                runs = run_offline(folder, seed=case, random_friction=case)
-            cache[case] = _identify(runs)
+            todo = [None] if case is None else RANDOM
+            folders = [str(offline[0] / "experiments") if c is None
+                       else str(tmp_path_factory.mktemp(f"case{c}")) for c in todo]
+            with ProcessPoolExecutor(2) as pool:
+                cache.update(zip(todo, pool.map(_identify, todo, folders)))
         return cache[case]
     return get
 
