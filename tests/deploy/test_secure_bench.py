@@ -72,6 +72,11 @@ def test_monitor_is_denied_everything_but_reading(bench):
             with pytest.raises(NoReply):
                 query(mon, key, payload, timeout_s=1.0)
         assert list(mon.get("valvebench/**", timeout=1.0)) == []
+        # admin spaces (sessions, links, addresses): the router's and the services' stay
+        # closed; the only answers are the monitor session's own, about its link to the router
+        own = f"@/{mon.info.zid()}/"
+        got = [str(r.ok.key_expr) for r in mon.get("@/**", timeout=1.0) if r.ok]
+        assert all(key.startswith(own) for key in got), got
         # a round trip through the router after the puts: had it let them through, they would
         # be ahead of the positive control below in the daq's command queue
         assert not query(mon, KEYS.status, timeout_s=QUERY_S)["armed"]
