@@ -244,8 +244,8 @@ def write_table(table: pd.DataFrame, out: str | os.PathLike) -> None:
         try:
             table.to_parquet(out, index=False)
         except ImportError as err:
-            raise ValueError(f"{out}: Parquet needs pyarrow (pip install "
-                             "'valvebench[bench]')") from err
+            raise ValueError(f"{out}: Parquet needs pyarrow, a dependency of valvebench "
+                             "(pip install pyarrow)") from err
     elif suffix == ".csv":
         table.to_csv(out, index=False)
     else:

@@ -34,9 +34,16 @@ LOOPBACK_ANY_PORT = "tcp/127.0.0.1:0"
 TOOL_CONNECT_S = 5.0
 
 
+def config_from_env() -> str | None:
+    """The zenoh configuration file named by ``$ZENOH_CONFIG`` (zenoh's own convention)."""
+    return os.environ.get("ZENOH_CONFIG") or None
+
+
 def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
     group = parser.add_argument_group("zenoh")
-    group.add_argument("--config", metavar="FILE.json5", help="zenoh configuration file")
+    group.add_argument("--config", metavar="FILE.json5", default=config_from_env(),
+                       help="zenoh configuration file (default: $ZENOH_CONFIG, as other zenoh "
+                            "applications; unset: the embedded loopback peer)")
     group.add_argument("--mode", choices=["peer", "client", "router"],
                        help="zenoh session mode (default: peer)")
     group.add_argument("-e", "--connect", action="append", default=[], metavar="ENDPOINT",

@@ -91,3 +91,23 @@ def test_a_rate_the_bus_cannot_carry_is_refused():
     assert load_bench_config(rate_hz=2000.0, **{"bus.bitrate": 2_000_000}).rate_hz == 2000.0
     with pytest.raises(ConfigError, match="bus_load_limit must be in"):
         load_bench_config(bus_load_limit=1.5)
+
+
+def test_zenoh_config_comes_from_ZENOH_CONFIG_unless_named(monkeypatch, tmp_path):
+    import argparse
+
+    from daq.zconf import add_zenoh_arguments, zenoh_config
+
+    conf = tmp_path / "peer.json5"
+    conf.write_text('{ mode: "client", scouting: { multicast: { enabled: false } } }')
+    monkeypatch.setenv("ZENOH_CONFIG", str(conf))
+    parser = argparse.ArgumentParser()
+    add_zenoh_arguments(parser)
+    args = parser.parse_args([])
+    assert args.config == str(conf)
+    assert '"client"' in zenoh_config(args).get_json("mode")
+    assert parser.parse_args(["--config", "other.json5"]).config == "other.json5"
+    monkeypatch.delenv("ZENOH_CONFIG")
+    parser = argparse.ArgumentParser()
+    add_zenoh_arguments(parser)
+    assert parser.parse_args([]).config is None  # the embedded loopback peer
