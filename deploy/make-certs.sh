@@ -1,20 +1,22 @@
 #!/usr/bin/env bash
 # Bench CA, certificates, the zenoh credentials file and the rendered zenoh configs.
 #
-#   deploy/make-certs.sh [-d DIR] [-e ENDPOINT] [-l ENDPOINT] [-H HOST]... [USER:ROLE]...
+#   deploy/make-certs.sh [-d DIR] [-i INVENTORY] [-e ENDPOINT] [-l ENDPOINT] [-H HOST]...
 #
-#   -d DIR       secrets folder (default /etc/valvebench/tls); created mode 700
-#   -e ENDPOINT  the router endpoint clients connect to (default tls/bench-pc:7447)
-#   -l ENDPOINT  the endpoint the router listens on (default tls/0.0.0.0:7447)
-#   -H HOST      a DNS name or IP address of the bench PC for the router certificate
-#                (repeatable; localhost and 127.0.0.1 are always included)
-#   USER:ROLE    users to create (default: one user per role, named as the role:
-#                daq controller recorder analysis supervisor operator monitor)
+#   -d DIR        secrets folder (default /etc/valvebench/tls); created mode 700
+#   -i INVENTORY  users, roles and benches (default deploy/inventory.toml: one user per role,
+#                 named as the role, on every bench); the router's access-control list is
+#                 rendered from it (python -m daq.acl), so each user acts on its benches only
+#   -e ENDPOINT   the router endpoint clients connect to (default tls/bench-pc:7447)
+#   -l ENDPOINT   the endpoint the router listens on (default tls/0.0.0.0:7447)
+#   -H HOST       a DNS name or IP address of the bench PC for the router certificate
+#                 (repeatable; localhost and 127.0.0.1 are always included)
+#   PYTHON        (environment) the interpreter that has valvebench installed (default python3)
 #
-# Idempotent: an existing CA, key, certificate or password is kept, so the script adds users
-# to a bench without touching the others. Secrets (keys, passwords, rendered configs) are
-# mode 600 and are never printed. Add the new user to its role's subject in router.json5 and
-# restart the router (deploy/README.md).
+# Idempotent: an existing CA, key, certificate or password is kept, so running it again after
+# adding users to the inventory touches no one else. Secrets (keys, passwords, rendered
+# configs) are mode 600 and are never printed. Restart the router after a change
+# (deploy/README.md).
 set -euo pipefail
 umask 077
 
@@ -23,23 +25,24 @@ dir=/etc/valvebench/tls
 endpoint=tls/bench-pc:7447
 listen=tls/0.0.0.0:7447
 hosts=(localhost 127.0.0.1)
-roles=(daq controller recorder analysis supervisor operator monitor)
+inventory=$here/inventory.toml
+python=${PYTHON:-python3}
 days=825
 
-while getopts "d:e:l:H:h" opt; do
+while getopts "d:i:e:l:H:h" opt; do
     case $opt in
         d) dir=$OPTARG ;;
+        i) inventory=$OPTARG ;;
         e) endpoint=$OPTARG ;;
         l) listen=$OPTARG ;;
         H) hosts+=("$OPTARG") ;;
-        *) sed -n '2,18p' "$0"; exit 2 ;;
+        *) sed -n '2,21p' "$0"; exit 2 ;;
     esac
 done
 shift $((OPTIND - 1))
-users=("$@")
-if [ ${#users[@]} -eq 0 ]; then
-    for r in "${roles[@]}"; do users+=("$r:$r"); done
-fi
+[ $# -eq 0 ] || { echo "error: users come from the inventory ($inventory), not arguments" >&2; exit 2; }
+mapfile -t users < <("$python" -m daq.acl --users "$inventory" | tr ' ' ':') || exit 2
+[ ${#users[@]} -gt 0 ] || exit 2
 
 command -v openssl >/dev/null || { echo "error: openssl not found" >&2; exit 1; }
 mkdir -p "$dir/users"
@@ -95,8 +98,8 @@ for spec in "${users[@]}"; do
         "$here/zenoh/$role.json5" >"$dir/users/$user.json5"
     echo "user $user ($role): $dir/users/$user.{pem,key,json5}"
 done
-sed -e "s|/etc/valvebench/tls|$dir|g" -e "s|tls/0.0.0.0:7447|$listen|g" \
-    "$here/zenoh/router.json5" >"$dir/router.json5"
+"$python" -m daq.acl "$inventory" "$here/zenoh/router.json5" |
+    sed -e "s|/etc/valvebench/tls|$dir|g" -e "s|tls/0.0.0.0:7447|$listen|g" >"$dir/router.json5"
 chmod 600 "$dir"/*.key "$dir"/users/*.key "$dir/credentials.txt" "$dir"/users/*.json5 \
     "$dir/router.json5"
 chmod 644 "$dir/ca.pem" "$dir/router.pem" "$dir"/users/*.pem

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 PREFIX = "valvebench"
 DEFAULT_BENCH_ID = "bench0"
+ANY_BENCH = "*"  # in access-control rules: every bench
 _BENCH_ID = re.compile(r"^[A-Za-z0-9_.-]+$")
 
 
@@ -50,9 +51,22 @@ class BenchKeys:
     def __post_init__(self) -> None:
         check_bench_id(self.bench_id)
 
+    @classmethod
+    def of(cls, bench: str) -> "BenchKeys":
+        """The keys of ``bench``; ``"*"`` gives the patterns of every bench (access control)."""
+        if bench != ANY_BENCH:
+            return cls(bench)
+        keys = object.__new__(cls)
+        object.__setattr__(keys, "bench_id", ANY_BENCH)
+        return keys
+
     @property
     def root(self) -> str:
         return f"{PREFIX}/{self.bench_id}"
+
+    def under(self, publisher: str) -> str:
+        """Everything ``publisher`` (``daq``, ``controller``, …) publishes for this bench."""
+        return f"{self.root}/{check_bench_id(publisher)}/**"
 
     @property
     def all(self) -> str:

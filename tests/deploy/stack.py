@@ -4,6 +4,7 @@ secure router, all on 127.0.0.1."""
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -19,11 +20,23 @@ READY_S = 120.0  # generous cap on a condition that must come true, also on a bu
 CONNECT_MS = 30_000  # a client's connect to a running router, also on a busy machine
 
 
-def make_secrets(folder: Path, port: int, users: tuple[str, ...] = ()) -> Path:
-    """Run deploy/make-certs.sh into ``folder/tls`` for a router on 127.0.0.1:``port``."""
+def inventory(folder: Path, users: dict[str, tuple[str, list[str]]]) -> Path:
+    """An inventory file in ``folder``: user → (role, benches)."""
+    path = folder / "inventory.toml"
+    path.write_text("".join(f'[users.{u}]\nrole = "{r}"\nbenches = {json.dumps(b)}\n'
+                            for u, (r, b) in users.items()))
+    return path
+
+
+def make_secrets(folder: Path, port: int,
+                 users: dict[str, tuple[str, list[str]]] | None = None) -> Path:
+    """Run deploy/make-certs.sh into ``folder/tls`` for a router on 127.0.0.1:``port``, for
+    ``users`` (user → (role, benches); default deploy/inventory.toml's)."""
     endpoint = f"tls/127.0.0.1:{port}"
+    extra = [] if users is None else ["-i", str(inventory(folder, users))]
     out = subprocess.run(["bash", str(MAKE_CERTS), "-d", str(folder / "tls"), "-e", endpoint,
-                          "-l", endpoint, *users], capture_output=True, text=True, timeout=60)
+                          "-l", endpoint, *extra], capture_output=True, text=True, timeout=60,
+                         env={**os.environ, "PYTHON": sys.executable})
     assert out.returncode == 0, out.stderr
     return folder / "tls"
 

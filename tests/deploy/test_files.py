@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import stat
 
 import pytest
@@ -11,6 +12,9 @@ from rich.console import Console
 from analysis.monitor.state import MonitorState
 from analysis.monitor.view import render
 from analysis.supervisor import RunRequestError, parse_start
+from daq import acl
+from daq.acl import load_inventory, render_router
+from daq.errors import ConfigError
 from daq.wire import BenchKeys
 from daq.wire.messages import ControllerState
 
@@ -21,7 +25,8 @@ ROLES = ("daq", "controller", "recorder", "analysis", "supervisor", "operator", 
 
 @pytest.fixture(scope="module")
 def tls(tmp_path_factory):
-    return make_secrets(tmp_path_factory.mktemp("certs"), 17447, ("alice:operator",))
+    return make_secrets(tmp_path_factory.mktemp("certs"), 17447,
+                        {"alice": ("operator", ["*"])})
 
 
 def test_secrets_are_private_and_configs_render(tls):
@@ -39,10 +44,25 @@ def test_secrets_are_private_and_configs_render(tls):
 
 def test_every_role_has_a_template_and_a_policy():
     router = (ROOT / "deploy" / "zenoh" / "router.json5").read_text()
+    default = load_inventory(ROOT / "deploy" / "inventory.toml")
+    assert set(ROLES) == set(acl.ROLES) == {role for role, _ in default.values()}
     for role in ROLES:
         assert (ROOT / "deploy" / "zenoh" / f"{role}.json5").is_file()
-        assert f'{{ id: "{role}", subjects: ["{role}"]' in router
-    assert 'default_permission: "deny"' in router and "gossip: { enabled: false }" in router
+    # the template holds the default inventory's rendering: no hand edit drifts from it
+    assert render_router(router, default) == router
+    assert '"default_permission": "deny"' in router and "gossip: { enabled: false }" in router
+
+
+def test_bad_inventories_are_named(tmp_path):
+    for text, culprit in (('[users.x]\nrole = "root"\nbenches = ["*"]', "role 'root'"),
+                          ('[users.x]\nrole = "daq"\nbenches = ["a/b"]', "bench id 'a/b'"),
+                          ('[users.x]\nrole = "daq"', "benches must be a list"),
+                          ('[users."x y"]\nrole = "daq"\nbenches = ["*"]', "user name"),
+                          ("", "no [users.NAME] tables")):
+        path = tmp_path / "inventory.toml"
+        path.write_text(text)
+        with pytest.raises(ConfigError, match=re.escape(culprit)):
+            load_inventory(path)
 
 
 def test_start_requests_are_checked():

@@ -153,7 +153,7 @@ def test_remote_run_and_remote_cli(bench):
 
 def test_wrong_credentials_are_rejected(bench, tmp_path):
     tls, p, _ = bench
-    other = make_secrets(tmp_path, 7447, ("monitor:monitor",))  # another bench CA
+    other = make_secrets(tmp_path, 7447, {"monitor": ("monitor", ["*"])})  # another bench CA
     bad = {
         "wrong password": role_config(tls, "monitor", 1500,
                                       transport__auth__usrpwd__password="not-it"),

@@ -149,7 +149,7 @@ def test_bench_status_with_missing_client_certificate(secrets, router, tmp_path)
 def test_bench_status_refused_by_the_router_ends_in_seconds(secrets, router, tmp_path):
     """A certificate of another CA: zenoh retries for ever, the tool gives up after its bound."""
     _, tls, port = secrets
-    other = make_secrets(tmp_path, port, ("operator:operator",))
+    other = make_secrets(tmp_path, port, {"operator": ("operator", ["*"])})
     out, s = cli("bench", "status", "--config", str(other / "users" / "operator.json5"))
     assert out.returncode == 1
     one_error(out, s, "no link to the zenoh router", f"tls/127.0.0.1:{port}", "within 5 s")
