@@ -30,14 +30,12 @@ def add_subparser(subparsers) -> None:
     p.add_argument("--no-figures", action="store_true", help="no PNG figures in the report")
     defaults = MetricOptions()
     p.add_argument("--dead-band", type=float, metavar="M", default=defaults.dead_band_m,
-                   help=f"centre dead band half width d (m, default {defaults.dead_band_m:g})")
+                   help="centre dead band half width d (m)")
     p.add_argument("--dwell-threshold", type=float, metavar="M_S",
                    default=defaults.dwell_threshold_m_s,
-                   help="|v| below this counts as stuck (m/s, default "
-                        f"{defaults.dwell_threshold_m_s:g})")
+                   help="|v| below this counts as stuck (m/s)")
     p.add_argument("--settle", type=float, metavar="S", default=defaults.settle_s,
-                   help=f"transient excluded from the error band (s, default "
-                        f"{defaults.settle_s:g})")
+                   help="transient excluded from the error band (s)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=run)
 

@@ -118,8 +118,10 @@ def add_subparser(subparsers) -> None:
     add_zenoh_arguments(p)
     p.add_argument("--window", type=float, default=20.0, help="metrics window (s)")
     p.add_argument("--idle", type=float, default=1.0, help="run ends after S without state")
-    p.add_argument("--dead-band", type=float, default=MetricOptions.dead_band_m)
-    p.add_argument("--dwell-threshold", type=float, default=MetricOptions.dwell_threshold_m_s)
+    p.add_argument("--dead-band", type=float, default=MetricOptions.dead_band_m,
+                   help="centre dead band half width d (m)")
+    p.add_argument("--dwell-threshold", type=float, default=MetricOptions.dwell_threshold_m_s,
+                   help="|v| below this counts as stuck (m/s)")
     p.set_defaults(func=run)
 
 

@@ -272,12 +272,15 @@ def check_inputs(args: argparse.Namespace) -> tuple[str, ...]:
 def add_subparser(subparsers) -> None:
     p = subparsers.add_parser("run", help="the main job: the paper's scenario for each "
                               "controller through the whole pipeline", description=__doc__)
-    p.add_argument("--laws", default="pid,feedforward,adaptive")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--profile", default="paper_sine_random_phase")
+    p.add_argument("--laws", default="pid,feedforward,adaptive", help="comma-separated laws")
+    p.add_argument("--seed", type=int, default=0, help="seed of a random-phase profile")
+    p.add_argument("--profile", default="paper_sine_random_phase",
+                   help="test profile: packaged name or FILE.toml")
     p.add_argument("--duration", type=float, default=40.0, help="run length per law (s)")
-    p.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep")
-    p.add_argument("--bench-id", default="bench0")
+    p.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep",
+                   help="how the simulated bench is paced")
+    p.add_argument("--bench-id", default="bench0",
+                   help="bench id: keys are valvebench/<bench-id>/…")
     p.add_argument("--out", default="runs", help="parent folder of the run folder")
     add_tuning_arguments(p)
     p.set_defaults(func=run)

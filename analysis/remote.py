@@ -49,12 +49,14 @@ def add_subparser(subparsers) -> None:
     p = subparsers.add_parser("remote", help="run control of a remote bench (supervisor)",
                               description=__doc__)
     p.add_argument("action", choices=ACTIONS)
-    p.add_argument("--bench-id", default="bench0")
-    p.add_argument("--law", default="adaptive")
-    p.add_argument("--profile", default="paper_sine_random_phase")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--duration", type=float, help="run length (s)")
-    p.add_argument("--run", help="the archived run of `summary` (a name from `runs`)")
+    p.add_argument("--bench-id", default="bench0",
+                   help="bench id: keys are valvebench/<bench-id>/…")
+    p.add_argument("--law", default="adaptive", help="start: control law")
+    p.add_argument("--profile", default="paper_sine_random_phase",
+                   help="start: test profile (a packaged name)")
+    p.add_argument("--seed", type=int, default=0, help="start: seed of a random-phase profile")
+    p.add_argument("--duration", type=float, help="start: run length (s)")
+    p.add_argument("--run", help="summary: the archived run (a name that runs lists)")
     p.add_argument("--by", default="operator", help="who asks (recorded)")
     p.add_argument("--timeout", type=float, metavar="S",
                    help="how long to wait for the answer (default: 600 s for start and summary, "
@@ -89,7 +91,8 @@ def add_run_subparser(subparsers) -> None:
     p = subparsers.choices["run"]
     g = p.add_argument_group("remote bench (through its supervisor)")
     g.add_argument("--config", metavar="FILE.json5", help="zenoh config (role operator)")
-    g.add_argument("-e", "--connect", action="append", default=[], metavar="ENDPOINT")
+    g.add_argument("-e", "--connect", action="append", default=[], metavar="ENDPOINT",
+                   help="the bench router's endpoint, e.g. tls/<host>:7447 (repeatable)")
     p.set_defaults(func=lambda a: _run_job(a, pipeline.run))
 
 

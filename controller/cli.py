@@ -66,7 +66,7 @@ def add_tuning_arguments(p: argparse.ArgumentParser) -> None:
 def add_law_arguments(p: argparse.ArgumentParser) -> None:
     add_tuning_arguments(p)
     p.add_argument("--profile", default=DEFAULT_PROFILE,
-                   help=f"test profile: packaged name or FILE.toml (default {DEFAULT_PROFILE})")
+                   help="test profile: packaged name or FILE.toml")
     p.add_argument("--duration", type=float, metavar="S", help="override the profile duration")
     p.add_argument("--fidelity", choices=FIDELITIES, default="main_stage",
                    help="bench fidelity, selects the actuator map")
@@ -85,7 +85,7 @@ def add_subparser(subparsers) -> None:
     add_bench_arguments(p)
     add_zenoh_arguments(p)
     add_law_arguments(p)
-    p.add_argument("--law", choices=ALL_LAWS, default="adaptive")
+    p.add_argument("--law", choices=ALL_LAWS, default="adaptive", help="control law")
     p.add_argument("--seed", type=int, default=0, help="seed of a random-phase profile")
     p.add_argument("--with-daq", action="store_true",
                    help="run the daq in this process too (co-located, same zenoh session)")

@@ -113,8 +113,8 @@ def add_subparser(subparsers) -> None:
                               description=__doc__)
     add_law_arguments(p)
     p.add_argument("--laws", default=",".join(LAWS), help="comma-separated (default: all)")
-    p.add_argument("--seeds", type=int, default=1, help="run seeds 0..N-1 (default 1)")
-    p.add_argument("--first-seed", type=int, default=0)
+    p.add_argument("--seeds", type=int, default=1, help="run N seeds, from --first-seed on")
+    p.add_argument("--first-seed", type=int, default=0, help="the first seed run")
     p.add_argument("--bench-params", metavar="FILE.toml", help="plant parameters")
     p.add_argument("--bench-config", metavar="FILE.toml", help="bench configuration")
     p.add_argument("--friction-scale", type=float, default=1.0,

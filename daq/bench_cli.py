@@ -33,7 +33,8 @@ def query(session: zenoh.Session, key: str, payload: dict | None = None,
 def add_subparser(subparsers) -> None:
     p = subparsers.add_parser("bench", help="query or arm a running daq", description=__doc__)
     p.add_argument("action", choices=["status", "arm", "disarm"])
-    p.add_argument("--bench-id", default="bench0")
+    p.add_argument("--bench-id", default="bench0",
+                   help="bench id: keys are valvebench/<bench-id>/…")
     p.add_argument("--by", default="operator", help="who arms (recorded in the event)")
     add_zenoh_arguments(p)
     p.set_defaults(func=run)

@@ -8,11 +8,16 @@ for bad input, 1 for other failures) unless ``--debug`` is given.
 Only the named subcommand's entry point is loaded (some pull in pandas and scipy, seconds on a
 busy machine): ``valvebench bench status`` answers, or fails with its ``error:`` line, without
 them. Without a subcommand, or for ``--help``, all are loaded.
+
+Help is plain text: :func:`plain` strips the reST markup of the module docstrings that the
+subcommands give as descriptions, :class:`HelpFormatter` shows the defaults, and the global
+options are accepted after the subcommand as well.
 """
 
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from importlib.metadata import entry_points
 from typing import Sequence
@@ -29,24 +34,62 @@ GROUP = "valvebench.commands"
 VALUED = ("--log-level", "--log-format")
 
 
+_ROLE = re.compile(r":(?:[\w-]+:)+`~?([^`]*)`")  # :func:`x`, :py:class:`~x`
+
+
+def plain(text: str | None) -> str | None:
+    """``text`` without reST markup (``double backticks``, :role:`targets`), for argparse."""
+    return None if text is None else _ROLE.sub(r"\1", text).replace("``", "")
+
+
+class HelpFormatter(argparse.HelpFormatter):
+    """Adds "(default: …)" to an option's help unless the default is None, a flag's, empty or
+    already said in the help."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text, default = action.help, action.default
+        if (text and action.option_strings and "default" not in text
+                and default not in (None, argparse.SUPPRESS) and not isinstance(default, bool)
+                and default != []):
+            text += " (default: %(default)s)"
+        return text
+
+
+def add_global_arguments(parser: argparse.ArgumentParser, subcommand: bool = False) -> None:
+    """--debug, --log-level and --log-format. On a subcommand's parser they default to SUPPRESS:
+    a value given before the subcommand is not overwritten."""
+    def default(value: object) -> object:
+        return argparse.SUPPRESS if subcommand else value
+
+    group = parser.add_argument_group("global options")
+    group.add_argument("--debug", action="store_true", default=default(False),
+                       help="show tracebacks, log at DEBUG")
+    group.add_argument("--log-level", default=default("INFO"),
+                       help="DEBUG, INFO, WARNING or ERROR (default: INFO)")
+    group.add_argument("--log-format", choices=["text", "json"], default=default("text"),
+                       help="log line format (default: text)")
+
+
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     """The parser with every subcommand, or with ``command``'s only when an entry point of that
     name defines it."""
-    parser = argparse.ArgumentParser(prog="valvebench", description=__doc__.splitlines()[0])
-    parser.add_argument("--debug", action="store_true", help="show tracebacks, log at DEBUG")
-    parser.add_argument("--log-level", default="INFO", help="DEBUG, INFO, WARNING, ERROR")
-    parser.add_argument("--log-format", choices=["text", "json"], default="text")
+    parser = argparse.ArgumentParser(prog="valvebench", description=plain(__doc__.splitlines()[0]),
+                                     formatter_class=HelpFormatter)
+    add_global_arguments(parser)
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     eps = sorted(entry_points(group=GROUP), key=lambda e: e.name)
     named = [ep for ep in eps if ep.name == command]
     for ep in named:
         ep.load()(subparsers)
-    if command is not None and command in subparsers.choices:
-        return parser
-    if named:  # the entry point is not named as its subcommand: load them all
-        return build_parser()
-    for ep in eps:
-        ep.load()(subparsers)
+    if command is None or command not in subparsers.choices:
+        if named:  # the entry point is not named as its subcommand: load them all
+            return build_parser()
+        for ep in eps:
+            ep.load()(subparsers)
+    for sub in {id(p): p for p in subparsers.choices.values()}.values():  # aliases once
+        sub.description, sub.epilog = plain(sub.description), plain(sub.epilog)
+        sub.formatter_class = HelpFormatter
+        add_global_arguments(sub, subcommand=True)
     return parser
 
 

@@ -38,12 +38,14 @@ def add_subparser(subparsers) -> None:
                      "(.blf, .asc, .log …)")
     sim = p.add_argument_group("simulated bench")
     sim.add_argument("--no-sim", action="store_true", help="no simulated bench in this process")
-    sim.add_argument("--sim-mode", choices=["realtime", "lockstep"])
+    sim.add_argument("--sim-mode", choices=["realtime", "lockstep"],
+                     help="realtime: paced by the clock; lockstep: one step per command")
     sim.add_argument("--sim-params", metavar="FILE.toml", help="plant parameter file")
     sim.add_argument("--seed", type=int, help="LVDT noise seed")
     rep = p.add_argument_group("replay")
     rep.add_argument("--replay", metavar="LOG", help="replay a CAN log as the input bus")
-    rep.add_argument("--replay-speed", choices=["recorded", "fast"])
+    rep.add_argument("--replay-speed", choices=["recorded", "fast"],
+                     help="recorded: the log's timing; fast: as fast as possible")
     p.add_argument("--arm", action="store_true",
                    help="arm the command watchdog at start (otherwise an operator arms it)")
     p.add_argument("--watchdog-periods", type=int, help="trip after N periods without command")

@@ -39,8 +39,9 @@ def add_subparser(subparsers) -> None:
                    help="run the experiments in this process (simulated bench, no zenoh)")
     p.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep",
                    help="pipeline: how the simulated bench is paced")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--bench-id", default="bench0")
+    p.add_argument("--seed", type=int, default=0, help="seed of the runs (and of --compare's)")
+    p.add_argument("--bench-id", default="bench0",
+                   help="bench id: keys are valvebench/<bench-id>/…")
     p.add_argument("--bench-params", metavar="FILE.toml", help="--offline: plant parameters")
     p.add_argument("--random-friction", type=int, metavar="SEED",
                    help="--offline: bench friction drawn within ±40 %% of the plant file's")

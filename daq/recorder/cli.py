@@ -25,12 +25,13 @@ def add_subparser(subparsers) -> None:
     add_bench_arguments(p)
     add_zenoh_arguments(p)
     d = WriterOptions()
-    p.add_argument("--out", default="runs", metavar="FOLDER", help="archive folder (default runs)")
+    p.add_argument("--out", default="runs", metavar="FOLDER", help="archive folder")
     p.add_argument("--split-duration", type=float, default=d.split_duration_s, metavar="S",
-                   help=f"start a new file after S seconds (default {d.split_duration_s:g})")
+                   help="start a new file after S seconds")
     p.add_argument("--split-size", type=int, default=d.split_size, metavar="BYTES",
-                   help=f"start a new file after BYTES (default {d.split_size})")
-    p.add_argument("--compression", choices=["zstd", "lz4", "none"], default=d.compression)
+                   help="start a new file after BYTES")
+    p.add_argument("--compression", choices=["zstd", "lz4", "none"], default=d.compression,
+                   help="MCAP chunk compression")
     p.add_argument("--fsync", action="store_true", help="fsync on every flush (power-cut safe)")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
     lim = RecorderLimits()
@@ -40,14 +41,13 @@ def add_subparser(subparsers) -> None:
                         f"{JSON_MAX_PAYLOAD // 1024} KiB for JSON)")
     p.add_argument("--max-keys", type=positive_int, default=lim.max_keys, metavar="N",
                    help="keys recorded at most besides the bench's own (samples, commands, "
-                        "…, run, metrics); messages on further keys are dropped "
-                        f"(default {lim.max_keys})")
+                        "…, run, metrics); messages on further keys are dropped")
     p.add_argument("--queue-messages", type=positive_int, default=lim.queue_messages,
                    metavar="N", help="messages waiting for the writer before new ones are "
-                                     f"dropped (default {lim.queue_messages})")
+                                     "dropped")
     p.add_argument("--queue-bytes", type=positive_int, default=lim.queue_bytes,
                    metavar="BYTES", help="payload bytes waiting for the writer before new "
-                                         f"messages are dropped (default {lim.queue_bytes})")
+                                         "messages are dropped")
     p.set_defaults(func=run)
 
 

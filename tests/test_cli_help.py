@@ -1,0 +1,91 @@
+"""``valvebench [COMMAND] --help`` reads like a tool's help (issue #18): plain words (no reST
+markup from the module docstrings), a description on every option, and the global options
+accepted after the subcommand as well."""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from importlib.metadata import entry_points
+from pathlib import Path
+
+import pytest
+
+from daq.cli import GROUP, build_parser, plain
+
+ROOT = Path(__file__).resolve().parents[1]
+COMMANDS = sorted({ep.name for ep in entry_points(group=GROUP)})
+MARKUP = ("``", ":mod:`", ":func:`", ":class:`", ":meth:`", ":attr:`")
+OPTION = re.compile(r"^  (-\S.*?)(?: {2,}(\S.*))?$")  # "  -e ENDPOINT, --connect ENDPOINT  help"
+
+
+def help_text(capsys, *argv: str) -> str:
+    command = argv[0] if argv else None
+    with pytest.raises(SystemExit) as exit_:
+        build_parser(command).parse_args([*argv, "--help"])
+    assert exit_.value.code == 0, argv
+    return capsys.readouterr().out
+
+
+def undescribed(text: str) -> list[str]:
+    """The option lines of a help text with no description, on the line or the next."""
+    lines = text.splitlines()
+    missing = []
+    for i, line in enumerate(lines):
+        m = OPTION.match(line)
+        following = lines[i + 1] if i + 1 < len(lines) else ""
+        if m and not m.group(2) and not re.match(r"^ {3,}\S", following):
+            missing.append(m.group(1))
+    return missing
+
+
+@pytest.mark.parametrize("argv", [(), *((c,) for c in COMMANDS)], ids=lambda a: a[0] if a else "-")
+def test_help_is_plain_and_every_option_is_described(capsys, argv):
+    text = help_text(capsys, *argv)
+    assert text.startswith("usage: valvebench")
+    assert not [m for m in MARKUP if m in text], text
+    assert undescribed(text) == [], text
+    assert "--log-format" in text  # the global options, after the subcommand too
+
+
+def test_an_option_without_description_is_found():
+    assert undescribed("options:\n  --seed SEED\n  --out DIR   where\n  --first-seed N\n"
+                       "                        the first\n  --bare\n") == ["--seed SEED", "--bare"]
+
+
+def test_defaults_are_shown_once(capsys):
+    text = help_text(capsys, "record")
+    assert "(default: zstd)" in text and "(default: 256)" in text
+    assert "(default: None)" not in text and "(default: False)" not in text
+    assert text.count("(default: runs)") == 1
+
+
+def test_global_options_before_or_after_the_subcommand():
+    parser = build_parser("bench")
+    after = parser.parse_args(["bench", "status", "--log-format", "json", "--log-level",
+                               "WARNING", "--debug"])
+    assert (after.log_format, after.log_level, after.debug) == ("json", "WARNING", True)
+    before = build_parser("bench").parse_args(["--log-format", "json", "--debug", "bench",
+                                               "status"])  # not overwritten by the subcommand
+    assert (before.log_format, before.log_level, before.debug) == ("json", "INFO", True)
+    neither = build_parser("bench").parse_args(["bench", "status"])
+    assert (neither.log_format, neither.log_level, neither.debug) == ("text", "INFO", False)
+
+
+def test_the_command_line_takes_a_global_option_after_the_subcommand():
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])}
+    out = subprocess.run([sys.executable, "-m", "daq.cli", "bench", "--log-format", "json",
+                          "--help"], capture_output=True, text=True, timeout=60, cwd=ROOT, env=env)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.startswith("usage: valvebench bench") and "unrecognized" not in out.stderr
+
+
+def test_plain_strips_rest_markup():
+    assert plain("``valvebench run``: see :func:`analysis.run.run_metrics` and "
+                 ":py:class:`~daq.wire.BenchKeys`") == ("valvebench run: see "
+                                                        "analysis.run.run_metrics and "
+                                                        "daq.wire.BenchKeys")
+    assert plain(None) is None
