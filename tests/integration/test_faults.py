@@ -13,10 +13,11 @@ most; measured on the development VM (SCHED_FIFO; idle, and with 4 spinning proc
 (timer and GIL latency in the daq process) and the bench latched it one boundary later (N + 2).
 That margin is what the assertion allows; the figures are printed.
 
-N is 20 here, not the default 3: a healthy loop is the precondition (an attempt whose loop
-tripped before the fault measures nothing and fails, naming the trip), and on this 2-core VM a
-cross-process loop misses 3 periods within a second even idle and under SCHED_FIFO (measured
-with bench/control_loop.py, docs/realtime.md). Both processes run with the bench config's
+N is 20 here, not the default 3: a healthy loop is the precondition (a loop that trips before
+the fault is re-armed, at most 5 times, and counted), and on this 2-core VM a cross-process
+loop misses 3 periods within a second even idle and under SCHED_FIFO (measured with
+bench/control_loop.py, docs/realtime.md); with 20 it still tripped once before a fault while
+the rest of the suite ran beside it. Both processes run with the bench config's
 opt-in ``[realtime]`` priority where the OS permits it, as a lab would run them."""
 
 from __future__ import annotations
@@ -116,20 +117,33 @@ def fifo_refused() -> str:
     return probe.stderr.strip().splitlines()[-1] if probe.returncode else ""
 
 
+def healthy_loop(client: zenoh.Session, watch: Watch, attempt: int, tries: int = 5) -> int:
+    """Arm and wait for HEALTHY enabled samples; a trip before that (the loop missed N periods
+    on a busy machine: not what is measured here) is re-armed, up to ``tries`` times; the
+    number of such trips."""
+    trips = []
+    for _ in range(tries):
+        first = query(client, KEYS.arm, {"by": "test"}, timeout_s=10.0)["latest_sample"]
+        assert wait_for(lambda: watch.enabled_since(first) >= HEALTHY
+                        or not query(client, KEYS.status, timeout_s=10.0)["armed"], READY_S)
+        status = query(client, KEYS.status, timeout_s=10.0)
+        if status["armed"]:
+            return len(trips)
+        trips.append(status["trip_reason"])
+    raise AssertionError(f"attempt {attempt}: the loop tripped before every fault: {trips}")
+
+
 def one_fault(p, client: zenoh.Session, tokens: Liveliness, service: list[str],
-              sig: signal.Signals, attempt: int) -> int:
-    """Start a controller, arm, let it run healthy, apply the fault; the periods held."""
+              sig: signal.Signals, attempt: int) -> tuple[int, int]:
+    """Start a controller, arm, let it run healthy, apply the fault; (the periods held, the
+    trips before the fault)."""
     name = f"controller{attempt}"
     ctl = p.start(name, "controller", *service, "--law", "pid", "--duration", "600")
     assert wait_for(lambda: "controller" in tokens.up or ctl.poll() is not None, READY_S)
     assert ctl.poll() is None, p.log(name)[-2000:]
     watch = Watch(client)
     try:
-        first = query(client, KEYS.arm, {"by": "test"}, timeout_s=10.0)["latest_sample"]
-        assert wait_for(lambda: watch.enabled_since(first) >= HEALTHY
-                        or not query(client, KEYS.status, timeout_s=10.0)["armed"], READY_S)
-        status = query(client, KEYS.status, timeout_s=10.0)
-        assert status["armed"], f"attempt {attempt}: tripped while healthy: {status['trip_reason']}"
+        early = healthy_loop(client, watch, attempt)
         ctl.send_signal(sig)
         # SIGSTOP: the fault itself, frozen for 50 ms; SIGKILL: its last commands land meanwhile
         # (one missed here makes the bound stricter, never looser)
@@ -145,7 +159,7 @@ def one_fault(p, client: zenoh.Session, tokens: Liveliness, service: list[str],
             assert watch.enabled_since(dropped) == 0
             assert watch.last_command.sample_seq > dropped, "the controller never answered again"
             assert not query(client, KEYS.status, timeout_s=10.0)["armed"]
-        return held_periods(watch, last, dropped)
+        return held_periods(watch, last, dropped), early
     finally:
         watch.close()
         p.stop(name, signal.SIGKILL)
@@ -170,12 +184,14 @@ def test_enable_drops_within_n_periods_plus_2_ms_when_the_controller_dies(
             daq = p.start("daq", "daq", *service, "--listen", endpoint, "--channel", channel)
             assert wait_for(lambda: "daq" in tokens.up or daq.poll() is not None, READY_S)
             assert daq.poll() is None, p.log("daq")[-2000:]
-            held = [one_fault(p, client, tokens, [*service, "--connect", endpoint], sig, k)
+            runs = [one_fault(p, client, tokens, [*service, "--connect", endpoint], sig, k)
                     for k in attempts]
             status = query(client, KEYS.status, timeout_s=10.0)
         finally:
             tokens.close()
+    held, early = [h for h, _ in runs], sum(e for _, e in runs)
     print(f"{sig.name}: enable held {held} periods after the last command took effect "
-          f"(N = {N}; issue #15's bound N + 1 met {sum(h <= N + 1 for h in held)}/{len(held)})")
+          f"(N = {N}; issue #15's bound N + 1 met {sum(h <= N + 1 for h in held)}/{len(held)}; "
+          f"{early} trip(s) of the healthy loop before a fault, re-armed)")
     assert all(h <= N + 2 for h in held), held
-    assert status["watchdog_trips"] == len(held)
+    assert status["watchdog_trips"] == len(held) + early
