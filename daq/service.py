@@ -45,8 +45,8 @@ from .buses import open_input_bus, open_sim_bus
 from .can_log import CanLog
 from .config import BenchConfig
 from .errors import FrameError
-from .realtime import fifo_priority
 from .events import EventSink
+from .realtime import fifo_priority
 from .wire import COMMAND, EVENT, SAMPLE, TRUTH, BenchKeys, CodecError
 from .wire.messages import BenchSample, EventKind, RejectReason
 

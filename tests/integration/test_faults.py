@@ -40,7 +40,14 @@ from tests.daq.benchsim import Collector
 from tests.deploy.stack import procs, wait_for
 
 KEYS = BenchKeys("faults-test")
+N = 20  # watchdog periods (see above); 50 ms of SIGSTOP is well beyond them
 RT_PRIORITY = 20
+READY_S = 120.0  # cap on a controller coming up on a busy machine
+HEALTHY = 200  # enabled samples before the fault
+AFTER_STOP = 300  # samples watched after SIGCONT: still disabled
+#: 3 attempts in the quick suite, 17 more in the slow tier: 20 of 20 in all (issue #15)
+ATTEMPTS = [pytest.param(range(0, 3), id="1-3"),
+            pytest.param(range(3, 20), id="4-20", marks=pytest.mark.slow)]
 DEFAULT_BENCH = (Path(__file__).parents[2] / "daq" / "default_bench.toml").read_text()
 
 
@@ -50,13 +57,6 @@ def bench_file(priority: int) -> str:
     text = text.replace("\npriority = 0 ", f"\npriority = {priority} ")
     assert f"periods = {N} " in text and f"priority = {priority} " in text
     return text
-N = 20  # watchdog periods (see above); 50 ms of SIGSTOP is well beyond them
-READY_S = 120.0  # cap on a controller coming up on a busy machine
-HEALTHY = 200  # enabled samples before the fault
-AFTER_STOP = 300  # samples watched after SIGCONT: still disabled
-#: 3 attempts in the quick suite, 17 more in the slow tier: 20 of 20 in all (issue #15)
-ATTEMPTS = [pytest.param(range(0, 3), id="1-3"),
-            pytest.param(range(3, 20), id="4-20", marks=pytest.mark.slow)]
 
 
 class Watch:
