@@ -72,6 +72,11 @@ class CommandGate:
         self._current = limits.safe_current_a  # last current sent (A)
         self._boundary_current = self._current  # current in force since the latest sample (A)
 
+    @property
+    def last_answered(self) -> int:
+        """The sample the last accepted command answered (the latest sample at an arm)."""
+        return self._last_answered
+
     # -- the operator -------------------------------------------------------------------------
     def arm(self, now_s: float) -> None:
         """Explicit (re-)arm: commands are accepted again, fresh from the latest sample on."""

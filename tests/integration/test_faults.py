@@ -65,8 +65,8 @@ class Watch:
     def __init__(self, client: zenoh.Session):
         self.samples = Collector(client, KEYS.sample, SAMPLE)
         self.commands = Collector(client, KEYS.command, COMMAND)
-        self.seen: dict[int, object] = {}
-        self.last_command = None
+        self.seen: dict[int, object] = {}  # sample seq → sample
+        self.answers: dict[int, object] = {}  # sample seq → the command answering it
 
     def pump(self) -> None:
         while not self.samples.items.empty():
@@ -74,8 +74,7 @@ class Watch:
             self.seen[s.seq] = s
         while not self.commands.items.empty():
             c = self.commands.items.get_nowait()
-            if self.last_command is None or c.sample_seq > self.last_command.sample_seq:
-                self.last_command = c
+            self.answers[c.sample_seq] = c
 
     def latest(self) -> int:
         self.pump()
@@ -145,21 +144,22 @@ def one_fault(p, client: zenoh.Session, tokens: Liveliness, service: list[str],
     try:
         early = healthy_loop(client, watch, attempt)
         ctl.send_signal(sig)
-        # SIGSTOP: the fault itself, frozen for 50 ms; SIGKILL: its last commands land meanwhile
-        # (one missed here makes the bound stricter, never looser)
-        time.sleep(0.05)
-        watch.pump()
-        last = watch.last_command  # nothing newer: the controller is dead or frozen
         if sig == signal.SIGSTOP:
+            time.sleep(0.05)  # the fault itself: frozen for 50 ms
             ctl.send_signal(signal.SIGCONT)
-        assert wait_for(lambda: watch.first_disabled_after(last.sample_seq) is not None, 10.0)
-        dropped = watch.first_disabled_after(last.sample_seq)
+        assert wait_for(lambda: not query(client, KEYS.status, timeout_s=10.0)["armed"], 10.0)
+        # the last command the daq accepted, by its own count (this process may lag behind on
+        # a busy machine: what it saw last is no measure)
+        answered = query(client, KEYS.status, timeout_s=10.0)["last_answered_sample"]
+        assert wait_for(lambda: watch.first_disabled_after(answered) is not None
+                        and answered in watch.answers, 10.0)
+        dropped = watch.first_disabled_after(answered)
         if sig == signal.SIGSTOP:  # it answers again: the bench stays disabled
             assert wait_for(lambda: watch.latest() > dropped + AFTER_STOP, 10.0)
             assert watch.enabled_since(dropped) == 0
-            assert watch.last_command.sample_seq > dropped, "the controller never answered again"
+            assert max(watch.answers) > dropped, "the controller never answered again"
             assert not query(client, KEYS.status, timeout_s=10.0)["armed"]
-        return held_periods(watch, last, dropped), early
+        return held_periods(watch, watch.answers[answered], dropped), early
     finally:
         watch.close()
         p.stop(name, signal.SIGKILL)
