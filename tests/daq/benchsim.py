@@ -80,7 +80,9 @@ class Collector:
         self._sub.undeclare()
 
 
-def wait_for(predicate, timeout: float = 3.0, step: float = 0.01) -> bool:
+def wait_for(predicate, timeout: float = 30.0, step: float = 0.01) -> bool:
+    """Whether ``predicate()`` came true within ``timeout`` s: a cap for a busy machine (3 MiB
+    through loopback took more than 3 s with 4 spinning processes), not a guess of the time."""
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         if predicate():

@@ -16,7 +16,7 @@ from controller.laws.friction import load_friction
 from .conftest import identify
 
 # the first setup identifies the paper bench (conftest); test_identify_sim shares it: one worker
-pytestmark = [pytest.mark.timeout(600), pytest.mark.xdist_group("identification")]
+pytestmark = [pytest.mark.timeout(1500), pytest.mark.xdist_group("identification")]
 
 
 def test_offline_run_writes_friction_file_json_and_report(offline) -> None:
@@ -75,12 +75,12 @@ def test_runs_without_identification_experiments_are_refused(tmp_path) -> None:
 
 
 @pytest.mark.slow  # ~4 min idle: 153 s of experiments, lock-step through four processes
-@pytest.mark.timeout(900)
+@pytest.mark.timeout(2500)  # a cap for a hang; ~9 min with the slow tier's other worker
 def test_pipeline_run_equals_offline(offline, tmp_path) -> None:
     """daq, recorder, live analysis and controller as processes over zenoh (lock-step): the
     recorded experiments fit to the offline run's values."""
     _, result = offline
-    proc = identify("--json", "--out", str(tmp_path), timeout=880)
+    proc = identify("--json", "--out", str(tmp_path), timeout=2400)
     assert proc.returncode == 0, proc.stderr[-2000:]
     piped = json.loads(proc.stdout)
     for direction in ("positive", "negative"):

@@ -20,7 +20,7 @@ from daq.config import load_bench_config
 from daq.sim.params import DEFAULT_FILE, load_params, random_friction
 
 # one identification: ~100 s idle; the paper bench's is test_identify_cli's too: one worker
-pytestmark = [pytest.mark.timeout(600), pytest.mark.xdist_group("identification")]
+pytestmark = [pytest.mark.timeout(1500), pytest.mark.xdist_group("identification")]
 TOLERANCE = {"F_s": 0.02, "F_c": 0.02, "v_s": 0.10, "sigma2": 0.10, "sigma0": 0.10,
              "sigma1": 0.20}
 RANDOM = [1, 2, 3, 4, 5]  # random_friction seeds, within ±40 % of the paper's
