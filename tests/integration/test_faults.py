@@ -8,8 +8,8 @@ re-enable the bench by itself.
 Why + 2 ms: the clock watchdog trips N periods after the last command *arrived*, 0.5–0.8 ms
 after the sample it answers, so the trip reaches the bench just before the boundary N + 1
 periods after the command took effect: held N or N + 1 periods. Issue #15 asks for N + 1 at
-most; measured on the development VM (SCHED_FIFO; idle, and with 4 spinning processes) in 102 of
-103 attempts: in the other (a SIGSTOP, idle) the trip landed more than 1 ms after its deadline
+most; measured on the development VM (SCHED_FIFO; idle, and with 4 spinning processes) in 142 of
+143 attempts: in the other (a SIGSTOP, idle) the trip landed more than 1 ms after its deadline
 (timer and GIL latency in the daq process) and the bench latched it one boundary later (N + 2).
 That margin is what the assertion allows; the figures are printed.
 
