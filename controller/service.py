@@ -48,7 +48,8 @@ class ControllerService:
         self._enabled = False  # the last sample showed the amplifier enabled
         self.done = threading.Event()
         self._lock = threading.Lock()
-        self._declared: list = []  # the two publishers first
+        self._publishers: list = []
+        self._declared: list = []  # subscribers, queryable, token
         self._closed = False
 
     def start(self) -> "ControllerService":
@@ -57,8 +58,8 @@ class ControllerService:
                                             priority=zenoh.Priority.REAL_TIME,
                                             congestion_control=zenoh.CongestionControl.BLOCK)
         self._state = s.declare_publisher(k.state, congestion_control=zenoh.CongestionControl.BLOCK)
-        self._declared = [self._command, self._state,
-                          s.declare_subscriber(k.sample, self._on_sample),
+        self._publishers = [self._command, self._state]
+        self._declared = [s.declare_subscriber(k.sample, self._on_sample),
                           s.declare_queryable(k.run, self._on_run_query),
                           s.liveliness().declare_subscriber(k.alive("daq"), self._on_daq_token),
                           s.liveliness().declare_token(k.alive("controller"))]
@@ -91,14 +92,13 @@ class ControllerService:
     def close(self) -> None:
         """Undeclare everything; the publishers last, under the lock, once no sample callback
         can be inside a ``put`` (undeclaring a publisher in use raised "Already borrowed")."""
-        publishers = self._declared[:2]
-        for entity in reversed(self._declared[2:]):
+        for entity in reversed(self._declared):
             entity.undeclare()
         with self._lock:
             self._closed = True
-            for entity in publishers:
+            for entity in self._publishers:
                 entity.undeclare()
-        self._declared = []
+        self._declared, self._publishers = [], []
 
     def __enter__(self) -> "ControllerService":
         return self.start()

@@ -24,7 +24,6 @@ _BY_ID = {m.frame_id: m for m in _DB.messages}
 _BENCH_TIME_WRAP_NS = 2**32 * 1000  # BenchTime counts µs in 32 bits
 _STATUS_BITS = (("StatusEnabled", BenchStatus.ENABLED), ("StatusFault", BenchStatus.FAULT),
                 ("StatusOverrange", BenchStatus.OVERRANGE))
-_SENSORS = ("SpoolPosition", "PressureA", "PressureB", "PilotCurrent")
 _RANGE = {s.name: (s.minimum, s.maximum) for m in (SPOOL, HYDRAULICS) for s in m.signals}
 
 
@@ -53,19 +52,21 @@ def _frame(spec, values: dict[str, float], strict: bool = True) -> can.Message:
 def _bench_frame(spec, values: dict[str, float]) -> can.Message:
     """A bench frame, every value clipped to its DBC range first (so cantools' own range
     check, a third of a simulated cycle's time, is not needed)."""
-    for name, value in values.items():
-        lo, hi = _RANGE[name]
-        values[name] = min(max(value, lo), hi)
-    return _frame(spec, values, strict=False)
+    return _frame(spec, {n: _clip(n, v) for n, v in values.items()}, strict=False)
+
+
+def _clip(signal: str, value: float) -> float:
+    """``value`` within the DBC range of ``signal``."""
+    lo, hi = _RANGE[signal]
+    return min(max(value, lo), hi)
 
 
 def clip_sensors(position_m: float, p_a_pa: float, p_b_pa: float,
                  pilot_current_a: float) -> tuple[float, float, float, float]:
     """The bench's sensor values clipped to their DBC ranges (m, Pa, Pa, A), as its converters
     saturate."""
-    values = (position_m, p_a_pa, p_b_pa, pilot_current_a)
-    return tuple(min(max(v, _RANGE[n][0]), _RANGE[n][1])  # type: ignore[return-value]
-                 for n, v in zip(_SENSORS, values))
+    return (_clip("SpoolPosition", position_m), _clip("PressureA", p_a_pa),
+            _clip("PressureB", p_b_pa), _clip("PilotCurrent", pilot_current_a))
 
 
 def command_frame(current_a: float, enable: bool, counter: int, answers_alive: int) -> can.Message:

@@ -67,12 +67,12 @@ def identified(offline, tmp_path_factory):
     cache: dict = {}
 
     def get(case):
-        if case not in cache:
-            todo = [None] if case is None else RANDOM
-            folders = [str(offline[0] / "experiments") if c is None
-                       else str(tmp_path_factory.mktemp(f"case{c}")) for c in todo]
+        if case is None and case not in cache:
+            cache[None] = _identify(None, str(offline[0] / "experiments"))
+        elif case not in cache:
+            folders = [str(tmp_path_factory.mktemp(f"case{c}")) for c in RANDOM]
             with ProcessPoolExecutor(2) as pool:
-                cache.update(zip(todo, pool.map(_identify, todo, folders)))
+                cache.update(zip(RANDOM, pool.map(_identify, RANDOM, folders)))
         return cache[case]
     return get
 
