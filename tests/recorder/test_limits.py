@@ -39,10 +39,13 @@ def test_oversize_messages_are_dropped_counted_and_logged_once_per_key(
     with caplog.at_level(logging.WARNING, logger="daq.recorder.service"):
         with RecorderService(service, keys.bench_id, tmp_path) as rec:
             wait_subscribed(client, keys.all)
+            block = zenoh.CongestionControl.BLOCK  # DROP, the default, may lose the large ones
             for i in range(3):
-                client.put(keys.sample, sample(i))
-                client.put(keys.sample, b"\x00" * 2000)  # > 1 KiB on a sample key
-                client.put(other, b"x" * (1 << 20))  # 1 MiB on a key without a codec
+                client.put(keys.sample, sample(i), congestion_control=block)
+                client.put(keys.sample, b"\x00" * 2000,  # > 1 KiB on a sample key
+                           congestion_control=block)
+                client.put(other, b"x" * (JSON_MAX_PAYLOAD + 1),  # one byte over, no codec
+                           congestion_control=block)
             assert wait_for(lambda: rec.status()["total"] == 3
                             and sum(rec.status()["dropped"]["oversize"].values()) == 6)
     status = rec.status()
