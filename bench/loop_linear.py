@@ -2,8 +2,13 @@
 and reference speed, the closed loop's spectral radius (> 1: the loop cannot slide smoothly at
 that speed, it stick-slips or chatters).
 
+``--state-feedback`` adds the observer-based state feedback of docs/controller-tuning.md
+section 12 (controller.linear.state_feedback: LQR + Kalman on the spool, bristle, amplifier and
+command-in-flight model, designed per speed on the packaged, unscaled bench and run on the
+scaled one): a linear bound, not a law the controller has.
+
     python bench/loop_linear.py [--tuning FILE.toml] [--set SECTION.KEY=VALUE …]
-                                [--friction-scale 0.7] [--rate-hz 2000]
+                                [--friction-scale 0.7] [--rate-hz 2000] [--state-feedback]
 
 The feed-forward and adaptive laws' friction and preload terms are driven by the reference and
 do not enter the linearised loop, so each law's radius is that of its PID ([pid],
@@ -17,7 +22,8 @@ from __future__ import annotations
 import argparse
 
 from controller.cli import add_tuning_arguments, tuning_from
-from controller.linear import open_loop_growth, plant_rows, sliding_radius
+from controller.linear import (StateWeights, open_loop_growth, plant_rows, sliding_radius,
+                               state_feedback_radius)
 from controller.tuning import LAWS, Tuning
 from daq.sim.params import load_params, scaled_friction
 
@@ -29,14 +35,22 @@ def law_pid(tuning: Tuning, law: str):
             "adaptive": tuning.adaptive.pid}[law]
 
 
+def print_row(label: str, radii: list[float]) -> None:
+    """One table line: the radius per speed of SPEEDS_MM_S, * where unstable."""
+    print(f"{label:<22}", " ".join(f"{v:>5g}:{r:.3f}{'*' if r >= 1 else ' '}"
+                                   for v, r in zip(SPEEDS_MM_S, radii)))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_tuning_arguments(ap)
     ap.add_argument("--friction-scale", type=float, default=1.0, help="bench friction x this")
     ap.add_argument("--rate-hz", type=float, help="loop rate (default: the tuning's)")
+    ap.add_argument("--state-feedback", action="store_true",
+                    help="also the observer-based state feedback (designed on the unscaled bench)")
     args = ap.parse_args()
     tuning = tuning_from(args)
-    params = load_params()
+    params = nominal = load_params()
     f = args.friction_scale
     if f != 1.0:
         params = scaled_friction(params, fs=f, fc=f, sigma0=f, sigma1=f, sigma2=f)
@@ -54,8 +68,13 @@ def main() -> None:
         pid = law_pid(tuning, law)
         for name, row in rows.items():
             cells = [sliding_radius(row, v * 1e-3, pid, tuning.estimator, t) for v in SPEEDS_MM_S]
-            print(f"{law + ' ' + name:<22}", " ".join(
-                f"{v:>5g}:{r:.3f}{'*' if r >= 1 else ' '}" for v, r in zip(SPEEDS_MM_S, cells)))
+            print_row(f"{law} {name}", cells)
+    if args.state_feedback:
+        design = plant_rows(nominal)
+        for name, row in rows.items():
+            cells = [state_feedback_radius(row, design[name], v * 1e-3, t, StateWeights())
+                     for v in SPEEDS_MM_S]
+            print_row(f"state fb {name}", cells)
 
 
 if __name__ == "__main__":

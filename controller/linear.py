@@ -119,3 +119,59 @@ def sliding_radius(p: SlidingPlant, v0: float, pid: PIDParams, est: EstimatorPar
                    t: float, **kw) -> float:
     """Closed-loop spectral radius of ``pid`` on ``p`` sliding at v0 (m/s), period t (s)."""
     return spectral_radius(*discretise(*continuous(p, v0), t), pid_controller(pid, est, t, **kw))
+
+
+def augmented(p: SlidingPlant, v0: float, t: float) -> tuple[np.ndarray, np.ndarray]:
+    """(A, B) of the state (x, v, z, F_a, w) over one period t (s), w the command in flight."""
+    ad, bd = discretise(*continuous(p, v0), t)
+    a = np.zeros((5, 5))
+    a[:4, :4], a[:4, 4] = ad, bd[:, 0]
+    b = np.zeros((5, 1))
+    b[4, 0] = 1.0
+    return a, b
+
+
+class StateWeights(NamedTuple):
+    """LQR weights on δx² (1/m²), (∫δx dt)² (1/(m·s)²), δu² (1/N²); the observer's
+    acceleration noise (m²/s³) and measurement variance (m²)."""
+
+    q_x: float = 1.0
+    q_i: float = 100.0
+    r_u: float = 1e-12
+    q_m2_s3: float = 0.1
+    r_m2: float = 1.1e-12
+
+
+def state_feedback(model: SlidingPlant, v0: float, t: float,
+                   w: StateWeights) -> tuple[np.ndarray, np.ndarray]:
+    """(LQR gain K on (x, v, z, F_a, w, ∫x), current-estimator gain L) of the observer-based
+    state feedback designed on ``model`` at speed v0 (m/s), period t (s)."""
+    a, b = augmented(model, v0, t)
+    ai = np.block([[a, np.zeros((5, 1))], [t * np.eye(1, 5), np.ones((1, 1))]])
+    bi = np.vstack([b, [[0.0]]])
+    q = np.diag([w.q_x, 0, 0, 0, 0, w.q_i])
+    pk = solve_discrete_are(ai, bi, q, np.array([[w.r_u]]))
+    k = np.linalg.solve(bi.T @ pk @ bi + w.r_u, bi.T @ pk @ ai)
+    noise = np.zeros((5, 5))
+    noise[:2, :2] = w.q_m2_s3 * np.array([[t**3 / 3, t**2 / 2], [t**2 / 2, t]])
+    c = np.eye(1, 5)
+    pe = solve_discrete_are(a.T, c.T, noise, np.array([[w.r_m2]]))
+    return k, pe @ c.T / (pe[0, 0] + w.r_m2)
+
+
+def state_feedback_radius(plant: SlidingPlant, model: SlidingPlant, v0: float, t: float,
+                          w: StateWeights) -> float:
+    """Closed-loop spectral radius on ``plant`` of the state feedback designed on ``model``
+    (the observer predicts with the model's A, corrects with the measured position)."""
+    a, b = augmented(model, v0, t)
+    k, gain = state_feedback(model, v0, t, w)
+    at, bt = augmented(plant, v0, t)
+    kx, ki = k[:, :5], k[:, 5:]
+    c, eye = np.eye(1, 5), np.eye(5)
+    m = np.zeros((11, 11))  # plant (5), estimate (5), ∫x̂ (1); u = −kx·ŝ − ki·I
+    m[:5, :5], m[:5, 5:10], m[:5, 10:] = at, -bt @ kx, -bt @ ki
+    m[5:10, :5] = gain @ c @ at
+    m[5:10, 5:10] = (eye - gain @ c) @ (a - b @ kx) - gain @ c @ bt @ kx
+    m[5:10, 10:] = -(eye - gain @ c) @ b @ ki - gain @ c @ bt @ ki
+    m[10, 5], m[10, 10] = t, 1.0
+    return float(max(abs(np.linalg.eigvals(m))))

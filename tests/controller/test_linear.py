@@ -1,0 +1,49 @@
+"""controller.linear: the linearised sliding loop (docs/controller-tuning.md sections 11-12)."""
+
+from __future__ import annotations
+
+import pytest
+
+from controller.linear import (StateWeights, augmented, open_loop_growth, plant_rows,
+                               state_feedback, state_feedback_radius)
+from daq.sim.params import load_params, scaled_friction
+
+SLOPE_M_S = (2.36e-3, 5e-3, 8e-3, 12.5e-3)  # the Stribeck slope the PIDs cannot hold at 1 kHz
+
+
+@pytest.fixture(scope="module")
+def rows():
+    return plant_rows(load_params())
+
+
+def test_the_slope_is_open_loop_unstable(rows):
+    assert all(open_loop_growth(rows["negative"], v) > 0 for v in SLOPE_M_S)
+    assert open_loop_growth(rows["negative"], 0.5e-3) < 0
+
+
+def test_the_command_in_flight_is_one_period_of_delay(rows):
+    a, b = augmented(rows["positive"], 2.36e-3, 1e-3)
+    assert a[4].tolist() == [0.0] * 5 and b[:, 0].tolist() == [0, 0, 0, 0, 1]
+    assert a[3, 4] > 0  # w drives the amplifier force over the next period
+
+
+def test_state_feedback_on_its_own_model_is_stable_over_the_slope(rows):
+    w = StateWeights()
+    for row in rows.values():
+        assert max(state_feedback_radius(row, row, v, 1e-3, w) for v in SLOPE_M_S) < 1.0
+    k, gain = state_feedback(rows["positive"], 5e-3, 1e-3, w)
+    assert k.shape == (1, 6) and gain.shape == (5, 1) and gain[4, 0] == 0.0  # w is known
+
+
+def test_state_feedback_at_2_khz_survives_30_percent_friction_errors(rows):
+    """Designed on the nominal bench, run on ±30 % benches: stable at 2 kHz, not at 1 kHz."""
+    base, w = load_params(), StateWeights()
+
+    def worst(scale: float, t: float) -> float:
+        p = scaled_friction(base, fs=scale, fc=scale, sigma0=scale, sigma1=scale, sigma2=scale)
+        true = plant_rows(p)
+        return max(state_feedback_radius(true[d], rows[d], v, t, w)
+                   for d in rows for v in SLOPE_M_S)
+
+    assert all(worst(s, 0.5e-3) < 1.0 for s in (0.7, 1.3))
+    assert worst(0.7, 1e-3) > 1.0
