@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import re
 import sys
+import textwrap
 from importlib.metadata import entry_points
 from typing import Sequence
 
@@ -37,6 +38,13 @@ VALUED = ("--log-level", "--log-format")
 _ROLE = re.compile(r":(?:[\w-]+:)+`~?([^`]*)`")  # :func:`x`, :py:class:`~x`
 
 
+def _fill_item(item: str, width: int, indent: str) -> str:
+    """One paragraph or bullet, refilled; a bullet's continuation lines hang under its text."""
+    words = " ".join(item.split())
+    hang = "  " if words[:2] in ("* ", "- ") else ""
+    return textwrap.fill(words, width, initial_indent=indent, subsequent_indent=indent + hang)
+
+
 def plain(text: str | None) -> str | None:
     """``text`` without reST markup (``double backticks``, :role:`targets`), for argparse."""
     return None if text is None else _ROLE.sub(r"\1", text).replace("``", "")
@@ -44,7 +52,13 @@ def plain(text: str | None) -> str | None:
 
 class HelpFormatter(argparse.HelpFormatter):
     """Adds "(default: …)" to an option's help unless the default is None, a flag's, empty or
-    already said in the help."""
+    already said in the help; descriptions keep their paragraphs and ``*``/``-`` bullets."""
+
+    def _fill_text(self, text: str, width: int, indent: str) -> str:
+        paragraphs = re.split(r"\n\s*\n", text.strip())
+        return "\n\n".join("\n".join(_fill_item(item, width, indent)
+                                      for item in re.split(r"\n(?=\s*[*-] )", para))
+                           for para in paragraphs)
 
     def _get_help_string(self, action: argparse.Action) -> str | None:
         text, default = action.help, action.default

@@ -89,3 +89,12 @@ def test_plain_strips_rest_markup():
                                                         "analysis.run.run_metrics and "
                                                         "daq.wire.BenchKeys")
     assert plain(None) is None
+
+
+def test_descriptions_keep_their_paragraphs_and_bullets(capsys):
+    lines = help_text(capsys, "supervisor").splitlines()
+    bullets = [line for line in lines if line.startswith("* ")]
+    assert [b.split()[1] for b in bullets] == ["start", "runs"], lines
+    after = lines[lines.index(bullets[0]) + 1]
+    assert after.startswith("  ") and not after.startswith("   ")  # hangs under the bullet
+    assert "" in lines[:lines.index(bullets[0])]  # a blank line before the list
