@@ -316,8 +316,8 @@ def walk(buf, pos, header, slot_of, sizes, versions, rows, bad,
     """Walk the records of ``buf`` from ``pos``, copying every message of a channel with a
     slot (``slot_of[channel id]`` ≥ 0) into the blocks: for width N, block rows
     ``sN[slot, 0]``…``sN[slot, 1]`` get the N-byte fields at payload offsets ``oN[row]``, in
-    column ``rows[slot]``. A payload of the wrong size counts in ``bad[slot, 0]``, one whose
-    CDR header or version byte differs in ``bad[slot, 1]``. Message indexes are skipped.
+    column ``rows[slot]``. A payload whose CDR header or version byte differs counts in
+    ``bad[slot, 1]``, one of the right version but the wrong size in ``bad[slot, 0]``. Message indexes are skipped.
 
     Returns (stop, pos, slot): STOP_END at the end of the records (``pos`` < size if the
     tail does not parse), STOP_RECORD at a record for Python (not a message, or a message
@@ -338,10 +338,11 @@ def walk(buf, pos, header, slot_of, sizes, versions, rows, bad,
                 return 1, pos, -1
             if slot >= 0:
                 s = pos + 31
-                if length - 22 != sizes[slot]:
+                size = length - 22
+                if size >= 5 and (le(buf, s, 4) != header or buf[s + 4] != versions[slot]):
+                    bad[slot, 1] += 1  # checked first: another version has another size too
+                elif size != sizes[slot]:
                     bad[slot, 0] += 1
-                elif le(buf, s, 4) != header or buf[s + 4] != versions[slot]:
-                    bad[slot, 1] += 1
                 else:
                     r = rows[slot]
                     if r >= capacity:

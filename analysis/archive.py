@@ -440,7 +440,9 @@ class _Reader:
             return pd.DataFrame({f: np.empty(0, dtype[f]) for f in fields})
         topic = mine[0].topic if mine else name
         for reason, n in zip(("payload size differs from the codec's",
-                              f"not CDR version {codec.version}"), self.slots.bad[slot]):
+                              f"not CDR wire version {codec.version}, the one this software "
+                              "reads: recorded by another valvebench version?"),
+                             self.slots.bad[slot]):
             if n:
                 self.warnings.append(f"{self.path}: {topic}: {n} message(s) skipped "
                                      f"({reason})")

@@ -106,5 +106,5 @@ class ControlLoop:
         get = lambda name: float(getattr(s, name, _NAN))  # noqa: E731
         return ControllerState(
             sample.seq, sample.stamp_ns, m.x_d, m.v_d, k.x, k.v, k.p22, m.x_m - m.x_d,
-            get("eps"), get("z0"), get("z1"), get("s0"), get("s1"), get("s"), u, current,
-            cost_s * 1e6, int(LAW_IDS[self.cfg.law.name]))
+            get("eps"), get("z0"), get("z1"), get("s0"), get("s1"), get("s"), get("f_hat"), u,
+            current, cost_s * 1e6, int(LAW_IDS[self.cfg.law.name]))

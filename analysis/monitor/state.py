@@ -54,7 +54,7 @@ class MonitorState:
             self.estimates = {"v̂ (m/s)": s.v_hat_m_s, "σ0̂ (N/m)": s.sigma0_hat_n_m,
                               "σ1̂ (N·s/m)": s.sigma1_hat_n_s_m, "σ̂ (N·s/m)": s.sigma_hat_n_s_m,
                               "ẑ0 (m)": s.z0_hat_m, "ẑ1 (m)": s.z1_hat_m,
-                              "u (N)": s.force_n, "i (A)": s.current_a}
+                              "F̂_f (N)": s.friction_hat_n, "u (N)": s.force_n, "i (A)": s.current_a}
 
     def on_metrics(self, m: dict) -> None:
         with self._lock:

@@ -79,6 +79,7 @@ class AdaptiveState(NamedTuple):
     preload: float = 0.0  # sign of F_mk0 in force (±1; 0 before the reference first leaves 0)
     pre_f: float = 0.0  # preload factor of the last period (before the lag inversion)
     integral: float = 0.0  # ∫e dt of ``AdaptiveParams.pid`` (m·s)
+    f_hat: float = 0.0  # friction estimate in u, w·(σ̂0·ẑ0 − σ̂1·h·ẑ1 + σ̂·v_r) (N)
 
 
 def initial_state(p: AdaptiveParams) -> AdaptiveState:
@@ -140,8 +141,10 @@ def step(t_s: float, period_s: float, m: Meas, st: AdaptiveState,
     else:
         u_fb, integral = pid_with_model(t_s, period_s, m, integral, p.pid, mod)
     w = min(1.0, t_s / p.ramp_s) if p.ramp_s > 0.0 else 1.0
-    u = u_fb + mod.F_mk0 * cmd + w * (s0 * z0 - s1 * h * z1 + s * vr)
-    return u, AdaptiveState(m.x_hat, m.v_hat, eps, z0, z1, s0, s1, s, u, held, pre, integral)
+    f_hat = w * (s0 * z0 - s1 * h * z1 + s * vr)
+    u = u_fb + mod.F_mk0 * cmd + f_hat
+    return u, AdaptiveState(m.x_hat, m.v_hat, eps, z0, z1, s0, s1, s, u, held, pre, integral,
+                            f_hat)
 
 
 def scaled_start(p: AdaptiveParams, scale: float) -> AdaptiveParams:

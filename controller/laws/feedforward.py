@@ -29,12 +29,14 @@ class FFParams(NamedTuple):
 
 
 class FFState(NamedTuple):
-    """PID integral, model bristle state z (m), held preload sign, last output u (N)."""
+    """PID integral, model bristle state z (m), held preload sign, last output u (N) and its
+    friction term F̂_f (N)."""
 
     integral: float = 0.0
     z: float = 0.0
     preload: float = 0.0
     u: float = 0.0
+    f_hat: float = 0.0
 
 
 def lugre_ff(z: float, v: float, fr: Friction, v_eps: float, dt_s: float) -> tuple[float, float]:
@@ -61,4 +63,4 @@ def step(t_s: float, period_s: float, m: Meas, s: FFState,
     pre, held = preload_sign(m, s.preload, p.lead_s, p.preload_delay_s, period_s,
                              p.preload_margin_m, p.preload_ramp_m)
     u = u_fb + p.model.F_mk0 * pre + f_f
-    return u, FFState(integral, z, held, u)
+    return u, FFState(integral, z, held, u, f_f)

@@ -151,6 +151,7 @@ class ControllerState(NamedTuple):
     sigma0_hat_n_m: F64
     sigma1_hat_n_s_m: F64
     sigma_hat_n_s_m: F64
+    friction_hat_n: F64  # friction F̂_f the law adds to u (N), signed as SimTruth.friction_n
     force_n: F64  # force demand u
     current_a: F64  # pilot-current command sent
     compute_us: F64  # wall time of this step (µs)
@@ -162,5 +163,5 @@ COMMAND = Codec(AmplifierCommand, f"{SCHEMA_PACKAGE}/AmplifierCommand", version=
 EVENT = Codec(BenchEvent, f"{SCHEMA_PACKAGE}/BenchEvent", version=1,
               doc={"kind": "EventKind", "code": "RejectReason or BadFrame for those kinds"})
 TRUTH = Codec(SimTruth, f"{SCHEMA_PACKAGE}/SimTruth", version=1)
-STATE = Codec(ControllerState, f"{SCHEMA_PACKAGE}/ControllerState", version=1,
+STATE = Codec(ControllerState, f"{SCHEMA_PACKAGE}/ControllerState", version=2,
               doc={"law": "ControlLaw: 1 PID, 2 PID + LuGre feed-forward, 3 adaptive LuGre, 4 identification PID"})

@@ -4,6 +4,7 @@ official reader; damaged and foreign files."""
 from __future__ import annotations
 
 import json
+import typing
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +21,7 @@ from daq.recorder import ArchiveWriter, WriterOptions
 from daq.wire import (EVENT, SAMPLE, STATE, TRUTH, BenchEvent, BenchKeys, BenchSample,
                       ControllerState, SimTruth)
 from daq.wire.archive import JSON_SCHEMA, RECORDER_METADATA, RUN_METADATA
+from daq.wire.cdr import Codec
 
 KEYS = BenchKeys("rig-7")
 CODECS = {KEYS.sample: SAMPLE, KEYS.state: STATE, KEYS.truth: TRUTH, KEYS.event: EVENT}
@@ -38,7 +40,7 @@ def messages(n: int, t0_ns: int = 1_000_000_000) -> list[tuple[str, object]]:
                                              0.1 * i, i % 256, 1)))
         out.append((KEYS.state, ControllerState(
             i, stamp, x, 0.02 * np.cos(i / 50.0), x, 0.0, 1e-9, 1e-7, 0.0, float("nan"),
-            0.0, 1e6 + i, 2e3, 1e3, 3.0, 0.1, 12.5, 3)))
+            0.0, 1e6 + i, 2e3, 1e3, 4.0, 3.0, 0.1, 12.5, 3)))
         out.append((KEYS.truth, SimTruth(stamp, x, 0.0, 1e-6, 5.0, 6.0, *[float(i)] * 9)))
         if i % 100 == 0:
             out.append((KEYS.event, BenchEvent(stamp, i, i // 100 + 1, 0.5, 11, 0,
@@ -436,3 +438,16 @@ def test_any_one_flipped_byte_loses_at_most_the_chunk_that_holds_it(tmp_path, re
                     < c.chunk_start_offset + c.chunk_length]
             assert all(times(k)[0] <= log_time[s] <= times(k)[1] for s in missing), byte
             assert run.damaged_chunks == 1, byte
+
+
+def test_states_of_an_older_wire_version_are_skipped_saying_so(tmp_path, monkeypatch):
+    """An archive recorded before ControllerState version 2 (no ``friction_hat_n``): its
+    states are skipped with a warning naming the version, the rest is read."""
+    hints = typing.get_type_hints(ControllerState, include_extras=True)
+    old = typing.NamedTuple("StateV1", [(n, t) for n, t in hints.items() if n != "friction_hat_n"])
+    monkeypatch.setitem(CODECS, KEYS.state, Codec(old, STATE.schema_name, version=1))
+    msgs = [(k, old(*m[:14], *m[15:]) if k == KEYS.state else m) for k, m in messages(50)]
+    run = read_run(write_archive(tmp_path / "v1.mcap", msgs))
+    assert len(run.tables["state"]) == 0 and len(run.tables["sample"]) == 50
+    (warning,) = run.warnings
+    assert "50 message(s) skipped" in warning and f"wire version {STATE.version}" in warning

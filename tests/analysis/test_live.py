@@ -15,7 +15,7 @@ from daq.wire import ControllerState, SimTruth
 def state(k: int, x_ref: float, v_ref: float, err: float) -> ControllerState:
     nan = math.nan
     return ControllerState(k, k * 1_000_000, x_ref, v_ref, x_ref + err, v_ref, 0.0, err, nan,
-                           nan, nan, nan, nan, nan, 0.0, 0.0, 1.0, 3)
+                           nan, nan, nan, nan, nan, nan, 0.0, 0.0, 1.0, 3)
 
 
 def truth(k: int, x: float, v: float) -> SimTruth:

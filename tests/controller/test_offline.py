@@ -38,8 +38,9 @@ def extremes(job: tuple[str, str, int]) -> dict[str, float]:
         - st["x_ref_m"].to_numpy()
     out = {"e": float(np.max(np.abs(e))), "i": float(t.command["current_a"].abs().max()),
            "finite": float(np.isfinite(st.select_dtypes("number").drop(
-               columns=["eps_m_s", "z0_hat_m", "z1_hat_m", "sigma0_hat_n_m", "sigma1_hat_n_s_m",
-                        "sigma_hat_n_s_m"] if law != "adaptive" else []).to_numpy()).all())}
+               columns=(["eps_m_s", "z0_hat_m", "z1_hat_m", "sigma0_hat_n_m", "sigma1_hat_n_s_m",
+                         "sigma_hat_n_s_m"] if law != "adaptive" else [])
+               + (["friction_hat_n"] if law == "pid" else [])).to_numpy()).all())}
     if law == "adaptive":
         for col, bounds in (("sigma0_hat_n_m", TUNING.adaptive.s0_bounds),
                             ("sigma1_hat_n_s_m", TUNING.adaptive.s1_bounds),

@@ -23,7 +23,7 @@ def publish(session: zenoh.Session, keys: BenchKeys, seconds: float, full: bool)
         now = time.time_ns()
         payloads = [SAMPLE.encode(BenchSample(n, n * 10**6, now, 1e-3, 2e6, 1e6, 0.1, n & 255, 1)),
                     TRUTH.encode(SimTruth(n * 10**6, *[0.5] * 14)),
-                    STATE.encode(ControllerState(n, n * 10**6, *[0.25] * 15, 3)),
+                    STATE.encode(ControllerState(n, n * 10**6, *[0.25] * 16, 3)),
                     COMMAND.encode(AmplifierCommand(n, n, now, 0.1, True))]
         for pub, payload in zip(pubs, payloads):
             pub.put(payload)

@@ -8,7 +8,7 @@ import math
 import pytest
 
 from daq.recorder import ArchiveError, ArchiveWriter, WriterOptions
-from daq.wire import COMMAND, EVENT, SAMPLE, STATE, TRUTH, BenchKeys, archive
+from daq.wire import COMMAND, EVENT, SAMPLE, STATE, TRUTH, BenchKeys, archive, codec_for_key
 from daq.wire.messages import (AmplifierCommand, BenchEvent, BenchSample, ControllerState,
                                SimTruth)
 
@@ -25,7 +25,7 @@ def one_of_each(i: int) -> list[tuple[str, bytes, object]]:
             (KEYS.command, COMMAND, AmplifierCommand(i, i, T0 + i, -0.25, True)),
             (KEYS.event, EVENT, BenchEvent(T0 + i, i, 1, 0.5, 7, 3, f"event {i} µ")),
             (KEYS.truth, TRUTH, SimTruth(1000 * i, *[float(j) + 0.5 for j in range(14)])),
-            (KEYS.state, STATE, ControllerState(i, 1000 * i, *[math.pi * j for j in range(15)], 3))]
+            (KEYS.state, STATE, ControllerState(i, 1000 * i, *[math.pi * j for j in range(16)], 3))]
     out = [(key, codec.encode(m), m) for key, codec, m in msgs]
     metrics = {"period": i, "rms_m": 1e-5}
     return out + [(KEYS.metrics, json.dumps(metrics).encode(), metrics)]
@@ -46,7 +46,7 @@ def test_round_trip_decodes_every_channel_with_the_stored_schema(tmp_path):
             if isinstance(m, dict):
                 assert g == m
             else:
-                assert g.version == 1
+                assert g.version == codec_for_key(KEYS, key).version
                 assert {f: getattr(g, f) for f in m._fields} == m._asdict()
 
 
