@@ -25,9 +25,8 @@ from analysis.metrics import summarise_health
 from analysis.run import SIGNAL_FIELDS, MetricOptions, run_metrics, run_tables_to_signals
 from daq.wire import ControlLaw
 
-#: the wire fields the analysis needs (estimates only for the figures)
+#: the wire fields the analysis needs (the estimates' figures read the signals' σ̂ fields)
 FIELDS = dict(SIGNAL_FIELDS, state=SIGNAL_FIELDS["state"] + ["law"])
-ESTIMATES = ["sigma0_hat_n_m", "sigma1_hat_n_s_m", "sigma_hat_n_s_m"]
 #: list-valued metrics kept in the row as a count (their max is a metric of its own)
 COUNTED = ("dead_zone_lag_s", "reversal_dwell_s")
 #: the figures compared side by side, per law: mean, min, max over runs
@@ -35,7 +34,9 @@ MAIN_FIGURES = ("error_band_lo_m", "error_band_hi_m", "error_rms_m", "error_max_
                 "measured_error_band_lo_m", "measured_error_band_hi_m", "measured_error_rms_m",
                 "dead_zone_lag_max_s", "reversal_dwell_max_s",
                 "sliding_velocity_error_rms_m_s", "reverse_motion_share", "chatter_freq_hz",
-                "chatter_amplitude_m", "current_ripple_a", "deadline_misses",
+                "chatter_amplitude_m", "current_ripple_a", "friction_estimate_error_rms_n",
+                "friction_estimate_error_mean_n", "sigma0_hat_ratio", "sigma1_hat_ratio",
+                "sigma_hat_ratio", "deadline_misses",
                 "watchdog_trips", "seq_missing")
 Progress = Callable[[int, int, str], None]  # (runs done, runs in all, current label)
 
@@ -127,10 +128,9 @@ def read_parts(files: list[str], warnings: list[str],
 def analyse_run(files: list[str], options: MetricOptions = MetricOptions(),
                 figures_dir: str | os.PathLike | None = None) -> RunResult:
     """Read, concatenate and analyse the archive files of one run."""
-    fields = dict(FIELDS, state=FIELDS["state"] + (ESTIMATES if figures_dir else []))
     warnings: list[str] = []
     try:
-        first, tables = read_parts(files, warnings, fields=fields)
+        first, tables = read_parts(files, warnings, fields=FIELDS)
         result = _analyse_tables(files, first, tables, options, figures_dir)
     except ArchiveError as err:
         return _failed(files, str(err), warnings)

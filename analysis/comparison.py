@@ -10,14 +10,20 @@ from typing import Any
 PAPER_BANDS = {"adaptive": (-4.23e-5, 5.91e-5), "feedforward": (-1.51e-4, 0.76e-4)}
 
 
-#: sliding-quality figures aggregated as their worst seed
+#: sliding-quality figures aggregated as their worst (largest) seed
 SLIDING_WORST = ("sliding_velocity_error_rms_m_s", "reverse_motion_share", "chatter_amplitude_m",
-                 "current_ripple_a", "measured_sliding_velocity_error_rms_m_s")
+                 "current_ripple_a", "measured_sliding_velocity_error_rms_m_s",
+                 "friction_estimate_error_rms_n")
+#: friction-estimation figures aggregated as the seed farthest from the ideal value
+ESTIMATE_FARTHEST = {"friction_estimate_error_mean_n": 0.0, "sigma0_hat_ratio": 1.0,
+                     "sigma1_hat_ratio": 1.0, "sigma_hat_ratio": 1.0}
 
 
 def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
     """Figures over seeds: envelope of the bands, worst max |e|, RMS of RMS, all lags, the worst
-    seed's sliding quality (the chatter frequency is that of the seed with the largest line)."""
+    seed's sliding quality (the chatter frequency is that of the seed with the largest line) and
+    friction estimation (the largest F̂_f error RMS; the mean error and the σ̂ ratios farthest
+    from 0 and 1)."""
     def band(key: str) -> list[float]:
         return [min(r[key][0] for r in runs), max(r[key][1] for r in runs)]
 
@@ -27,6 +33,10 @@ def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
     def worst(key: str) -> float | None:
         values = [r[key] for r in runs if r.get(key) is not None]
         return max(values) if values else None
+
+    def farthest(key: str, ideal: float) -> float | None:
+        values = [r[key] for r in runs if r.get(key) is not None]
+        return max(values, key=lambda v: abs(v - ideal)) if values else None
 
     chatter = max(runs, key=lambda r: r.get("chatter_amplitude_m") or 0.0)
 
@@ -43,6 +53,7 @@ def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
         "dead_zone_lag_s": every("dead_zone_lag_s"),
         "reversal_dwell_s": every("reversal_dwell_s"),
         **{key: worst(key) for key in SLIDING_WORST},
+        **{key: farthest(key, ideal) for key, ideal in ESTIMATE_FARTHEST.items()},
         "chatter_freq_hz": chatter.get("chatter_freq_hz"),
         "runs": runs,
     }
@@ -52,7 +63,8 @@ def format_table(result: dict[str, Any]) -> str:
     """A human-readable comparison (µm, ms), the paper's simulated bands beside."""
     head = (f"{'law':<12} {'true band [µm]':>18} {'max|e| µm':>9} {'rms µm':>7} "
             f"{'measured band [µm]':>20} {'dz lag max ms':>13} {'dwell max ms':>12} "
-            f"{'paper band [µm]':>17} {'v err mm/s':>10} {'reverse %':>9} {'chatter':>14}")
+            f"{'paper band [µm]':>17} {'v err mm/s':>10} {'reverse %':>9} {'chatter':>14} "
+            f"{'F̂_f err N':>9} {'σ̂0/σ0':>6}")
     lines = [head, "-" * len(head)]
     for law, r in result.items():
         paper = PAPER_BANDS.get(law)
@@ -61,12 +73,15 @@ def format_table(result: dict[str, Any]) -> str:
             f"{r['error_rms_m'] * 1e6:>7.2f} {_band(r['measured_error_band_m']):>20} "
             f"{_max_ms(r['dead_zone_lag_s']):>13} {_max_ms(r['reversal_dwell_s']):>12} "
             f"{_band(paper) if paper else '—':>17} {_scaled(r.get('sliding_velocity_error_rms_m_s'), 1e3, 3):>10} "
-            f"{_scaled(r.get('reverse_motion_share'), 1e2, 1):>9} {_chatter(r):>14}")
+            f"{_scaled(r.get('reverse_motion_share'), 1e2, 1):>9} {_chatter(r):>14} "
+            f"{_scaled(r.get('friction_estimate_error_rms_n'), 1.0, 1):>9} "
+            f"{_scaled(r.get('sigma0_hat_ratio'), 1.0, 2):>6}")
     seeds = next(iter(result.values()))["seeds"]
     lines.append(f"seeds {seeds[0]}..{seeds[-1]} ({len(seeds)}); true error from the bench's "
                  "ground truth after the settling window; sliding (|v_ref| > 1 mm/s, outside the "
                  "centre band): velocity error RMS, share moving against the reference, the "
-                 "position error's dominant line above 20 Hz (worst seed)")
+                 "position error's dominant line above 20 Hz, the friction estimate's error RMS after "
+                 "10 s (worst seed); the final σ̂0 over the true σ0 (seed farthest from 1)")
     return "\n".join(lines)
 
 

@@ -16,6 +16,7 @@ import logging
 import threading
 import time
 from array import array
+from dataclasses import replace
 
 import pandas as pd
 import zenoh
@@ -26,10 +27,10 @@ from daq.wire import STATE, TRUTH, BenchKeys, CodecError
 from daq.zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, open_session, zenoh_config
 
 from analysis.metrics import MetricsError
-from analysis.run import MetricOptions, json_safe, run_metrics
+from analysis.run import STATE_SIGNALS, TRUTH_SIGNALS, MetricOptions, json_safe, run_metrics
 
 log = logging.getLogger(__name__)
-COLUMNS = ("t", "x_ref", "v_ref", "x_meas", "v_hat")
+COLUMNS = ("t", "x_meas", *STATE_SIGNALS)
 
 
 class LiveAnalysis:
@@ -48,7 +49,7 @@ class LiveAnalysis:
     def _reset(self) -> None:
         self.cols = {c: array("d") for c in COLUMNS}
         self._stamps = array("q")
-        self._truth = {c: array("d") for c in ("x_true", "v_true")}
+        self._truth = {c: array("d") for c in TRUTH_SIGNALS}
         self._truth_stamps = array("q")
         self._t0_ns: int | None = None
         self._window_start = 0
@@ -60,8 +61,8 @@ class LiveAnalysis:
             if self._truth_stamps and t.stamp_ns < self._truth_stamps[-1]:  # the daq restarted
                 self._end_run()
             self._truth_stamps.append(t.stamp_ns)
-            self._truth["x_true"].append(t.position_m)
-            self._truth["v_true"].append(t.velocity_m_s)
+            for c, f in TRUTH_SIGNALS.items():
+                self._truth[c].append(getattr(t, f))
 
     def on_state(self, s) -> None:
         with self._lock:
@@ -69,8 +70,8 @@ class LiveAnalysis:
                 self._end_run()
             if self._t0_ns is None:
                 self._t0_ns = s.stamp_ns
-            row = ((s.stamp_ns - self._t0_ns) * 1e-9, s.x_ref_m, s.v_ref_m_s,
-                   s.x_ref_m + s.error_m, s.v_hat_m_s)
+            row = ((s.stamp_ns - self._t0_ns) * 1e-9, s.x_ref_m + s.error_m,
+                   *(getattr(s, f) for f in STATE_SIGNALS.values()))
             for c, v in zip(COLUMNS, row):
                 self.cols[c].append(v)
             self._stamps.append(s.stamp_ns)
@@ -91,19 +92,19 @@ class LiveAnalysis:
         self._reset()
 
     def _frame(self, i0: int, i1: int) -> pd.DataFrame:
-        frame = pd.DataFrame({c: self.cols[c][i0:i1] for c in COLUMNS[1:5]},
+        frame = pd.DataFrame({c: self.cols[c][i0:i1] for c in COLUMNS[1:]},
                              index=pd.Index(self._stamps[i0:i1], name="stamp_ns"))
         truth = pd.DataFrame(dict(self._truth), index=pd.Index(self._truth_stamps))
         truth = truth[~truth.index.duplicated()]
         frame = frame.join(truth, how="left")
         frame.index = pd.Index(self.cols["t"][i0:i1], name="t_s")
-        return frame.drop(columns=["x_true", "v_true"]) if frame["x_true"].isna().any() \
+        return frame.drop(columns=list(TRUTH_SIGNALS)) if frame["x_true"].isna().any() \
             else frame
 
     def _emit(self, kind: str, i0: int, i1: int) -> None:
         frame = self._frame(i0, i1)
         opts = self.opts if kind == "run" or self._windows == 0 else \
-            MetricOptions(self.opts.dead_band_m, self.opts.dwell_threshold_m_s, 0.0)
+            replace(self.opts, settle_s=0.0, estimate_settle_s=0.0)
         try:
             metrics = run_metrics(frame, opts)
         except MetricsError as err:

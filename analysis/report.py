@@ -25,7 +25,8 @@ RUN_COLUMNS = (("law", "law", None), ("seed", "seed", None), ("duration_s", "dur
                ("deadline_misses", "deadline misses", None),
                ("watchdog_trips", "watchdog trips", None), ("seq_missing", "samples lost", None),
                ("warnings", "warnings", None), ("error", "error", None))
-SCALES = {"_m_s": (1e3, "mm/s"), "_m": (1e6, "µm"), "_s": (1e3, "ms")}  # first match wins
+SCALES = {"_m_s": (1e3, "mm/s"), "_m": (1e6, "µm"), "_s": (1e3, "ms"),
+          "_n": (1.0, "N")}  # first match wins
 
 
 def write_report(result: BatchResult, out_dir: str | os.PathLike,

@@ -15,13 +15,20 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from analysis.metrics import summarise
+from analysis.metrics import summarise, summarise_friction_estimate
+from analysis.metrics.friction_estimate import DEFAULT_ESTIMATE_SETTLE_S
 
 
+#: signal column ← wire field, of the controller state and of the simulated bench's truth
+STATE_SIGNALS = {"x_ref": "x_ref_m", "v_ref": "v_ref_m_s", "v_hat": "v_hat_m_s",
+                 "f_hat": "friction_hat_n", "s0_hat": "sigma0_hat_n_m",
+                 "s1_hat": "sigma1_hat_n_s_m", "s_hat": "sigma_hat_n_s_m"}
+TRUTH_SIGNALS = {"x_true": "position_m", "v_true": "velocity_m_s", "f_true": "friction_n",
+                 "sigma0": "sigma0_n_m", "sigma1": "sigma1_n_s_m", "sigma2": "sigma2_n_s_m"}
 #: the wire fields :func:`run_tables_to_signals` reads, per channel
 SIGNAL_FIELDS = {"sample": ["seq", "stamp_ns", "position_m", "pilot_current_a"],
-                 "state": ["sample_seq", "stamp_ns", "x_ref_m", "v_ref_m_s", "v_hat_m_s"],
-                 "truth": ["stamp_ns", "position_m", "velocity_m_s"]}
+                 "state": ["sample_seq", "stamp_ns", *STATE_SIGNALS.values()],
+                 "truth": ["stamp_ns", *TRUTH_SIGNALS.values()]}
 
 
 @dataclass(frozen=True)
@@ -29,22 +36,24 @@ class MetricOptions:
     dead_band_m: float = 50e-6  # centre dead band half width d (m)
     dwell_threshold_m_s: float = 1e-4  # |v| below this counts as stuck (m/s)
     settle_s: float = 2.0  # transient excluded from the error band (s)
+    estimate_settle_s: float = DEFAULT_ESTIMATE_SETTLE_S  # excluded from F̂_f − F_f (s)
 
 
 def run_tables_to_signals(state: pd.DataFrame, sample: pd.DataFrame,
                           truth: pd.DataFrame | None = None) -> pd.DataFrame:
-    """One row per answered sample, indexed by run time (s): x_ref, v_ref, x_meas, v_hat, the
-    measured pilot current (A) and, with ground truth, x_true and v_true."""
+    """One row per answered sample, indexed by run time (s): the :data:`STATE_SIGNALS` (x_ref,
+    v_ref, v̂, the friction estimate and σ̂), x_meas, the measured pilot current (A) and, with
+    ground truth, the :data:`TRUTH_SIGNALS` (x_true, v_true, the true friction and σ)."""
     st = _unique(state, "sample_seq").set_index("stamp_ns")
-    out = pd.DataFrame({"x_ref": st["x_ref_m"], "v_ref": st["v_ref_m_s"],
-                        "v_hat": st["v_hat_m_s"]})
+    out = pd.DataFrame({col: st[f] for col, f in STATE_SIGNALS.items() if f in st})
     smp = _unique(sample, "seq").set_index("stamp_ns")
     out["x_meas"] = smp["position_m"]
     out["current"] = smp["pilot_current_a"]
     if truth is not None and len(truth):
         tr = _unique(truth, "stamp_ns").set_index("stamp_ns")
-        out["x_true"] = tr["position_m"]
-        out["v_true"] = tr["velocity_m_s"]
+        for col, f in TRUTH_SIGNALS.items():
+            if f in tr:
+                out[col] = tr[f]
     out = out.dropna(subset=["x_meas"]).sort_index()
     out.index = (out.index - out.index[0]) * 1e-9
     out.index.name = "t_s"
@@ -63,7 +72,10 @@ def _unique(table: pd.DataFrame, key: str) -> pd.DataFrame:
 def run_metrics(signals: pd.DataFrame, opts: MetricOptions = MetricOptions()) -> dict[str, Any]:
     """The comparison figures of one run: on the true position where there is ground truth
     (``error_*``, ``dead_zone_*``, ``reversal_*``), and on the measured position
-    (``measured_*``). Without ground truth the unprefixed keys are the measured ones."""
+    (``measured_*``). Without ground truth the unprefixed keys are the measured ones. The
+    friction estimation's figures (:func:`~analysis.metrics.summarise_friction_estimate`:
+    ``friction_estimate_*``, ``sigma*_hat_ratio``) are in neither variant: the law's
+    estimate against the bench's truth, None without one of them."""
     kw = dict(dead_band_m=opts.dead_band_m, dwell_threshold_m_s=opts.dwell_threshold_m_s,
               settle_s=opts.settle_s, v_ref=signals["v_ref"], current_a=signals.get("current"))
     measured = summarise(signals["x_ref"], signals["x_meas"], v_hat=signals["v_hat"], **kw)
@@ -71,7 +83,24 @@ def run_metrics(signals: pd.DataFrame, opts: MetricOptions = MetricOptions()) ->
     main = summarise(signals["x_ref"], signals["x_true"], v_hat=signals["v_true"], **kw) \
         if has_truth else measured
     return {**main, "ground_truth": bool(has_truth),
-            **{f"measured_{k}": v for k, v in measured.items()}}
+            **{f"measured_{k}": v for k, v in measured.items()},
+            **_estimation(signals, opts, has_truth)}
+
+
+def _estimation(signals: pd.DataFrame, opts: MetricOptions, has_truth: bool) -> dict[str, Any]:
+    """The friction estimation's figures (F̂_f against the truth; final σ̂ over the true σ)."""
+    last = signals.iloc[-1]
+
+    def final(*cols: str) -> tuple[float, ...]:
+        return tuple(float(last.get(c, math.nan)) for c in cols)
+
+    nan = pd.Series(math.nan, index=signals.index)
+    return summarise_friction_estimate(
+        signals["x_ref"], signals["v_ref"], signals.get("f_hat", nan),
+        signals["f_true"] if has_truth and "f_true" in signals else None,
+        dead_band_m=opts.dead_band_m, estimates=final("s0_hat", "s1_hat", "s_hat"),
+        truth=final("sigma0", "sigma1", "sigma2") if has_truth else (math.nan,) * 3,
+        settle_s=opts.estimate_settle_s)
 
 
 def json_safe(value: Any) -> Any:

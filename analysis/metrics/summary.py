@@ -10,6 +10,7 @@ import pandas as pd
 
 from .band import DEFAULT_SETTLE_S, error_band
 from .dead_zone import dead_zone_lag
+from .friction_estimate import DEFAULT_ESTIMATE_SETTLE_S, friction_estimation
 from .health import event_counts, sample_gaps
 from .reversal import DEFAULT_MIN_SPACING_S, reversal_dwell
 from .sliding import sliding_quality
@@ -68,6 +69,24 @@ def _sliding(x_ref: pd.Series, v_ref: pd.Series, x_m: pd.Series, v_m: pd.Series,
             "chatter_amplitude_m": _json(sq.chatter_amplitude_m),
             "chatter_rms_m": _json(sq.chatter_rms_m),
             "current_ripple_a": _json(sq.current_ripple_a)}
+
+
+def summarise_friction_estimate(x_ref: pd.Series, v_ref: pd.Series, f_hat: pd.Series,
+                                f_true: pd.Series | None = None, *, dead_band_m: float,
+                                estimates: tuple[float, float, float] = (math.nan,) * 3,
+                                truth: tuple[float, float, float] = (math.nan,) * 3,
+                                settle_s: float = DEFAULT_ESTIMATE_SETTLE_S) -> dict[str, Any]:
+    """The friction estimation (:func:`~.friction_estimate.friction_estimation`: F̂_f against
+    the true friction over the sliding samples after ``settle_s``, final σ̂ over the truth) as a
+    flat dict; the centre band is the dead band ``dead_band_m``."""
+    fe = friction_estimation(x_ref, v_ref, f_hat, f_true, estimates=estimates, truth=truth,
+                             centre_band_m=dead_band_m, settle_s=settle_s)
+    return {"friction_estimate_n_samples": fe.n_samples,
+            "friction_estimate_error_rms_n": _json(fe.error_rms_n),
+            "friction_estimate_error_mean_n": _json(fe.error_mean_n),
+            "sigma0_hat_ratio": _json(fe.sigma0_ratio),
+            "sigma1_hat_ratio": _json(fe.sigma1_ratio),
+            "sigma_hat_ratio": _json(fe.sigma_ratio)}
 
 
 def summarise_health(samples: pd.DataFrame | None = None, events: pd.DataFrame | None = None,

@@ -47,7 +47,7 @@ def synthetic_run(law: str = "adaptive", seed: int = 0, n: int = 4000,
         "x_hat_m": x_meas, "v_hat_m_s": v_true, "v_hat_var": 1e-10, "error_m": x_meas - x_ref,
         "eps_m_s": 0.0, "z0_hat_m": 0.0, "z1_hat_m": 0.0, "sigma0_hat_n_m": 1e6 * (1 - decay),
         "sigma1_hat_n_s_m": 2e3 * (1 - decay), "sigma_hat_n_s_m": 1e3 * (1 - decay),
-        "force_n": 0.0, "current_a": 0.1, "compute_us": 20.0, "law": LAW_CODES[law]})[keep]
+        "friction_hat_n": 1.0 + 0.5 * decay, "force_n": 0.0, "current_a": 0.1, "compute_us": 20.0, "law": LAW_CODES[law]})[keep]
     truth = pd.DataFrame({"stamp_ns": stamp, "position_m": x_true, "velocity_m_s": v_true,
                           **{f: 1.0 for f in SimTruth._fields[3:]}})
     event = pd.DataFrame([BenchEvent(int(stamp[k]), k, j + 1, 0.0, EventKind.DEADLINE_MISS,
