@@ -1,8 +1,11 @@
 """Friction estimation: the law's friction estimate F̂_f against the simulated bench's truth.
 
-* ``friction_estimate_error_rms_n`` / ``_mean_n``: RMS and mean of F̂_f − F_f over the sliding
-  samples (:func:`~.sliding.sliding_mask`) after ``settle_s`` (the estimates' convergence,
-  10 s by default, not the position error's settling window);
+* ``friction_estimate_error_rms_n``: RMS of F̂_f − F_f over the sliding samples
+  (:func:`~.sliding.sliding_mask`) after ``settle_s`` (the estimates' convergence, 10 s by
+  default, not the position error's settling window);
+* ``friction_estimate_error_mean_n``: the mean of (F̂_f − F_f)·sign(v_ref) there, the
+  estimate's excess in the direction of motion (> 0: over-compensation); signed F̂_f − F_f
+  would cancel between the two directions;
 * ``sigma0_hat_ratio``, ``sigma1_hat_ratio``, ``sigma_hat_ratio``: the adaptive law's final
   estimates over the bench's true parameters, σ̂0/σ0, σ̂1/σ1 and σ̂/(σ1 + σ2) (σ̂ multiplies
   v_r in u, so it estimates the bristle damping and the viscous friction together; see
@@ -57,9 +60,10 @@ def friction_estimation(x_ref: pd.Series, v_ref: pd.Series, f_hat: pd.Series,
 def friction_estimate_error(x_ref: pd.Series, v_ref: pd.Series, f_hat: pd.Series,
                             f_true: pd.Series, *, centre_band_m: float, settle_s: float,
                             v_min_m_s: float = DEFAULT_V_MIN_M_S) -> tuple[int, float, float]:
-    """(sliding samples, RMS (N), mean (N)) of ``f_hat`` − ``f_true`` over the sliding samples
-    after ``settle_s``; NaN figures if there are none or ``f_hat`` is NaN throughout (no
-    friction model). All series share one time index (s)."""
+    """(sliding samples, RMS of ``f_hat`` − ``f_true`` (N), mean of (``f_hat`` − ``f_true``)·
+    sign(``v_ref``) (N)) over the sliding samples after ``settle_s``; NaN figures if there are
+    none or ``f_hat`` is NaN throughout (no friction model). All series share one time index
+    (s)."""
     t, s = unpack(x_ref=x_ref, v_ref=v_ref, f_hat=f_hat, f_true=f_true)
     nan = float("nan")
     if np.isnan(s["f_hat"]).all():
@@ -75,7 +79,7 @@ def friction_estimate_error(x_ref: pd.Series, v_ref: pd.Series, f_hat: pd.Series
     if n == 0:
         return 0, nan, nan
     d = s["f_hat"][mask] - s["f_true"][mask]
-    return n, float(np.sqrt(np.mean(d * d))), float(d.mean())
+    return n, float(np.sqrt(np.mean(d * d))), float(np.mean(d * np.sign(s["v_ref"][mask])))
 
 
 def final_ratios(s0_hat: float, s1_hat: float, s_hat: float, sigma0: float, sigma1: float,

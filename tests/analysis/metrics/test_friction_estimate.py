@@ -16,25 +16,25 @@ A, P, D = 7.5e-3, 20.0, 50e-6  # the paper sine (m, s), the centre band (m)
 TRUTH = (3.0e6, 700.0, 550.0)  # σ0 (N/m), σ1, σ2 (N·s/m)
 
 
-def _case(offset_n: float, ripple_n: float, duration_s: float = 40.0):
-    """The paper sine and a friction ±120 N against the motion, its estimate off by
-    ``offset_n`` plus a ``ripple_n`` sine at 37 Hz."""
+def _case(excess_n: float, ripple_n: float, duration_s: float = 40.0):
+    """The paper sine and a friction ±120 N against the motion, its estimate ``excess_n``
+    larger in magnitude plus a ``ripple_n`` sine at 37 Hz."""
     t = time(duration_s)
     w = 2 * np.pi / P
     x_ref, v_ref = A * np.sin(w * t), A * w * np.cos(w * t)
     f_true = 120.0 * np.tanh(v_ref / 1e-4)
-    f_hat = f_true + offset_n + ripple_n * np.sin(2 * np.pi * 37.0 * t)
+    f_hat = f_true * (1.0 + excess_n / 120.0) + ripple_n * np.sin(2 * np.pi * 37.0 * t)
     return t, series(t, x_ref), series(t, v_ref), series(t, f_hat), series(t, f_true)
 
 
-def test_offset_and_ripple_give_rms_and_mean_over_the_sliding_samples_after_10_s() -> None:
+def test_excess_and_ripple_give_rms_and_mean_over_the_sliding_samples_after_10_s() -> None:
     t, x_ref, v_ref, f_hat, f_true = _case(5.0, 4.0)
     fe = friction_estimation(x_ref, v_ref, f_hat, f_true, estimates=(1.5e6, 700.0, 1250.0),
                              truth=TRUTH, centre_band_m=D)
     mask = sliding_mask(t, x_ref.to_numpy(), v_ref.to_numpy(), settle_s=10.0, v_min_m_s=1e-3,
                         centre_band_m=D)
     assert fe.n_samples == int(mask.sum()) and t[mask].min() >= 10.0
-    assert fe.error_mean_n == pytest.approx(5.0, abs=0.05)  # the ripple averages out
+    assert fe.error_mean_n == pytest.approx(5.0, abs=0.05)  # both directions; ripple out
     assert fe.error_rms_n == pytest.approx(math.sqrt(5.0 ** 2 + 4.0 ** 2 / 2), rel=0.01)
     assert (fe.sigma0_ratio, fe.sigma1_ratio, fe.sigma_ratio) == pytest.approx((0.5, 1.0, 1.0))
 
