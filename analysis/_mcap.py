@@ -220,10 +220,12 @@ def metadata(body) -> tuple[str, dict[str, str]]:
     return name, string_map(body, pos)[0]
 
 
-def schema(body) -> tuple[int, str, str]:
-    """(id, name, encoding) of a Schema record."""
+def schema(body) -> tuple[int, str, str, bytes]:
+    """(id, name, encoding, data) of a Schema record."""
     name, pos = string(body, 2)
-    return int.from_bytes(body[:2], "little"), name, string(body, pos)[0]
+    encoding, pos = string(body, pos)
+    n = int.from_bytes(body[pos:pos + 4], "little")
+    return int.from_bytes(body[:2], "little"), name, encoding, bytes(body[pos + 4:pos + 4 + n])
 
 
 def channel(body) -> tuple[int, int, str, str]:

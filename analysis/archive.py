@@ -42,7 +42,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from daq.wire import COMMAND, EVENT, SAMPLE, STATE, TRUTH, BenchKeys, Codec
+from daq.wire import COMMAND, EVENT, LEGACY, SAMPLE, STATE, TRUTH, BenchKeys, Codec
 from daq.wire.archive import RECORDER_METADATA, RUN_METADATA
 from daq.wire.cdr import CDR_LE_HEADER, MESSAGE_ENCODING, field_types
 from daq.wire.keys import PREFIX
@@ -345,8 +345,8 @@ class _Reader:
     # -- records --------------------------------------------------------------------------
     def _record(self, op: int, body: bytes) -> None:
         if op == m.OP_SCHEMA:
-            sid, name, encoding = m.schema(body)
-            self.schemas[sid] = (name, encoding)
+            sid, name, encoding, data = m.schema(body)
+            self.schemas[sid] = (name, encoding, data)
         elif op == m.OP_CHANNEL:
             cid, sid, topic, encoding = m.channel(body)
             if cid not in self.channels:
@@ -403,7 +403,8 @@ class _Reader:
                                  f"{MESSAGE_ENCODING} {codec.schema_name}")
             return None
         self.bench_id = keys.bench_id
-        fields = self._fields_of(name)
+        codec = recorded_codec(codec, schema[2])
+        fields = [f for f in self._fields_of(name) if f in codec.cls._fields]
         if codec.has_string:
             self.slot_of[cid] = m.IN_PYTHON
         else:
@@ -435,18 +436,43 @@ class _Reader:
             rows = [r for ch in mine for r in ch.rows]
             return pd.DataFrame.from_records(rows, columns=list(codec.cls._fields))[fields]
         slot = _FIXED.index(name)
+        dtype = record_dtype(codec)
         if self.slots.dtypes[slot] is None:
-            dtype = record_dtype(codec)
             return pd.DataFrame({f: np.empty(0, dtype[f]) for f in fields})
         topic = mine[0].topic if mine else name
+        version = int(self.slots.versions[slot])
         for reason, n in zip(("payload size differs from the codec's",
-                              f"not CDR wire version {codec.version}, the one this software "
-                              "reads: recorded by another valvebench version?"),
+                              f"not CDR wire version {version}, the version of this channel's "
+                              "schema: recorded by another valvebench version?"),
                              self.slots.bad[slot]):
             if n:
                 self.warnings.append(f"{self.path}: {topic}: {n} message(s) skipped "
                                      f"({reason})")
-        return pd.DataFrame(self.slots.arrays(slot), copy=False)
+        columns = self.slots.arrays(slot)
+        n = len(next(iter(columns.values()))) if columns else 0
+        return pd.DataFrame({f: columns[f] if f in columns else np.full(n, np.nan, dtype[f])
+                             for f in fields}, copy=False)
+
+
+def schema_fields(data: bytes) -> tuple[str, ...]:
+    """The field names of a ros2msg schema text (``type name  # comment`` lines)."""
+    names = []
+    for line in data.decode(errors="replace").splitlines():
+        words = line.split("#", 1)[0].split()
+        if len(words) >= 2 and "=" not in words[1]:
+            names.append(words[1])
+    return tuple(names)
+
+
+def recorded_codec(codec: Codec, schema_data: bytes) -> Codec:
+    """The codec of the wire version an archive's schema describes: ``codec`` itself, or one of
+    its older versions (daq.wire.LEGACY) whose fields the schema lists; else ``codec`` (its
+    messages are then counted as of another version)."""
+    recorded = schema_fields(schema_data)
+    for c in (codec, *LEGACY.get(codec.schema_name, ())):
+        if recorded == ("version", *c.cls._fields):
+            return c
+    return codec
 
 
 def _drop(ch: _Channel, reason: str, n: int) -> None:

@@ -8,6 +8,7 @@ from .keys import DEFAULT_BENCH_ID, BenchKeys
 from .messages import (
     COMMAND,
     EVENT,
+    LEGACY,
     STATE,
     SAMPLE,
     TRUTH,
@@ -25,7 +26,7 @@ from .messages import (
 
 __all__ = [
     "MESSAGE_ENCODING", "SCHEMA_ENCODING", "Codec", "CodecError", "DEFAULT_BENCH_ID",
-    "BenchKeys", "COMMAND", "EVENT", "SAMPLE", "STATE", "TRUTH", "AmplifierCommand",
+    "BenchKeys", "COMMAND", "EVENT", "LEGACY", "SAMPLE", "STATE", "TRUTH", "AmplifierCommand",
     "BadFrame", "ControlLaw", "ControllerState",
     "BenchEvent", "BenchSample", "BenchStatus", "EventKind", "RejectReason", "SimTruth",
     "codec_for_key",

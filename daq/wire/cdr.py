@@ -88,12 +88,24 @@ class Codec(Generic[M]):
         fixed = fields[:-1] if self.has_string else fields
         self._struct = struct.Struct(_struct_format(fixed))
         self._n_fixed = len(fixed)
+        self._doc = doc
         doc = {"version": "wire format version of this message", **(doc or {})}
         self.schema = "".join(
             f"{kind} {name}" + (f"  # {doc[name]}" if name in doc else "") + "\n"
             for name, kind in [("version", "uint8"), *fields]
         ).encode()
         self._make = cls._make
+
+    def without(self, fields: tuple[str, ...], version: int) -> "Codec":
+        """The codec of an older wire version of this message: the same layout but ``fields``
+        (which that version did not have yet). For reading old archives."""
+        hints = typing.get_type_hints(self.cls, include_extras=True)
+        missing = [f for f in fields if f not in hints]
+        if missing:
+            raise ValueError(f"{self.cls.__name__} has no field(s) {missing}")
+        cls = NamedTuple(f"{self.cls.__name__}V{version}",  # type: ignore[misc]
+                         [(f, hints[f]) for f in self.cls._fields if f not in fields])
+        return Codec(cls, self.schema_name, version, self._doc)
 
     def encode(self, msg: M) -> bytes:
         """CDR bytes of ``msg`` (encapsulation header included)."""

@@ -165,3 +165,7 @@ EVENT = Codec(BenchEvent, f"{SCHEMA_PACKAGE}/BenchEvent", version=1,
 TRUTH = Codec(SimTruth, f"{SCHEMA_PACKAGE}/SimTruth", version=1)
 STATE = Codec(ControllerState, f"{SCHEMA_PACKAGE}/ControllerState", version=2,
               doc={"law": "ControlLaw: 1 PID, 2 PID + LuGre feed-forward, 3 adaptive LuGre, 4 identification PID"})
+#: Older wire versions the archive readers still read, newest first: fields they lack are NaN.
+LEGACY: dict[str, tuple[Codec, ...]] = {
+    STATE.schema_name: (STATE.without(("friction_hat_n",), version=1),),
+}

@@ -4,7 +4,6 @@ official reader; damaged and foreign files."""
 from __future__ import annotations
 
 import json
-import typing
 from pathlib import Path
 
 import numpy as np
@@ -18,10 +17,9 @@ from mcap.writer import CompressionType, Writer
 from analysis import archive
 from analysis.archive import ArchiveError, peek_metadata, read_run, record_dtype
 from daq.recorder import ArchiveWriter, WriterOptions
-from daq.wire import (EVENT, SAMPLE, STATE, TRUTH, BenchEvent, BenchKeys, BenchSample,
+from daq.wire import (EVENT, LEGACY, SAMPLE, STATE, TRUTH, BenchEvent, BenchKeys, BenchSample,
                       ControllerState, SimTruth)
 from daq.wire.archive import JSON_SCHEMA, RECORDER_METADATA, RUN_METADATA
-from daq.wire.cdr import Codec
 
 KEYS = BenchKeys("rig-7")
 CODECS = {KEYS.sample: SAMPLE, KEYS.state: STATE, KEYS.truth: TRUTH, KEYS.event: EVENT}
@@ -440,14 +438,25 @@ def test_any_one_flipped_byte_loses_at_most_the_chunk_that_holds_it(tmp_path, re
             assert run.damaged_chunks == 1, byte
 
 
-def test_states_of_an_older_wire_version_are_skipped_saying_so(tmp_path, monkeypatch):
-    """An archive recorded before ControllerState version 2 (no ``friction_hat_n``): its
-    states are skipped with a warning naming the version, the rest is read."""
-    hints = typing.get_type_hints(ControllerState, include_extras=True)
-    old = typing.NamedTuple("StateV1", [(n, t) for n, t in hints.items() if n != "friction_hat_n"])
-    monkeypatch.setitem(CODECS, KEYS.state, Codec(old, STATE.schema_name, version=1))
-    msgs = [(k, old(*m[:14], *m[15:]) if k == KEYS.state else m) for k, m in messages(50)]
+def test_states_of_an_older_wire_version_still_read(tmp_path, monkeypatch):
+    """An archive recorded before ControllerState version 2 (no ``friction_hat_n``, its schema
+    says so): its states read, the missing field NaN, everything else as recorded."""
+    (v1,) = LEGACY[STATE.schema_name]
+    monkeypatch.setitem(CODECS, KEYS.state, v1)
+    msgs = [(k, v1.cls(*(getattr(m, f) for f in v1.cls._fields)) if k == KEYS.state else m)
+            for k, m in messages(50)]
     run = read_run(write_archive(tmp_path / "v1.mcap", msgs))
-    assert len(run.tables["state"]) == 0 and len(run.tables["sample"]) == 50
-    (warning,) = run.warnings
-    assert "50 message(s) skipped" in warning and f"wire version {STATE.version}" in warning
+    states = run.tables["state"]
+    assert run.warnings == [] and len(states) == 50 and len(run.tables["sample"]) == 50
+    assert list(states.columns) == list(STATE.cls._fields)
+    assert states["friction_hat_n"].isna().all()
+    sent = [m for k, m in msgs if k == KEYS.state]
+    assert states["force_n"].tolist() == [m.force_n for m in sent]
+    assert states["law"].tolist() == [m.law for m in sent]
+
+
+def test_a_schema_of_no_known_version_reads_as_the_current_one():
+    fields = archive.schema_fields(b"uint8 version\nfloat64 a  # N\nuint8 B_C=1\nint32 b\n")
+    assert fields == ("version", "a", "b")
+    assert archive.recorded_codec(STATE, b"uint8 version\nfloat64 x\n") is STATE
+    assert archive.recorded_codec(STATE, STATE.schema) is STATE
