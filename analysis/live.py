@@ -24,7 +24,8 @@ import zenoh
 from daq.service_cli import add_bench_arguments
 from daq.shutdown import stop_on_signals
 from daq.wire import STATE, TRUTH, BenchKeys, CodecError
-from daq.zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, open_session, zenoh_config
+from daq.zconf import (EMBEDDED_ENDPOINT, add_zenoh_arguments, encoding, open_session,
+                       zenoh_config)
 
 from analysis.metrics import MetricsError
 from analysis.run import STATE_SIGNALS, TRUTH_SIGNALS, MetricOptions, json_safe, run_metrics
@@ -134,7 +135,7 @@ def run(args: argparse.Namespace) -> int:
     stop = stop_on_signals()
     conf = zenoh_config(args, default_connect=[EMBEDDED_ENDPOINT])
     with open_session(conf, args.config) as session:
-        pub = session.declare_publisher(keys.metrics)
+        pub = session.declare_publisher(keys.metrics, encoding=encoding())
         live = LiveAnalysis(lambda m: pub.put(json.dumps(json_safe(m))),
                             args.window, MetricOptions(args.dead_band, args.dwell_threshold))
         subs = [session.declare_subscriber(keys.state, decoding(STATE, live.on_state)),

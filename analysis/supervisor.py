@@ -33,7 +33,8 @@ from daq.shutdown import stop_on_signals
 from daq.wire import BenchKeys
 
 from analysis.pipeline import stop_process
-from daq.zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, open_session, zenoh_config
+from daq.zconf import (EMBEDDED_ENDPOINT, add_zenoh_arguments, encoding, open_session,
+                       zenoh_config)
 
 log = logging.getLogger("supervisor")
 _NAME = re.compile(r"^[A-Za-z0-9_.-]+$")
@@ -206,7 +207,7 @@ def _answering(handler, threaded: bool = False):
             request = json.loads(raw) if raw.strip() else {}
             if not isinstance(request, dict):
                 raise RunRequestError("payload must be a JSON object")
-            q.reply(q.key_expr, json.dumps(handler(request), default=str))
+            q.reply(q.key_expr, json.dumps(handler(request), default=str), encoding=encoding())
         except (ValueError, OSError) as err:
             q.reply_err(json.dumps({"error": str(err)}))
         except Exception as err:  # a request never kills the supervisor  # noqa: BLE001

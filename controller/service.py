@@ -25,6 +25,7 @@ from typing import Any
 import zenoh
 
 from daq.wire import COMMAND, SAMPLE, STATE, BenchKeys, BenchStatus, CodecError
+from daq.zconf import encoding
 
 from controller.loop import ControlLoop
 
@@ -54,16 +55,17 @@ class ControllerService:
 
     def start(self) -> "ControllerService":
         s, k = self.session, self.keys
-        self._command = s.declare_publisher(k.command, express=True,
+        self._command = s.declare_publisher(k.command, express=True, encoding=encoding(COMMAND),
                                             priority=zenoh.Priority.REAL_TIME,
                                             congestion_control=zenoh.CongestionControl.BLOCK)
-        self._state = s.declare_publisher(k.state, congestion_control=zenoh.CongestionControl.BLOCK)
+        self._state = s.declare_publisher(k.state, encoding=encoding(STATE),
+                                          congestion_control=zenoh.CongestionControl.BLOCK)
         self._publishers = [self._command, self._state]
         self._declared = [s.declare_subscriber(k.sample, self._on_sample),
                           s.declare_queryable(k.run, self._on_run_query),
                           s.liveliness().declare_subscriber(k.alive("daq"), self._on_daq_token),
                           s.liveliness().declare_token(k.alive("controller"))]
-        s.put(k.run, self.descriptor)
+        s.put(k.run, self.descriptor, encoding=encoding())
         return self
 
     def _on_daq_token(self, token: zenoh.Sample) -> None:
@@ -87,7 +89,7 @@ class ControllerService:
                     extra={"last_sample": old.last_sample, "first_sample": seq})
 
     def _on_run_query(self, query: zenoh.Query) -> None:
-        query.reply(self.keys.run, self.descriptor)
+        query.reply(self.keys.run, self.descriptor, encoding=encoding())
 
     def close(self) -> None:
         """Undeclare everything; the publishers last, under the lock, once no sample callback

@@ -49,6 +49,7 @@ from .events import EventSink
 from .realtime import fifo_priority
 from .wire import COMMAND, EVENT, SAMPLE, TRUTH, BenchKeys, CodecError
 from .wire.messages import BenchSample, EventKind, RejectReason
+from .zconf import encoding
 
 log = logging.getLogger(__name__)
 
@@ -96,10 +97,10 @@ class DaqService:
         s, k = self.session, self.keys
         # BLOCK, not DROP: the real-time queue holds one express batch, and DROP loses samples
         # whenever a subscriber's thread waits for the GIL for a millisecond (measured).
-        self._samples = s.declare_publisher(k.sample, express=True,
+        self._samples = s.declare_publisher(k.sample, express=True, encoding=encoding(SAMPLE),
                                             priority=zenoh.Priority.REAL_TIME,
                                             congestion_control=zenoh.CongestionControl.BLOCK)
-        self._event_pub = s.declare_publisher(k.event)
+        self._event_pub = s.declare_publisher(k.event, encoding=encoding(EVENT))
         self._declared += [self._samples, self._event_pub,
                            s.declare_subscriber(k.command, zenoh.handlers.Callback(
                                self._on_command_sample, indirect=not self.inline)),
@@ -135,7 +136,7 @@ class DaqService:
         params = load_params(self.cfg.sim.params or None)
         make_plant(params).step(0.0, False, self.cfg.period_s)  # load the JIT code first
         plant = make_plant(params, seed=self.cfg.sim.seed)
-        truth = self.session.declare_publisher(self.keys.truth)
+        truth = self.session.declare_publisher(self.keys.truth, encoding=encoding(TRUTH))
         self._declared.append(truth)
         self.sim = SimBenchNode(open_sim_bus(self.cfg), plant, self.cfg.period_s,
                                 lockstep=self.cfg.sim.mode == "lockstep",
@@ -326,10 +327,10 @@ class DaqService:
             return
         by = str(request.get("by", "remote operator"))
         self.disarm(by) if action == "disarm" else self.arm(by)
-        query.reply(query.key_expr, json.dumps(self.status()))
+        query.reply(query.key_expr, json.dumps(self.status()), encoding=encoding())
 
     def _on_status(self, query: zenoh.Query) -> None:
-        query.reply(query.key_expr, json.dumps(self.status()))
+        query.reply(query.key_expr, json.dumps(self.status()), encoding=encoding())
 
     def status(self) -> dict:
         """Counters and state, JSON-friendly (the ``daq/status`` queryable's answer)."""

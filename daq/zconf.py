@@ -26,12 +26,18 @@ from typing import Sequence
 import zenoh
 
 from .errors import ConfigError, DaqError, ZenohConnectError, ZenohStartError
+from .wire import ZENOH_JSON, Codec
 
 EMBEDDED_ENDPOINT = "tcp/127.0.0.1:7447"
 LOOPBACK_ANY_PORT = "tcp/127.0.0.1:0"
 #: a one-shot tool's bound on its wait for the router (bench, remote, run): a client config may
 #: say "wait forever", right for a service or the monitor, not for a command that should answer
 TOOL_CONNECT_S = 5.0
+
+
+def encoding(codec: "Codec | None" = None) -> zenoh.Encoding:
+    """The zenoh encoding of a put: ``codec``'s CDR with its schema name, or JSON for None."""
+    return zenoh.Encoding(codec.zenoh_encoding if codec is not None else ZENOH_JSON)
 
 
 def config_from_env() -> str | None:

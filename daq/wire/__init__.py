@@ -3,7 +3,7 @@
 This package depends on nothing else of valvebench; every service imports it.
 """
 
-from .cdr import MESSAGE_ENCODING, SCHEMA_ENCODING, Codec, CodecError
+from .cdr import MESSAGE_ENCODING, SCHEMA_ENCODING, ZENOH_JSON, Codec, CodecError
 from .keys import DEFAULT_BENCH_ID, BenchKeys
 from .messages import (
     COMMAND,
@@ -25,7 +25,7 @@ from .messages import (
 )
 
 __all__ = [
-    "MESSAGE_ENCODING", "SCHEMA_ENCODING", "Codec", "CodecError", "DEFAULT_BENCH_ID",
+    "MESSAGE_ENCODING", "SCHEMA_ENCODING", "ZENOH_JSON", "Codec", "CodecError", "DEFAULT_BENCH_ID",
     "BenchKeys", "COMMAND", "EVENT", "LEGACY", "SAMPLE", "STATE", "TRUTH", "AmplifierCommand",
     "BadFrame", "ControlLaw", "ControllerState",
     "BenchEvent", "BenchSample", "BenchStatus", "EventKind", "RejectReason", "SimTruth",

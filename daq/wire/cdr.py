@@ -45,6 +45,8 @@ MESSAGE_ENCODING = "cdr"
 SCHEMA_ENCODING = "ros2msg"
 
 M = TypeVar("M", bound=NamedTuple)
+ZENOH_CDR = "application/cdr"  # zenoh encoding of the CDR messages (with the schema name)
+ZENOH_JSON = "application/json"  # zenoh encoding of the JSON payloads (status, run, metrics)
 
 
 class CodecError(ValueError):
@@ -95,6 +97,11 @@ class Codec(Generic[M]):
             for name, kind in [("version", "uint8"), *fields]
         ).encode()
         self._make = cls._make
+
+    @property
+    def zenoh_encoding(self) -> str:
+        """The zenoh encoding of this message's puts: ``application/cdr;<schema name>``."""
+        return f"{ZENOH_CDR};{self.schema_name}"
 
     def without(self, fields: tuple[str, ...], version: int) -> "Codec":
         """The codec of an older wire version of this message: the same layout but ``fields``

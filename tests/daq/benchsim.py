@@ -45,12 +45,17 @@ class ScriptedBench:
 
 
 class Collector:
-    """Subscribes to a key and decodes every payload with ``codec``."""
+    """Subscribes to a key and decodes every payload with ``codec``; ``encodings`` is the set
+    of zenoh encodings the puts carried."""
 
     def __init__(self, session: zenoh.Session, key: str, codec):
         self.items: "queue.Queue" = queue.Queue()
-        self._sub = session.declare_subscriber(
-            key, lambda s: self.items.put(codec.decode(s.payload.to_bytes())))
+        self.encodings: set[str] = set()
+        self._sub = session.declare_subscriber(key, lambda s: self._take(s, codec))
+
+    def _take(self, sample: zenoh.Sample, codec) -> None:
+        self.encodings.add(str(sample.encoding))
+        self.items.put(codec.decode(sample.payload.to_bytes()))
 
     def get(self, timeout: float = 2.0):
         return self.items.get(timeout=timeout)

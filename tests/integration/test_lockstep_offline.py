@@ -56,10 +56,14 @@ def collect_lockstep(law: str, channel: str) -> tuple:
             assert ctl.wait(timeout=RUN_S) == 0, ctl.stderr.read()
             # everything published has arrived: the last sample, its truth, every state
             last = query(client, keys.status, timeout_s=30.0)["latest_sample"]
+            (reply,) = client.get(keys.status, timeout=30.0)
+            assert str(reply.ok.encoding) == "application/json"
             states = _answered(ctl.stderr.read())
             assert wait_for(lambda: got["sample"].items.qsize() == last + 1
                             and got["truth"].items.qsize() >= last + 1
                             and got["state"].items.qsize() == states, READY_S)
+            for name, codec in (("sample", SAMPLE), ("state", STATE), ("truth", TRUTH)):
+                assert got[name].encodings == {f"application/cdr;{codec.schema_name}"}
             return tuple(got[n].drain(0) for n in ("sample", "state", "truth"))
     finally:
         for p in (ctl, daq):
