@@ -24,6 +24,8 @@ import numpy as np
 import zstandard
 from numba import njit
 
+from daq.wire.cdr import padded_length, padding_options
+
 MAGIC = b"\x89MCAP0\r\n"
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE = 0x01, 0x02, 0x03, 0x04, 0x05
 OP_CHUNK, OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_ATTACHMENT = 0x06, 0x07, 0x08, 0x09
@@ -310,14 +312,34 @@ def le(buf, p, width):
     return v
 
 
+padded_length_nb = njit(cache=True, nogil=True)(padded_length)
+padding_options_nb = njit(cache=True, nogil=True)(padding_options)
+
+
+@njit(cache=True, nogil=True)
+def payload_fits(buf, s, n, size):
+    """Whether the ``n``-byte payload at ``buf[s]`` is one of ``size`` bytes, as it is or
+    zero-padded to a multiple of 4 (:meth:`daq.wire.cdr.Codec.decode`'s rule)."""
+    if n == size:
+        return True
+    if not padded_length_nb(n, size):
+        return False
+    for k in range(size, n):
+        if buf[s + k] != 0:
+            return False
+    return True
+
+
 @njit(cache=True, nogil=True)
 def walk(buf, pos, header, slot_of, sizes, versions, rows, bad,
          b8, s8, o8, b4, s4, o4, b2, s2, o2, b1, s1, o1):
     """Walk the records of ``buf`` from ``pos``, copying every message of a channel with a
     slot (``slot_of[channel id]`` ≥ 0) into the blocks: for width N, block rows
     ``sN[slot, 0]``…``sN[slot, 1]`` get the N-byte fields at payload offsets ``oN[row]``, in
-    column ``rows[slot]``. A payload of the wrong size counts in ``bad[slot, 0]``, one whose
-    CDR header or version byte differs in ``bad[slot, 1]``. Message indexes are skipped.
+    column ``rows[slot]``. A payload of the wrong size (zero padding to a multiple of 4
+    bytes allowed) counts in ``bad[slot, 0]``, one whose CDR representation (``header``: its
+    two bytes), encapsulation options (a padding count only) or version byte differs in
+    ``bad[slot, 1]``. Message indexes are skipped.
 
     Returns (stop, pos, slot): STOP_END at the end of the records (``pos`` < size if the
     tail does not parse), STOP_RECORD at a record for Python (not a message, or a message
@@ -338,9 +360,10 @@ def walk(buf, pos, header, slot_of, sizes, versions, rows, bad,
                 return 1, pos, -1
             if slot >= 0:
                 s = pos + 31
-                if length - 22 != sizes[slot]:
+                if not payload_fits(buf, s, length - 22, sizes[slot]):
                     bad[slot, 0] += 1
-                elif le(buf, s, 4) != header or buf[s + 4] != versions[slot]:
+                elif (le(buf, s, 2) != header or not padding_options_nb(buf[s + 2], buf[s + 3])
+                      or buf[s + 4] != versions[slot]):
                     bad[slot, 1] += 1
                 else:
                     r = rows[slot]

@@ -10,7 +10,8 @@ than analysing them. So the file is read one top-level record at a time (:mod:`.
 * a numba kernel walks the chunk's records and copies the requested fields of every
   fixed-size payload straight into one column block per channel and field width, at the
   offsets of :func:`record_dtype` (the CDR layout of :mod:`daq.wire.cdr`), checking each
-  payload's size, CDR header and version byte. Blocks are sized from the summary's message
+  payload's size (zero padding to 4 bytes allowed), CDR header and version byte as the
+  codecs' ``decode`` does. Blocks are sized from the summary's message
   counts when there is a summary, else grown by doubling;
 * everything else (schemas, channels, metadata, the JSON run descriptor, events, which
   carry a string) goes through Python and the codecs' own ``decode``: those are few.
@@ -44,7 +45,7 @@ import pandas as pd
 
 from daq.wire import COMMAND, EVENT, SAMPLE, STATE, TRUTH, BenchKeys, Codec
 from daq.wire.archive import RECORDER_METADATA, RUN_METADATA
-from daq.wire.cdr import CDR_LE_HEADER, MESSAGE_ENCODING, field_types
+from daq.wire.cdr import CDR_LE, MESSAGE_ENCODING, field_types
 from daq.wire.keys import PREFIX
 
 from . import _mcap as m
@@ -55,7 +56,7 @@ DEFAULT_CHANNELS = ("sample", "state", "truth", "event")
 _FIXED = tuple(n for n, c in CODECS.items() if not c.has_string)  # kernel slots, in order
 _NUMPY = {"bool": "?", "uint8": "u1", "uint16": "<u2", "uint32": "<u4", "uint64": "<u8",
           "int64": "<i8", "float64": "<f8"}
-_HEADER = int.from_bytes(CDR_LE_HEADER, "little")
+_HEADER = int.from_bytes(CDR_LE, "little")  # the representation identifier
 _BATCH = 1 << 20  # bytes of decompressed records per pool task
 _AHEAD = 4  # batches being decompressed ahead of the reader
 _THREADS = 2  # decompressing; the calling thread walks the chunks meanwhile

@@ -11,6 +11,11 @@ primitive aliases below. From that single definition this module derives
 The wire format starts every message with a ``uint8 version`` field that the Python tuple does
 not carry: the codec writes its own version and refuses payloads of another one.
 
+Decoding accepts what other DDS stacks send (XTypes 1.3, 7.6.3.1.2): encapsulation options
+whose two low bits give a padding count (eProsima Fast CDR sets them), and up to
+:data:`MAX_PADDING` zero bytes after the last field that bring the payload to a multiple of
+4 bytes (RTPS pads serialized data so). Anything else after the last field is refused.
+
 Only flat messages are supported: primitives, plus at most one ``string`` as the last field.
 That keeps encode + decode of a sample to one ``struct`` call each.
 """
@@ -40,7 +45,9 @@ _PRIMITIVES = {
     "int64": ("q", 8),
     "float64": ("d", 8),
 }
-CDR_LE_HEADER = b"\x00\x01\x00\x00"
+CDR_LE_HEADER = b"\x00\x01\x00\x00"  # representation CDR_LE, options 0 (what encode writes)
+CDR_LE = CDR_LE_HEADER[:2]  # the representation identifier decode requires
+MAX_PADDING = 3  # zero bytes decode accepts after the last field, to a 4-byte boundary
 MESSAGE_ENCODING = "cdr"
 SCHEMA_ENCODING = "ros2msg"
 
@@ -110,19 +117,37 @@ class Codec(Generic[M]):
             values = self._struct.unpack_from(data)
         except struct.error as err:
             raise CodecError(f"{self.cls.__name__}: {len(data)} bytes is too short") from err
-        if values[0] != CDR_LE_HEADER:
-            raise CodecError(f"{self.cls.__name__}: not little-endian CDR ({values[0]!r})")
-        if values[1] != self.version:
-            raise CodecError(
-                f"{self.cls.__name__}: wire version {values[1]}, this software reads {self.version}")
+        self._check_header(values[0], values[1])
         if not self.has_string:
-            if len(data) != self._struct.size:
-                raise CodecError(
-                    f"{self.cls.__name__}: {len(data)} bytes, expected {self._struct.size}")
+            self._check_end(data, self._struct.size)
             return self._make(values[2:])
-        return self._make(values[2:] + (self._decode_text(data),))
+        text, end = self._decode_text(data)
+        self._check_end(data, end)
+        return self._make(values[2:] + (text,))
 
-    def _decode_text(self, data: Any) -> str:
+    def _check_header(self, encapsulation: bytes, version: int) -> None:
+        if encapsulation[:2] != CDR_LE:
+            raise CodecError(f"{self.cls.__name__}: not little-endian CDR ({encapsulation!r})")
+        if not padding_options(*encapsulation[2:]):
+            raise CodecError(f"{self.cls.__name__}: unsupported encapsulation options "
+                             f"{encapsulation[2:].hex()} (only a padding count)")
+        if version != self.version:
+            raise CodecError(
+                f"{self.cls.__name__}: wire version {version}, this software reads {self.version}")
+
+    def _check_end(self, data: Any, end: int) -> None:
+        """``data`` ends at ``end`` (the end of the last field), or is padded from there."""
+        if len(data) == end:
+            return
+        if not padded_length(len(data), end):
+            padded = f" or {end - end % 4 + 4} padded" if end % 4 else ""
+            raise CodecError(f"{self.cls.__name__}: {len(data)} bytes, expected {end}{padded}")
+        if any(bytes(data[end:])):
+            raise CodecError(f"{self.cls.__name__}: {len(data) - end} bytes after the last "
+                             "field are not zero padding")
+
+    def _decode_text(self, data: Any) -> tuple[str, int]:
+        """The trailing string field and where it ends."""
         start = self._struct.size + (-(self._struct.size - 4) % 4)
         try:
             (length,) = struct.unpack_from("<I", data, start)
@@ -132,6 +157,18 @@ class Codec(Generic[M]):
         if length == 0 or len(raw) != length or raw[-1] != 0:
             raise CodecError(f"{self.cls.__name__}: malformed string field")
         try:
-            return raw[:-1].decode()
+            return raw[:-1].decode(), start + 4 + length
         except UnicodeDecodeError as err:
             raise CodecError(f"{self.cls.__name__}: string field is not UTF-8") from err
+
+
+def padding_options(first: int, second: int) -> bool:
+    """Whether the two encapsulation option bytes carry nothing but a padding count (XTypes
+    1.3: its two low bits). Plain integer code: analysis/_mcap.py compiles it with numba."""
+    return first == 0 and second <= MAX_PADDING
+
+
+def padded_length(size: int, end: int) -> bool:
+    """Whether a payload of ``size`` bytes is one whose fields end at ``end``, padded to a
+    multiple of 4 bytes (padding content unchecked; compiled by analysis/_mcap.py too)."""
+    return end < size <= end + MAX_PADDING and size % 4 == 0

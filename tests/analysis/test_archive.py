@@ -21,6 +21,8 @@ from daq.wire import (EVENT, SAMPLE, STATE, TRUTH, BenchEvent, BenchKeys, BenchS
                       ControllerState, SimTruth)
 from daq.wire.archive import JSON_SCHEMA, RECORDER_METADATA, RUN_METADATA
 
+from ..daq.foreign_cdr import fastcdr_payloads
+
 KEYS = BenchKeys("rig-7")
 CODECS = {KEYS.sample: SAMPLE, KEYS.state: STATE, KEYS.truth: TRUTH, KEYS.event: EVENT}
 NAMES = {KEYS.sample: "sample", KEYS.state: "state", KEYS.truth: "truth", KEYS.event: "event"}
@@ -306,6 +308,34 @@ def test_wrong_version_messages_are_skipped_with_a_warning(tmp_path):
     run = read_run(path)
     assert run.tables["sample"]["seq"].tolist() == list(range(1, 20))
     assert len(run.warnings) == 1 and "1 message(s) skipped" in run.warnings[0]
+
+
+def test_padded_payloads_fast_cdr_wrote_are_read(tmp_path):
+    """Fast CDR's payloads (padding count in the options, zero-padded to 4 bytes), through
+    the kernel (fixed-size) and the codecs (events); padding that is not zeros, or a byte
+    too many, is refused."""
+    foreign = {c.schema_name: p for c, p in fastcdr_payloads()}
+    path = tmp_path / "padded.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f, chunk_size=4096)
+        w.start(profile="ros2", library="test")
+        for j, (key, codec) in enumerate(CODECS.items()):
+            cid = w.register_channel(key, "cdr", w.register_schema(codec.schema_name,
+                                                                   "ros2msg", codec.schema))
+            payload = foreign[codec.schema_name]
+            for i in range(10):
+                w.add_message(cid, 100 * j + i, payload, 100 * j + i)
+            bad = payload[:-1] + b"\x01" if payload[3] else payload + b"\x00"  # SimTruth: unpadded
+            w.add_message(cid, 100 * j + 50, bad, 100 * j + 50)
+        w.finish()
+    run = read_run(path)
+    for name, codec in (("sample", SAMPLE), ("state", STATE), ("truth", TRUTH),
+                        ("event", EVENT)):
+        decoded = codec.decode(foreign[codec.schema_name])
+        table = run.tables[name]
+        assert len(table) == 10, name
+        assert list(table.iloc[0]) == pytest.approx(list(decoded)), name
+    assert len(run.warnings) == 4 and all("1 message(s) skipped" in w for w in run.warnings)
 
 
 finite_or_not = st.floats(allow_nan=True, allow_infinity=True, width=64)

@@ -11,8 +11,10 @@ from hypothesis import strategies as st
 
 from daq import frames
 from daq.wire import COMMAND, EVENT, SAMPLE, STATE, TRUTH, BenchKeys, CodecError, codec_for_key
-from daq.wire.cdr import field_types
+from daq.wire.cdr import CDR_LE_HEADER, field_types
 from daq.wire.dbc import bench_database
+
+from .foreign_cdr import fastcdr_payloads
 
 PRIMITIVE = {
     "uint8": st.integers(0, 2**8 - 1), "uint16": st.integers(0, 2**16 - 1),
@@ -53,6 +55,40 @@ def test_bad_payloads_name_what_is_wrong():
     ev = EVENT.encode(EVENT.cls(1, 2, 3, 4.0, 5, 6, "x"))
     with pytest.raises(CodecError, match="string"):
         EVENT.decode(ev[:-1])
+
+
+@pytest.mark.parametrize("codec, payload", fastcdr_payloads(),
+                         ids=lambda x: getattr(x, "schema_name", ""))
+def test_payloads_fast_cdr_wrote_decode_with_their_padding(codec, payload):
+    """Fast CDR puts the padding count in the encapsulation options and RTPS delivers the
+    payload zero-padded to 4 bytes; the fields are the ones this codec writes."""
+    pad = payload[3]
+    assert len(payload) % 4 == 0 and payload[2] == 0 and pad <= 3
+    msg = codec.decode(payload)
+    assert codec.encode(msg) == CDR_LE_HEADER + payload[4:len(payload) - pad]
+    assert codec.decode(payload[:len(payload) - pad]) == msg  # the padding stripped
+
+
+def test_padding_is_zeros_to_a_4_byte_boundary_and_nothing_else():
+    padded = dict((c.cls.__name__, p) for c, p in fastcdr_payloads())["BenchSample"]
+    assert len(padded) == 72 and SAMPLE.decode(padded).seq == 7  # 70 bytes of fields
+    with pytest.raises(CodecError, match="71 bytes, expected 70 or 72 padded"):
+        SAMPLE.decode(padded[:71])  # not to a 4-byte boundary
+    with pytest.raises(CodecError, match="76 bytes, expected 70 or 72 padded"):
+        SAMPLE.decode(padded + b"\x00" * 4)  # oversize
+    with pytest.raises(CodecError, match="2 bytes after the last field are not zero padding"):
+        SAMPLE.decode(padded[:71] + b"\x01")
+    with pytest.raises(CodecError, match="encapsulation options 0100"):
+        SAMPLE.decode(padded[:2] + b"\x01\x00" + padded[4:])
+    with pytest.raises(CodecError, match="encapsulation options 0004"):
+        SAMPLE.decode(padded[:2] + b"\x00\x04" + padded[4:])
+    truth = TRUTH.encode(TRUTH.cls(*[0] * 15))  # fields end on a 4-byte boundary
+    with pytest.raises(CodecError, match=r"expected \d+$"):
+        TRUTH.decode(truth + b"\x00")
+    ev = EVENT.encode(EVENT.cls(1, 2, 3, 4.0, 5, 6, "xy"))  # the string ends at byte 55
+    assert len(ev) == 55 and EVENT.decode(ev + b"\x00").detail == "xy"
+    with pytest.raises(CodecError, match="60 bytes, expected 55 or 56 padded"):
+        EVENT.decode(ev + b"\x00" * 5)  # trailing bytes after a string: ignored before
 
 
 def test_cdr_layout_is_what_a_ros2_cdr_reader_expects():
