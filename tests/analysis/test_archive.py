@@ -4,6 +4,7 @@ official reader; damaged and foreign files."""
 from __future__ import annotations
 
 import json
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -14,8 +15,9 @@ from hypothesis import strategies as st
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
-from analysis import archive
+from analysis import _mcap, archive
 from analysis.archive import ArchiveError, peek_metadata, read_run, record_dtype
+from analysis.recover import recover
 from daq.recorder import ArchiveWriter, WriterOptions
 from daq.wire import (EVENT, SAMPLE, STATE, TRUTH, BenchEvent, BenchKeys, BenchSample,
                       ControllerState, SimTruth)
@@ -447,6 +449,80 @@ def test_unknown_record_types_are_skipped(tmp_path):
     for name in ("sample", "state", "truth", "event"):
         assert_same(run.tables[name], ref[name])
     assert len(run.tables["sample"]) == 100
+
+
+def samples_only(n: int) -> list[BenchSample]:
+    return [msg for key, msg in messages(n) if key == KEYS.sample]
+
+
+UNKNOWN = (raw_record(0x42, b"reserved for a later MCAP version")  # 0x01-0x7F: the spec's
+           + raw_record(0x80, b"\x00" * 17) + raw_record(0xFF, b""))  # 0x80-0xFF: extensions
+
+
+def official_with_unknown_records(path: Path, where: str) -> Path:
+    """300 samples written by mcap's own Writer, with :data:`UNKNOWN` twice ``where``: between
+    top-level records, inside a chunk (in its records: indexes and CRC stay right), or in the
+    summary section (before the footer, the summary CRC recomputed)."""
+    with open(path, "wb") as f:
+        w = Writer(f, chunk_size=2048, compression=CompressionType.ZSTD)
+        w.start(profile="ros2", library="test")
+        cid = w.register_channel(KEYS.sample, "cdr", w.register_schema(
+            SAMPLE.schema_name, "ros2msg", SAMPLE.schema))
+        for i, msg in enumerate(samples_only(300)):
+            if where != "summary" and i in (100, 200):
+                builder = (w._Writer__chunk_builder.record_writer if where == "chunk"
+                           else w._Writer__record_builder)  # what the Writer writes next
+                builder.write(UNKNOWN)
+            w.add_message(cid, 10 + i, SAMPLE.encode(msg), 10 + i)
+        w.add_metadata(RUN_METADATA, {"law": "pid"})
+        w.finish()
+    if where == "summary":
+        raw = bytearray(path.read_bytes())
+        footer = len(raw) - 8 - 29
+        start = int.from_bytes(raw[footer + 9:footer + 17], "little")
+        raw[footer:footer] = UNKNOWN * 2
+        footer += 2 * len(UNKNOWN)
+        raw[footer + 25:footer + 29] = zlib.crc32(raw[start:footer + 25]).to_bytes(4, "little")
+        path.write_bytes(bytes(raw))
+    return path
+
+
+@pytest.mark.parametrize("where", ["data_section", "chunk", "summary"])
+def test_unknown_records_in_a_file_mcap_wrote_are_skipped(tmp_path, where):
+    path = official_with_unknown_records(tmp_path / f"{where}.mcap", where)
+    assert path.read_bytes().count(b"reserved for a later MCAP version") == 2
+    ref = official(path)["sample"]  # mcap's own reader skips them
+    assert len(ref) == 300
+    run = read_run(path, channels=("sample",))
+    assert run.warnings == [] and run.damage == []
+    counted = {} if where == "summary" else {0x42: 2, 0x80: 2, 0xFF: 2}  # data section only
+    assert run.unknown_records == counted
+    assert_same(run.tables["sample"], ref)
+    with open(path, "rb") as f:  # the summary is still trusted (indexes, counts)
+        assert _mcap.read_summary(f, path.stat().st_size).chunks
+    assert peek_metadata(path)[0] == {"law": "pid"}
+    report = recover(path, tmp_path / "recovered.mcap")
+    assert report.gaps == [] and report.messages == 300
+    assert_same(official(tmp_path / "recovered.mcap")["sample"], ref)
+
+
+def test_an_unknown_record_whose_length_overruns_the_file_is_damage(tmp_path):
+    """Skipped by its length, the length must still fit: framing lost is reported."""
+    path = tmp_path / "overrun.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f, use_chunking=False)
+        w.start(profile="ros2", library="test")
+        cid = w.register_channel(KEYS.sample, "cdr", w.register_schema(
+            SAMPLE.schema_name, "ros2msg", SAMPLE.schema))
+        for i, msg in enumerate(samples_only(10)):
+            if i == 5:
+                w._Writer__record_builder.write(b"\x80" + (1 << 40).to_bytes(8, "little"))
+            w.add_message(cid, 10 + i, SAMPLE.encode(msg), 10 + i)
+        w.finish()
+    run = read_run(path, channels=("sample",))
+    assert run.tables["sample"]["seq"].tolist() == list(range(5))
+    (gap,) = run.damage
+    assert "truncated record (opcode 0x80" in gap.reason and run.unknown_records == {}
 
 
 def test_any_one_flipped_byte_loses_at_most_the_chunk_that_holds_it(tmp_path, recorded):
