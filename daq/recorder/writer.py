@@ -187,7 +187,7 @@ class ArchiveWriter:
         # mcap's Writer has no public "complete the chunk now"; its private method is the one
         # finish() uses (tests/recorder/test_writer.py pins the behaviour).
         self._finalize_chunk = getattr(self._writer, "_Writer__finalize_chunk")
-        self._writer.start(library=f"valvebench {__version__}")
+        self._writer.start(profile=archive.PROFILE, library=f"valvebench {__version__}")
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
         self._first_log_ns: int | None = None
@@ -221,12 +221,12 @@ class ArchiveWriter:
     def _register(self, key: str) -> int:
         codec = codec_for_key(self.keys, key)
         if codec is None:
-            schema = self._schema("json", archive.JSON_SCHEMA_ENCODING, archive.JSON_SCHEMA)
-            encoding = archive.JSON_ENCODING
+            schema, encoding = 0, archive.JSON_ENCODING  # schemaless: see daq.wire.archive
         else:
             schema = self._schema(codec.schema_name, SCHEMA_ENCODING, codec.schema)
             encoding = MESSAGE_ENCODING
-        self._channels[key] = self._writer.register_channel(key, encoding, schema)
+        self._channels[key] = self._writer.register_channel(key, encoding, schema,
+                                                            dict(archive.CHANNEL_METADATA))
         return self._channels[key]
 
     def _schema(self, name: str, encoding: str, data: bytes) -> int:

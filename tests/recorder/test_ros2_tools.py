@@ -1,0 +1,102 @@
+"""Archives that ROS 2 tools open: ``rosbags.highlevel.AnyReader`` reads offline and live-like
+archives completely (ros2 profile, rosbag2's channel metadata, schemaless JSON channels)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+from mcap.writer import Writer
+from rosbags.highlevel import AnyReader
+
+from analysis.archive import read_run
+from analysis.recover import recover
+from controller.compare import Scenario, run_tables
+from daq.recorder import ArchiveWriter
+from daq.wire import BenchKeys, archive, codec_for_key
+
+from .test_writer import KEYS, T0, one_of_each
+
+
+def rosbags_messages(path: Path) -> dict[str, list[tuple[str, object]]]:
+    """topic -> [(msgtype, message)] as rosbags reads them: ros2msg channels deserialized by
+    the types it builds from the file's schemas, JSON channels as the raw bytes."""
+    out: dict[str, list[tuple[str, object]]] = {}
+    with AnyReader([path]) as reader:
+        for conn in reader.connections:
+            assert conn.ext.offered_qos_profiles == []  # "" in the file: the defaults
+        for conn, _, raw in reader.messages():
+            msg = raw if conn.msgtype == "__schemaless__" else reader.deserialize(raw,
+                                                                                  conn.msgtype)
+            out.setdefault(conn.topic, []).append((conn.msgtype, msg))
+    return out
+
+
+def assert_same_as_the_codecs(path: Path, keys: BenchKeys) -> int:
+    """Every message rosbags deserializes has the codec's fields with the values of the stored
+    bytes; returns how many there were."""
+    got, n = rosbags_messages(path), 0
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        assert reader.get_header().profile == archive.PROFILE
+        stored: dict[str, list[bytes]] = {}
+        for _, channel, message in reader.iter_messages():
+            stored.setdefault(channel.topic, []).append(message.data)
+    assert set(got) == set(stored)
+    for topic, payloads in stored.items():
+        codec = codec_for_key(keys, topic)
+        assert len(got[topic]) == len(payloads), topic
+        for (msgtype, msg), data in zip(got[topic], payloads):
+            if codec is None:
+                assert msg == data and isinstance(json.loads(msg), dict)
+                continue
+            assert msgtype == codec.schema_name and msg.version == codec.version
+            values = codec.cls(*(getattr(msg, f) for f in codec.cls._fields))
+            assert codec.encode(values) == data  # bytes: NaN fields compare too
+            n += 1
+    return n
+
+
+def test_rosbags_reads_every_message_of_an_offline_archive(tmp_path):
+    run_tables(Scenario(laws=("pid",), profile="paper_sine", duration_s=0.2,
+                        out=str(tmp_path)), "pid", 0)
+    (path,) = tmp_path.glob("*.mcap")
+    assert assert_same_as_the_codecs(path, BenchKeys()) > 4 * 150  # 4 channels at 1 kHz
+
+
+def test_rosbags_reads_a_live_archive_with_its_json_channels(tmp_path):
+    """The recorder's layout: every codec key plus the JSON run descriptor and metrics."""
+    path = tmp_path / "live.mcap"
+    descriptor = {"law": "pid", "seed": 1}
+    with ArchiveWriter(path, KEYS.bench_id) as w:
+        w.write(KEYS.run, json.dumps(descriptor).encode(), T0, T0)
+        for i in range(40):
+            for key, payload, _ in one_of_each(i):
+                w.write(key, payload, T0 + i * 1_000_000, T0 + i)
+    assert assert_same_as_the_codecs(path, KEYS) == 40 * 5
+    with open(path, "rb") as f:  # the JSON channels have no schema (id 0), as the spec allows
+        summary = make_reader(f).get_summary()
+    json_channels = [c for c in summary.channels.values() if c.message_encoding == "json"]
+    assert len(json_channels) == 2 and all(c.schema_id == 0 for c in json_channels)
+    assert all(c.metadata == archive.CHANNEL_METADATA for c in summary.channels.values())
+    run = read_run(path, channels=("sample", "event"))  # the project's readers too
+    assert run.warnings == [] and run.descriptor == descriptor
+    assert len(run.tables["sample"]) == 40 and len(run.tables["event"]) == 40
+    recovered = recover(path, tmp_path / "recovered.mcap")
+    assert recovered.gaps == [] and recovered.messages == 40 * 6 + 1
+    assert assert_same_as_the_codecs(tmp_path / "recovered.mcap", KEYS) == 40 * 5
+
+
+@pytest.mark.parametrize("profile", ["", "ros2"])
+def test_recover_keeps_the_profile_of_its_source(tmp_path, profile):
+    """Old archives (empty profile) stay as they were; new ones stay ros2."""
+    src = tmp_path / "src.mcap"
+    with open(src, "wb") as f:
+        w = Writer(f)
+        w.start(profile=profile, library="old")
+        w.finish()
+    recover(src, tmp_path / "out.mcap")
+    with open(tmp_path / "out.mcap", "rb") as f:
+        assert make_reader(f).get_header().profile == profile
