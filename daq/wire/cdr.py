@@ -4,7 +4,8 @@ Each message is a :class:`typing.NamedTuple` whose fields are annotated with one
 primitive aliases below. From that single definition this module derives
 
 * the ``ros2msg`` schema text that is registered in MCAP files (Foxglove and the official
-  ``mcap-ros2-support`` decoder read it), and
+  ``mcap-ros2-support`` decoder read it), with the members of a field's enum class as
+  constants so that viewers can name its values, and
 * a precompiled :class:`struct.Struct` in CDR layout: the 4-byte encapsulation header, then
   each primitive aligned to its own size relative to the end of the header.
 
@@ -22,6 +23,7 @@ That keeps encode + decode of a sample to one ``struct`` call each.
 
 from __future__ import annotations
 
+import enum
 import struct
 import typing
 from typing import Annotated, Any, Generic, NamedTuple, TypeVar
@@ -80,11 +82,29 @@ def _struct_format(fields: list[tuple[str, str]]) -> str:
     return fmt
 
 
+def schema_text(fields: list[tuple[str, str]], doc: dict[str, str],
+                enums: dict[str, type[enum.IntEnum]]) -> bytes:
+    """The ``ros2msg`` text of ``fields``: one line each, ``# doc`` comments, and before a
+    field of ``enums`` its members as constants of the field's type (``uint8 STATUS_FAULT=2``),
+    where Foxglove looks for the names of a field's values."""
+    unknown = set(enums) - {name for name, _ in fields}
+    if unknown:
+        raise TypeError(f"enums for fields that do not exist: {sorted(unknown)}")
+    lines = []
+    for name, kind in fields:
+        for member in enums.get(name, ()):
+            lines.append(f"{kind} {name.upper()}_{member.name}={int(member)}")
+        lines.append(f"{kind} {name}" + (f"  # {doc[name]}" if name in doc else ""))
+    return "".join(line + "\n" for line in lines).encode()
+
+
 class Codec(Generic[M]):
-    """Encode/decode one message class to CDR bytes; ``schema`` is its ``ros2msg`` text."""
+    """Encode/decode one message class to CDR bytes; ``schema`` is its ``ros2msg`` text, with
+    the members of ``enums[field]`` as constants."""
 
     def __init__(self, cls: type[M], schema_name: str, version: int,
-                 doc: dict[str, str] | None = None):
+                 doc: dict[str, str] | None = None,
+                 enums: dict[str, type[enum.IntEnum]] | None = None):
         fields = field_types(cls)
         self.cls = cls
         self.schema_name = schema_name
@@ -96,10 +116,7 @@ class Codec(Generic[M]):
         self._struct = struct.Struct(_struct_format(fixed))
         self._n_fixed = len(fixed)
         doc = {"version": "wire format version of this message", **(doc or {})}
-        self.schema = "".join(
-            f"{kind} {name}" + (f"  # {doc[name]}" if name in doc else "") + "\n"
-            for name, kind in [("version", "uint8"), *fields]
-        ).encode()
+        self.schema = schema_text([("version", "uint8"), *fields], doc, enums or {})
         self._make = cls._make
 
     def encode(self, msg: M) -> bytes:

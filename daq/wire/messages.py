@@ -126,8 +126,8 @@ class SimTruth(NamedTuple):
 
 class ControlLaw(enum.IntEnum):
     PID = 1
-    FEEDFORWARD = 2
-    ADAPTIVE = 3
+    FEEDFORWARD = 2  # PID + LuGre feed-forward
+    ADAPTIVE = 3  # adaptive LuGre
     IDENTIFY = 4  # the friction identification's PID (its own gains)
 
 
@@ -157,10 +157,12 @@ class ControllerState(NamedTuple):
     law: U8  # ControlLaw
 
 
-SAMPLE = Codec(BenchSample, f"{SCHEMA_PACKAGE}/BenchSample", version=1)
+SAMPLE = Codec(BenchSample, f"{SCHEMA_PACKAGE}/BenchSample", version=1,
+               doc={"status": "BenchStatus bits"}, enums={"status": BenchStatus})
 COMMAND = Codec(AmplifierCommand, f"{SCHEMA_PACKAGE}/AmplifierCommand", version=1)
 EVENT = Codec(BenchEvent, f"{SCHEMA_PACKAGE}/BenchEvent", version=1,
-              doc={"kind": "EventKind", "code": "RejectReason or BadFrame for those kinds"})
+              doc={"kind": "EventKind", "code": "RejectReason or BadFrame for those kinds"},
+              enums={"kind": EventKind})  # code: its meaning depends on kind, so no constants
 TRUTH = Codec(SimTruth, f"{SCHEMA_PACKAGE}/SimTruth", version=1)
 STATE = Codec(ControllerState, f"{SCHEMA_PACKAGE}/ControllerState", version=1,
-              doc={"law": "ControlLaw: 1 PID, 2 PID + LuGre feed-forward, 3 adaptive LuGre, 4 identification PID"})
+              doc={"law": "ControlLaw"}, enums={"law": ControlLaw})

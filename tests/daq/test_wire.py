@@ -10,7 +10,11 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from daq import frames
-from daq.wire import COMMAND, EVENT, SAMPLE, STATE, TRUTH, BenchKeys, CodecError, codec_for_key
+from mcap_ros2._dynamic import generate_dynamic
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+from daq.wire import (COMMAND, EVENT, SAMPLE, STATE, TRUTH, BenchKeys, BenchStatus, CodecError,
+                      ControlLaw, EventKind, codec_for_key)
 from daq.wire.cdr import CDR_LE_HEADER, field_types
 from daq.wire.dbc import bench_database
 
@@ -97,6 +101,27 @@ def test_cdr_layout_is_what_a_ros2_cdr_reader_expects():
     assert data[:4] == b"\x00\x01\x00\x00" and data[4] == 1
     assert struct.unpack_from("<QQQd?", data, 4 + 8) == (7, 8, 9, 0.5, True)
     assert COMMAND.schema.decode().splitlines()[0] == "uint8 version  # wire format version of this message"
+
+
+@pytest.mark.parametrize("codec, field, enum_cls", [(SAMPLE, "status", BenchStatus),
+                                                    (EVENT, "kind", EventKind),
+                                                    (STATE, "law", ControlLaw)])
+def test_schema_constants_name_the_enum_members_right_before_their_field(codec, field, enum_cls):
+    """As rosbags and mcap-ros2-support parse the schema; Foxglove labels a field with the
+    constants of its type just before it."""
+    text = codec.schema.decode()
+    constants, fields = get_types_from_msg(text, codec.schema_name)[codec.schema_name]
+    expected = {f"{field.upper()}_{m.name}": m.value for m in enum_cls}
+    assert {name: value for name, _, value in constants} == expected
+    assert [name for name, _ in fields] == ["version", *codec.cls._fields]
+    store = get_typestore(Stores.EMPTY)
+    store.register({codec.schema_name: (constants, fields)})
+    assert getattr(store.types[codec.schema_name], next(iter(expected))) == 1
+    lines = text.splitlines()
+    at = next(i for i, line in enumerate(lines) if line.split()[1] == field)
+    kind = lines[at].split()[0]
+    assert lines[at - len(expected):at] == [f"{kind} {n}={v}" for n, v in expected.items()]
+    generate_dynamic(codec.schema_name, text)  # mcap-ros2-support's parser takes it too
 
 
 def test_every_published_key_has_its_codec():
