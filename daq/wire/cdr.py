@@ -134,10 +134,13 @@ class Codec(Generic[M]):
             values = self._struct.unpack_from(data)
         except struct.error as err:
             raise CodecError(f"{self.cls.__name__}: {len(data)} bytes is too short") from err
-        self._check_header(values[0], values[1])
         if not self.has_string:
-            self._check_end(data, self._struct.size)
+            if values[0] != CDR_LE_HEADER or values[1] != self.version or (
+                    len(data) != self._struct.size):  # the common case in one test
+                self._check_header(values[0], values[1])
+                self._check_end(data, self._struct.size)
             return self._make(values[2:])
+        self._check_header(values[0], values[1])
         text, end = self._decode_text(data)
         self._check_end(data, end)
         return self._make(values[2:] + (text,))
