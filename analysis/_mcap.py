@@ -24,6 +24,8 @@ import numpy as np
 import zstandard
 from numba import njit
 
+from daq.wire.cdr import padded_length, padding_options
+
 MAGIC = b"\x89MCAP0\r\n"
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE = 0x01, 0x02, 0x03, 0x04, 0x05
 OP_CHUNK, OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_ATTACHMENT = 0x06, 0x07, 0x08, 0x09
@@ -312,14 +314,35 @@ def le(buf, p, width):
     return v
 
 
+padded_length_nb = njit(cache=True, nogil=True)(padded_length)
+padding_options_nb = njit(cache=True, nogil=True)(padding_options)
+
+
+@njit(cache=True, nogil=True)
+def payload_fits(buf, s, n, size):
+    """Whether the ``n``-byte payload at ``buf[s]`` is one of ``size`` bytes, as it is or
+    zero-padded to a multiple of 4 (:meth:`daq.wire.cdr.Codec.decode`'s rule)."""
+    if n == size:
+        return True
+    if not padded_length_nb(n, size):
+        return False
+    for k in range(size, n):
+        if buf[s + k] != 0:
+            return False
+    return True
+
+
 @njit(cache=True, nogil=True)
 def walk(buf, pos, header, slot_of, sizes, versions, rows, bad,
          b8, s8, o8, b4, s4, o4, b2, s2, o2, b1, s1, o1):
     """Walk the records of ``buf`` from ``pos``, copying every message of a channel with a
     slot (``slot_of[channel id]`` ≥ 0) into the blocks: for width N, block rows
     ``sN[slot, 0]``…``sN[slot, 1]`` get the N-byte fields at payload offsets ``oN[row]``, in
-    column ``rows[slot]``. A payload whose CDR header or version byte differs counts in
-    ``bad[slot, 1]``, one of the right version but the wrong size in ``bad[slot, 0]``. Message indexes are skipped.
+    column ``rows[slot]``. A payload whose CDR representation (``header``: its two bytes),
+    encapsulation options (a padding count only) or version byte differs counts in
+    ``bad[slot, 1]`` (checked first: another version has another size too), one of the right
+    version but the wrong size (zero padding to a multiple of 4 bytes allowed) in
+    ``bad[slot, 0]``. Message indexes are skipped.
 
     Returns (stop, pos, slot): STOP_END at the end of the records (``pos`` < size if the
     tail does not parse), STOP_RECORD at a record for Python (not a message, or a message
@@ -341,9 +364,11 @@ def walk(buf, pos, header, slot_of, sizes, versions, rows, bad,
             if slot >= 0:
                 s = pos + 31
                 size = length - 22
-                if size >= 5 and (le(buf, s, 4) != header or buf[s + 4] != versions[slot]):
-                    bad[slot, 1] += 1  # checked first: another version has another size too
-                elif size != sizes[slot]:
+                if size >= 5 and (le(buf, s, 2) != header
+                                  or not padding_options_nb(buf[s + 2], buf[s + 3])
+                                  or buf[s + 4] != versions[slot]):
+                    bad[slot, 1] += 1
+                elif not payload_fits(buf, s, size, sizes[slot]):
                     bad[slot, 0] += 1
                 else:
                     r = rows[slot]

@@ -4,12 +4,18 @@ Each message is a :class:`typing.NamedTuple` whose fields are annotated with one
 primitive aliases below. From that single definition this module derives
 
 * the ``ros2msg`` schema text that is registered in MCAP files (Foxglove and the official
-  ``mcap-ros2-support`` decoder read it), and
+  ``mcap-ros2-support`` decoder read it), with the members of a field's enum class as
+  constants so that viewers can name its values, and
 * a precompiled :class:`struct.Struct` in CDR layout: the 4-byte encapsulation header, then
   each primitive aligned to its own size relative to the end of the header.
 
 The wire format starts every message with a ``uint8 version`` field that the Python tuple does
 not carry: the codec writes its own version and refuses payloads of another one.
+
+Decoding accepts what other DDS stacks send (XTypes 1.3, 7.6.3.1.2): encapsulation options
+whose two low bits give a padding count (eProsima Fast CDR sets them), and up to
+:data:`MAX_PADDING` zero bytes after the last field that bring the payload to a multiple of
+4 bytes (RTPS pads serialized data so). Anything else after the last field is refused.
 
 Only flat messages are supported: primitives, plus at most one ``string`` as the last field.
 That keeps encode + decode of a sample to one ``struct`` call each.
@@ -17,6 +23,7 @@ That keeps encode + decode of a sample to one ``struct`` call each.
 
 from __future__ import annotations
 
+import enum
 import struct
 import typing
 from typing import Annotated, Any, Generic, NamedTuple, TypeVar
@@ -40,7 +47,9 @@ _PRIMITIVES = {
     "int64": ("q", 8),
     "float64": ("d", 8),
 }
-CDR_LE_HEADER = b"\x00\x01\x00\x00"
+CDR_LE_HEADER = b"\x00\x01\x00\x00"  # representation CDR_LE, options 0 (what encode writes)
+CDR_LE = CDR_LE_HEADER[:2]  # the representation identifier decode requires
+MAX_PADDING = 3  # zero bytes decode accepts after the last field, to a 4-byte boundary
 MESSAGE_ENCODING = "cdr"
 SCHEMA_ENCODING = "ros2msg"
 
@@ -75,11 +84,29 @@ def _struct_format(fields: list[tuple[str, str]]) -> str:
     return fmt
 
 
+def schema_text(fields: list[tuple[str, str]], doc: dict[str, str],
+                enums: dict[str, type[enum.IntEnum]]) -> bytes:
+    """The ``ros2msg`` text of ``fields``: one line each, ``# doc`` comments, and before a
+    field of ``enums`` its members as constants of the field's type (``uint8 STATUS_FAULT=2``),
+    where Foxglove looks for the names of a field's values."""
+    unknown = set(enums) - {name for name, _ in fields}
+    if unknown:
+        raise TypeError(f"enums for fields that do not exist: {sorted(unknown)}")
+    lines = []
+    for name, kind in fields:
+        for member in enums.get(name, ()):
+            lines.append(f"{kind} {name.upper()}_{member.name}={int(member)}")
+        lines.append(f"{kind} {name}" + (f"  # {doc[name]}" if name in doc else ""))
+    return "".join(line + "\n" for line in lines).encode()
+
+
 class Codec(Generic[M]):
-    """Encode/decode one message class to CDR bytes; ``schema`` is its ``ros2msg`` text."""
+    """Encode/decode one message class to CDR bytes; ``schema`` is its ``ros2msg`` text, with
+    the members of ``enums[field]`` as constants."""
 
     def __init__(self, cls: type[M], schema_name: str, version: int,
-                 doc: dict[str, str] | None = None):
+                 doc: dict[str, str] | None = None,
+                 enums: dict[str, type[enum.IntEnum]] | None = None):
         fields = field_types(cls)
         self.cls = cls
         self.schema_name = schema_name
@@ -92,10 +119,7 @@ class Codec(Generic[M]):
         self._n_fixed = len(fixed)
         self._doc = doc
         doc = {"version": "wire format version of this message", **(doc or {})}
-        self.schema = "".join(
-            f"{kind} {name}" + (f"  # {doc[name]}" if name in doc else "") + "\n"
-            for name, kind in [("version", "uint8"), *fields]
-        ).encode()
+        self.schema = schema_text([("version", "uint8"), *fields], doc, enums or {})
         self._make = cls._make
 
     @property
@@ -129,19 +153,40 @@ class Codec(Generic[M]):
             values = self._struct.unpack_from(data)
         except struct.error as err:
             raise CodecError(f"{self.cls.__name__}: {len(data)} bytes is too short") from err
-        if values[0] != CDR_LE_HEADER:
-            raise CodecError(f"{self.cls.__name__}: not little-endian CDR ({values[0]!r})")
-        if values[1] != self.version:
-            raise CodecError(
-                f"{self.cls.__name__}: wire version {values[1]}, this software reads {self.version}")
         if not self.has_string:
-            if len(data) != self._struct.size:
-                raise CodecError(
-                    f"{self.cls.__name__}: {len(data)} bytes, expected {self._struct.size}")
+            if values[0] != CDR_LE_HEADER or values[1] != self.version or (
+                    len(data) != self._struct.size):  # the common case in one test
+                self._check_header(values[0], values[1])
+                self._check_end(data, self._struct.size)
             return self._make(values[2:])
-        return self._make(values[2:] + (self._decode_text(data),))
+        self._check_header(values[0], values[1])
+        text, end = self._decode_text(data)
+        self._check_end(data, end)
+        return self._make(values[2:] + (text,))
 
-    def _decode_text(self, data: Any) -> str:
+    def _check_header(self, encapsulation: bytes, version: int) -> None:
+        if encapsulation[:2] != CDR_LE:
+            raise CodecError(f"{self.cls.__name__}: not little-endian CDR ({encapsulation!r})")
+        if not padding_options(*encapsulation[2:]):
+            raise CodecError(f"{self.cls.__name__}: unsupported encapsulation options "
+                             f"{encapsulation[2:].hex()} (only a padding count)")
+        if version != self.version:
+            raise CodecError(
+                f"{self.cls.__name__}: wire version {version}, this software reads {self.version}")
+
+    def _check_end(self, data: Any, end: int) -> None:
+        """``data`` ends at ``end`` (the end of the last field), or is padded from there."""
+        if len(data) == end:
+            return
+        if not padded_length(len(data), end):
+            padded = f" or {end - end % 4 + 4} padded" if end % 4 else ""
+            raise CodecError(f"{self.cls.__name__}: {len(data)} bytes, expected {end}{padded}")
+        if any(bytes(data[end:])):
+            raise CodecError(f"{self.cls.__name__}: {len(data) - end} bytes after the last "
+                             "field are not zero padding")
+
+    def _decode_text(self, data: Any) -> tuple[str, int]:
+        """The trailing string field and where it ends."""
         start = self._struct.size + (-(self._struct.size - 4) % 4)
         try:
             (length,) = struct.unpack_from("<I", data, start)
@@ -151,6 +196,18 @@ class Codec(Generic[M]):
         if length == 0 or len(raw) != length or raw[-1] != 0:
             raise CodecError(f"{self.cls.__name__}: malformed string field")
         try:
-            return raw[:-1].decode()
+            return raw[:-1].decode(), start + 4 + length
         except UnicodeDecodeError as err:
             raise CodecError(f"{self.cls.__name__}: string field is not UTF-8") from err
+
+
+def padding_options(first: int, second: int) -> bool:
+    """Whether the two encapsulation option bytes carry nothing but a padding count (XTypes
+    1.3: its two low bits). Plain integer code: analysis/_mcap.py compiles it with numba."""
+    return first == 0 and second <= MAX_PADDING
+
+
+def padded_length(size: int, end: int) -> bool:
+    """Whether a payload of ``size`` bytes is one whose fields end at ``end``, padded to a
+    multiple of 4 bytes (padding content unchecked; compiled by analysis/_mcap.py too)."""
+    return end < size <= end + MAX_PADDING and size % 4 == 0
