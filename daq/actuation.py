@@ -122,7 +122,8 @@ class CommandGate:
                                         self.watchdog.wall_timeout_s)
 
     def _clock_fault(self, now_s: float) -> str | None:
-        if now_s <= self.clock_deadline_s():
+        deadline = self.clock_deadline_s()
+        if deadline is None or now_s <= deadline:
             return None
         if self.lockstep:
             since = now_s - max(self._last_valid_s, self._latest_sample_s)

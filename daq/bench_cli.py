@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from typing import Any
 
 import zenoh
 
@@ -19,7 +20,7 @@ class NoReply(ConnectionError):
 def query(session: zenoh.Session, key: str, payload: dict | None = None,
           timeout_s: float = 3.0) -> dict:
     """The JSON answer of the daq's queryable ``key``; :class:`NoReply` or ValueError if none."""
-    kwargs = {"timeout": timeout_s}
+    kwargs: dict[str, Any] = {"timeout": timeout_s}
     if payload is not None:
         kwargs["payload"] = json.dumps(payload)
     for reply in session.get(key, **kwargs):

@@ -97,7 +97,7 @@ def _build(cls: type, table: dict[str, Any], where: str) -> Any:
     values = {}
     for name, value in table.items():
         kind = hints[name]
-        if dataclasses.is_dataclass(kind):
+        if isinstance(kind, type) and dataclasses.is_dataclass(kind):
             if not isinstance(value, dict):
                 raise ConfigError(f"{where}.{name}: expected a table")
             values[name] = _build(kind, value, f"{where}.{name}")

@@ -8,9 +8,12 @@ them with the unwrapped bench clock.
 
 from __future__ import annotations
 
+import math
 import time
+from typing import cast
 
 import can
+import cantools.database.can
 
 from .errors import FrameError
 from .wire import dbc
@@ -24,7 +27,15 @@ _BY_ID = {m.frame_id: m for m in _DB.messages}
 _BENCH_TIME_WRAP_NS = 2**32 * 1000  # BenchTime counts µs in 32 bits
 _STATUS_BITS = (("StatusEnabled", BenchStatus.ENABLED), ("StatusFault", BenchStatus.FAULT),
                 ("StatusOverrange", BenchStatus.OVERRANGE))
-_RANGE = {s.name: (s.minimum, s.maximum) for m in (SPOOL, HYDRAULICS) for s in m.signals}
+
+
+def _range(signal: cantools.database.can.Signal) -> tuple[float, float]:
+    """The DBC range of ``signal``, unbounded on a side the DBC leaves open."""
+    return (-math.inf if signal.minimum is None else signal.minimum,
+            math.inf if signal.maximum is None else signal.maximum)
+
+
+_RANGE = {s.name: _range(s) for m in (SPOOL, HYDRAULICS) for s in m.signals}
 
 
 def decode(msg: can.Message) -> tuple[str, dict[str, float]]:
@@ -39,9 +50,11 @@ def decode(msg: can.Message) -> tuple[str, dict[str, float]]:
         raise FrameError(BadFrame.WRONG_LENGTH, f"{spec.name}: {len(msg.data)} bytes, "
                          f"expected {spec.length}")
     try:
-        return spec.name, spec.decode(msg.data, decode_choices=False)
+        signals = spec.decode(bytes(msg.data), decode_choices=False)
     except Exception as err:  # cantools raises several types for bad payloads
         raise FrameError(BadFrame.UNDECODABLE, f"{spec.name}: {err}") from err
+    # a plain (not container) frame decoded without choices: signal name -> number
+    return spec.name, cast(dict[str, float], signals)
 
 
 def _frame(spec, values: dict[str, float], strict: bool = True) -> can.Message:

@@ -34,6 +34,7 @@ import threading
 import time
 from collections import deque
 from dataclasses import asdict
+from typing import TYPE_CHECKING
 
 import can
 import zenoh
@@ -50,6 +51,9 @@ from .realtime import fifo_priority
 from .wire import COMMAND, EVENT, SAMPLE, TRUTH, BenchKeys, CodecError
 from .wire.messages import BenchSample, EventKind, RejectReason
 from .zconf import encoding
+
+if TYPE_CHECKING:
+    from .sim.node import SimBenchNode
 
 log = logging.getLogger(__name__)
 
@@ -72,10 +76,10 @@ class DaqService:
         #: sample → accepted command latency at the daq (ns), the most recent ones
         self.latencies_ns: deque[int] = deque(maxlen=200_000)
         self._declared: list = []
-        self._event_pub = None
+        self._event_pub: zenoh.Publisher | None = None
         self.events = EventSink(self._publish_event)
-        self.sim = None
-        self.can_log = None
+        self.sim: SimBenchNode | None = None
+        self.can_log: CanLog | None = None
         self._timer = threading.Thread(target=self._watch, name="daq-watchdog", daemon=True)
         self.bus = open_input_bus(cfg)
         self.acquisition = Acquisition(self.bus, self._on_sample, self._on_bad_frame,
@@ -110,9 +114,9 @@ class DaqService:
                                                              self._on_controller_alive,
                                                              history=True)]
         if self.cfg.sim.enabled and not self.cfg.replay.file:
-            self._create_sim()
+            sim = self._create_sim()
             if not self._lockstep:
-                self.sim.start()
+                sim.start()
         self.acquisition.start()
         self._timer.start()
         self.events.emit(EventKind.SERVICE_START, detail=f"daq on {self.bus.channel_info}")
@@ -128,7 +132,7 @@ class DaqService:
     def _lockstep(self) -> bool:
         return self.sim is not None and self.cfg.lockstep
 
-    def _create_sim(self) -> None:
+    def _create_sim(self) -> SimBenchNode:
         from .sim.params import load_params
         from .sim.plant import make_plant
         from .sim.node import SimBenchNode
@@ -141,6 +145,7 @@ class DaqService:
         self.sim = SimBenchNode(open_sim_bus(self.cfg), plant, self.cfg.period_s,
                                 lockstep=self.cfg.sim.mode == "lockstep",
                                 on_truth=lambda t: truth.put(TRUTH.encode(t)))
+        return self.sim
 
     def close(self) -> None:
         """Stop threads, send the safe command, close buses and log; idempotent."""
@@ -195,7 +200,8 @@ class DaqService:
                          sample_seq=self.gate.latest_sample)
 
     def _log_frame(self, msg: can.Message) -> None:
-        self.can_log.write(msg)
+        if self.can_log is not None:
+            self.can_log.write(msg)
 
     def _send(self, out: Output) -> None:
         """Encode and send one command frame; caller holds the lock."""
@@ -307,7 +313,7 @@ class DaqService:
             self.gate.arm(time.monotonic())
             if self._lockstep and self.gate.latest_sample >= 0:
                 self._send(self.gate.safe_output())
-            if self._lockstep and not self.sim.started:
+            if self.sim is not None and self.cfg.lockstep and not self.sim.started:
                 self.sim.start()
         self.events.emit(EventKind.ARMED, detail=f"armed by {by}", sample_seq=self.gate.latest_sample)
 

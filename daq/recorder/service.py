@@ -127,15 +127,22 @@ class RecorderService:
             raise
         return self
 
+    @property
+    def _writer(self) -> ArchiveWriter:
+        """The archive being written (after :meth:`start`)."""
+        if self.writer is None:
+            raise RuntimeError("the recorder is not started")
+        return self.writer
+
     def _start(self) -> None:
         for name, data in self.attachments.items():
-            self.writer.attach(name, data)
+            self._writer.attach(name, data)
         self._thread.start()
         s, k = self.session, self.keys
         self._declared += [s.declare_subscriber(k.all, self._on_sample),
                            s.liveliness().declare_token(k.alive("recorder"))]
         s.get(k.run, self._on_run_reply, timeout=2.0)
-        log.info("recording", extra={"key": k.all, "file": str(self.writer.path)})
+        log.info("recording", extra={"key": k.all, "file": str(self._writer.path)})
 
     def close(self) -> None:
         """Stop receiving, write what is queued, finish the indexed file; idempotent."""
@@ -243,7 +250,7 @@ class RecorderService:
             try:
                 item = self._queue.get(timeout=wait)
             except queue.Empty:
-                self.writer.poll()
+                self._writer.poll()
                 continue
             if item is _STOP:
                 return
@@ -259,7 +266,7 @@ class RecorderService:
             return
         publish_ns = self._publish_time(key, payload, recv_ns)
         with self._lock:
-            self.writer.write(key, payload, recv_ns, publish_ns)
+            self._writer.write(key, payload, recv_ns, publish_ns)
             self.messages[key] += 1
             self.bytes += len(payload)
         if key == self.keys.run:
@@ -292,7 +299,7 @@ class RecorderService:
         except ValueError as err:
             self._warn(self.keys.run, "run descriptor is not a JSON object", str(err))
             return
-        self.writer.set_run(descriptor)
+        self._writer.set_run(descriptor)
         self._run_known = True
         for field, name in _FILE_FIELDS.items():
             self._attach_file(name, descriptor.get(field))
@@ -307,7 +314,7 @@ class RecorderService:
         except OSError as err:
             log.debug("parameter file not attached", extra={"path": path, "error": str(err)})
             return
-        self.writer.attach(name, self.attachments[name])
+        self._writer.attach(name, self.attachments[name])
 
     def _warn(self, key: str, message: str, error: str) -> None:
         now = time.monotonic()

@@ -101,6 +101,7 @@ class ArchiveWriter:
         self._attachments: dict[str, bytes] = {}
         self._file: IO[bytes] | None = None
         self._writer: Writer | None = None
+        self._first_log_ns: int | None = None
         self._open()
 
     # -- the public API -----------------------------------------------------------------------
@@ -111,7 +112,7 @@ class ArchiveWriter:
         if self._first_log_ns is None:
             self._first_log_ns = log_time_ns
         channel = self._channels.get(key) or self._register(key)
-        self._writer.add_message(channel, log_time_ns, payload, publish_time_ns,
+        self._mcap.add_message(channel, log_time_ns, payload, publish_time_ns,
                                  sequence=self.messages & 0xFFFFFFFF)
         self.messages += 1
         self.payload_bytes += len(payload)
@@ -124,7 +125,7 @@ class ArchiveWriter:
         if self._run and self._run[-1] == record:
             return
         self._run.append(record)
-        self._writer.add_metadata(archive.RUN_METADATA, record)
+        self._mcap.add_metadata(archive.RUN_METADATA, record)
         self.flush()
 
     def attach(self, name: str, data: bytes) -> None:
@@ -142,18 +143,32 @@ class ArchiveWriter:
     def flush(self) -> None:
         """Complete the open chunk and hand everything written so far to the OS."""
         self._finalize_chunk()
-        self._file.flush()
+        self._out.flush()
         if self.options.fsync:
-            os.fsync(self._file.fileno())
+            os.fsync(self._out.fileno())
         self._last_flush = self._clock()
 
     def close(self) -> None:
         """Write the indexed summary and close the file; idempotent."""
-        if self._writer is None:
+        if self._writer is None or self._file is None:
             return
         self._writer.finish()
         self._file.close()
         self._writer = self._file = None
+
+    @property
+    def _mcap(self) -> Writer:
+        """The MCAP writer of the open file."""
+        if self._writer is None:
+            raise ArchiveError("archive closed")
+        return self._writer
+
+    @property
+    def _out(self) -> IO[bytes]:
+        """The open file."""
+        if self._file is None:
+            raise ArchiveError("archive closed")
+        return self._file
 
     @property
     def path(self) -> Path:
@@ -182,18 +197,18 @@ class ArchiveWriter:
             raise ArchiveError(f"cannot write archive {path}: {err.strerror or err}") from err
         self.files.append(path)
         opts = self.options
-        self._writer = Writer(self._file, chunk_size=opts.chunk_size,
-                              compression=_COMPRESSION[opts.compression])
+        writer = self._writer = Writer(self._file, chunk_size=opts.chunk_size,
+                                       compression=_COMPRESSION[opts.compression])
         # mcap's Writer has no public "complete the chunk now"; its private method is the one
         # finish() uses (tests/recorder/test_writer.py pins the behaviour).
-        self._finalize_chunk = getattr(self._writer, "_Writer__finalize_chunk")
-        self._writer.start(library=f"valvebench {__version__}")
+        self._finalize_chunk = getattr(writer, "_Writer__finalize_chunk")
+        writer.start(library=f"valvebench {__version__}")
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
-        self._first_log_ns: int | None = None
-        self._writer.add_metadata(archive.RECORDER_METADATA, self._recorder_metadata())
+        self._first_log_ns = None
+        writer.add_metadata(archive.RECORDER_METADATA, self._recorder_metadata())
         for record in self._run:
-            self._writer.add_metadata(archive.RUN_METADATA, record)
+            writer.add_metadata(archive.RUN_METADATA, record)
         for name, data in self._attachments.items():
             self._add_attachment(name, data)
         self.flush()
@@ -211,7 +226,7 @@ class ArchiveWriter:
         if self._first_log_ns is None:
             return False
         return (log_time_ns - self._first_log_ns >= opts.split_duration_s * 1e9
-                or self._file.tell() >= opts.split_size)
+                or self._out.tell() >= opts.split_size)
 
     def _rotate(self) -> None:
         self.close()
@@ -226,16 +241,16 @@ class ArchiveWriter:
         else:
             schema = self._schema(codec.schema_name, SCHEMA_ENCODING, codec.schema)
             encoding = MESSAGE_ENCODING
-        self._channels[key] = self._writer.register_channel(key, encoding, schema)
+        self._channels[key] = self._mcap.register_channel(key, encoding, schema)
         return self._channels[key]
 
     def _schema(self, name: str, encoding: str, data: bytes) -> int:
         if name not in self._schemas:
-            self._schemas[name] = self._writer.register_schema(name, encoding, data)
+            self._schemas[name] = self._mcap.register_schema(name, encoding, data)
         return self._schemas[name]
 
     def _add_attachment(self, name: str, data: bytes) -> None:
         media = _MEDIA_TYPES.get(Path(name).suffix, "application/octet-stream")
         now = time.time_ns()
-        self._writer.add_attachment(create_time=now, log_time=now, name=name,
+        self._mcap.add_attachment(create_time=now, log_time=now, name=name,
                                     media_type=media, data=data)

@@ -3,6 +3,8 @@
 This package depends on nothing else of valvebench; every service imports it.
 """
 
+from typing import Any
+
 from .cdr import MESSAGE_ENCODING, SCHEMA_ENCODING, ZENOH_JSON, Codec, CodecError
 from .keys import DEFAULT_BENCH_ID, BenchKeys
 from .messages import (
@@ -35,5 +37,6 @@ __all__ = [
 
 def codec_for_key(keys: BenchKeys, key: str) -> Codec | None:
     """The codec of the messages published on ``key``, or None for keys without one."""
-    return {keys.sample: SAMPLE, keys.command: COMMAND, keys.event: EVENT,
-            keys.truth: TRUTH, keys.state: STATE}.get(key)
+    codecs: dict[str, Codec[Any]] = {keys.sample: SAMPLE, keys.command: COMMAND,
+                                     keys.event: EVENT, keys.truth: TRUTH, keys.state: STATE}
+    return codecs.get(key)

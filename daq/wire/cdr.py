@@ -53,7 +53,7 @@ class CodecError(ValueError):
     """A payload that does not decode as the expected message."""
 
 
-def field_types(cls: type) -> list[tuple[str, str]]:
+def field_types(cls: type[NamedTuple]) -> list[tuple[str, str]]:
     """``[(field name, ros2 primitive), …]`` of a message class, in order."""
     hints = typing.get_type_hints(cls, include_extras=True)
     out = []

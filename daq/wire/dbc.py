@@ -17,7 +17,10 @@ COMMAND = "AmplifierCommand"
 def bench_database() -> Database:
     """The packaged bench DBC, parsed and strictly checked (signals inside their frames)."""
     text = resources.files(__package__).joinpath("bench.dbc").read_text()
-    return cantools.database.load_string(text, database_format="dbc", strict=True)
+    db = cantools.database.load_string(text, database_format="dbc", strict=True)
+    if not isinstance(db, Database):  # load_string may also return a diagnostics database
+        raise TypeError(f"bench.dbc: a CAN database expected, got {type(db).__name__}")
+    return db
 
 
 def frame_bits(length: int, extended: bool = False) -> int:

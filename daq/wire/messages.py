@@ -97,7 +97,7 @@ class BenchEvent(NamedTuple):
 
     host_ns: U64
     sample_seq: U64
-    count: U64
+    count: U64  # type: ignore[assignment]  # shadows tuple.count; the name is in the wire schema
     value: F64
     kind: U8
     code: U16
