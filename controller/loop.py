@@ -89,20 +89,20 @@ class ControlLoop:
             self._seq += 1
             return AmplifierCommand(self._seq, sample.seq, time.time_ns(), 0.0, False), None
         x = sample.position_m
-        self._kf = (kf.initial_state(t, x, c.estimator.r_m2) if self._kf is None
-                    else kf.step(self._kf, t, x, c.estimator.q, c.estimator.r_m2))
+        k = self._kf = (kf.initial_state(t, x, c.estimator.r_m2) if self._kf is None
+                        else kf.step(self._kf, t, x, c.estimator.q, c.estimator.r_m2))
         xd, vd, ad = c.profile.sample(t)
-        meas = Meas(x, self._kf.x, self._kf.v, xd, vd, ad, *c.profile.sample(t + c.lead_s))
+        meas = Meas(x, k.x, k.v, xd, vd, ad, *c.profile.sample(t + c.lead_s))
         u, self._law_state = c.law.step(t, c.period_s, meas, self._law_state, c.law.params)
         current, self._map_state = c.actuator.step(u, sample.p_l_pa, c.period_s,
                                                    self._map_state, c.actuator.params)
         self._seq += 1
         command = AmplifierCommand(self._seq, sample.seq, time.time_ns(), current, True)
-        return command, self._state(sample, meas, u, current, time.perf_counter() - started)
+        return command, self._state(sample, k, meas, u, current, time.perf_counter() - started)
 
-    def _state(self, sample: BenchSample, m: Meas, u: float, current: float,
+    def _state(self, sample: BenchSample, k: kf.KFState, m: Meas, u: float, current: float,
                cost_s: float) -> ControllerState:
-        s, k = self._law_state, self._kf
+        s = self._law_state
         get = lambda name: float(getattr(s, name, _NAN))  # noqa: E731
         return ControllerState(
             sample.seq, sample.stamp_ns, m.x_d, m.v_d, k.x, k.v, k.p22, m.x_m - m.x_d,

@@ -226,7 +226,8 @@ def _kicks(tab: Any, levels: list[tuple[float, ...]], src: str) -> list[tuple[fl
     except ConfigError as err:
         raise ProfileError(str(err).replace("key '", "key 'profile.kicks.")) from err
     base = max(((row[0], row[1]) for row in levels if row[0] <= start), default=(0.0, 0.0))[1]
-    rows = [(start + k * hold, base + (size if k % 2 == 0 else -size), 0.0) for k in range(count)]
+    rows: list[tuple[float, ...]] = [
+        (start + k * hold, base + (size if k % 2 == 0 else -size), 0.0) for k in range(count)]
     return rows + [(start + count * hold, base, 0.0)]
 
 
@@ -247,7 +248,7 @@ def _shape(kind: str, tab: dict, src: str, seed: int | None) -> Shape:
         comps = _pairs(tab, "components", src, 3)
         if any(c[1] <= 0 for c in comps):
             raise ProfileError(f"{src}: key profile.components: frequencies must be > 0")
-        return multisine(comps)
+        return multisine([(a, f, ph) for a, f, ph in comps])
     if kind in ("triangle", "ramps"):
         amp = n("amplitude_m", lo=1e-9)
         speed = 4 * amp / n("period_s", lo=1e-6) if kind == "triangle" else n("speed_m_s", lo=1e-12)

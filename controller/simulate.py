@@ -5,6 +5,7 @@ MCAP archive laid out as the recorder writes one (log time = bench time)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import pandas as pd
 
@@ -38,7 +39,10 @@ def run_offline(loop: ControlLoop, plant: Plant, bench_cfg: BenchConfig,
         sample, truth = bench.sample, bench.truth()
         samples.append(sample)
         truths.append(truth)
-        command, state = loop.answer(sample)
+        answer = loop.answer(sample)
+        if answer is None:  # the offline bench moves on with every command
+            raise RuntimeError(f"the loop did not answer sample {sample.seq}")
+        command, state = answer
         commands.append(command)
         record(sample, truth, command, state)
         if state is not None:
@@ -62,5 +66,5 @@ def _recorder(writer: ArchiveWriter | None, keys: BenchKeys):
     return record
 
 
-def _frame(rows: list, cls: type) -> pd.DataFrame:
+def _frame(rows: list, cls: type[NamedTuple]) -> pd.DataFrame:
     return pd.DataFrame.from_records(rows, columns=list(cls._fields))

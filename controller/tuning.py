@@ -166,9 +166,10 @@ def _override(doc: dict[str, Any], assignment: str) -> None:
         value = text.strip()
     tab = doc
     for i, key in enumerate(keys[:-1]):
-        tab = tab.get(key)
-        if not isinstance(tab, dict):
+        inner = tab.get(key)
+        if not isinstance(inner, dict):
             raise TuningError(f"--set {assignment!r}: no table [{'.'.join(keys[:i + 1])}]")
+        tab = inner
     if isinstance(tab.get(keys[-1]), dict):
         raise TuningError(f"--set {assignment!r}: [{name.strip()}] is a table, set its keys")
     tab[keys[-1]] = value

@@ -151,5 +151,6 @@ def scaled_start(p: AdaptiveParams, scale: float) -> AdaptiveParams:
     """``p`` with the start values and the projection bounds multiplied by ``scale``."""
     def sc(b: tuple[float, float]) -> tuple[float, float]:
         return (b[0] * scale, b[1] * scale)
-    return p._replace(start=tuple(x * scale for x in p.start), s0_bounds=sc(p.s0_bounds),
+    s0, s1, s = p.start
+    return p._replace(start=(s0 * scale, s1 * scale, s * scale), s0_bounds=sc(p.s0_bounds),
                       s1_bounds=sc(p.s1_bounds), s_bounds=sc(p.s_bounds))
