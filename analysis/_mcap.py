@@ -271,6 +271,7 @@ def decompress(body: bytes, validate_crc: bool) -> np.ndarray:
     data = memoryview(body)[pos + 8:pos + 8 + n]
     if len(data) != n:
         raise ValueError("chunk records length exceeds the chunk")
+    raw: bytes | memoryview
     try:
         if compression == "zstd":
             raw = _zstd().decompress(data, max_output_size=usize)
@@ -392,6 +393,9 @@ class Slots:
         """Slot ``slot`` holds ``fields`` of payloads laid out as ``dtype`` (once)."""
         if self.dtypes[slot] is not None:
             return
+        layout = dtype.fields
+        if layout is None:
+            raise TypeError(f"slot {slot}: a structured dtype expected, got {dtype}")
         self.dtypes[slot] = dtype
         self.sizes[slot], self.versions[slot] = dtype.itemsize, version
         capacity = max(capacity, self.capacity)
@@ -404,7 +408,7 @@ class Slots:
             self.blocks[w] = new
             self.spans[w][slot] = old.shape[0], new.shape[0]
             self.offsets[w] = np.r_[self.offsets[w],
-                                    [dtype.fields[f][1] for f in names]].astype(np.int64)
+                                    [layout[f][1] for f in names]].astype(np.int64)
             self.fields[slot][w] = names
 
     def grow(self, capacity: int | None = None) -> None:
@@ -427,7 +431,10 @@ class Slots:
         most = int(self.rows.max())
         if self.capacity > most + most // 4 + 1024:
             self.grow(most)  # do not keep a doubled block alive
-        n, dtype, out = int(self.rows[slot]), self.dtypes[slot], {}
+        dtype = self.dtypes[slot]
+        if dtype is None or dtype.names is None:
+            raise ValueError(f"slot {slot} holds no records: not set up")
+        n, out = int(self.rows[slot]), {}
         for w, names in self.fields[slot].items():
             for i, name in enumerate(names, start=int(self.spans[w][slot, 0])):
                 col = self.blocks[w][i, :n].view(dtype[name])

@@ -157,7 +157,9 @@ def read_run(path: str | os.PathLike, channels: Sequence[str] = DEFAULT_CHANNELS
 def peek_metadata(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, Any], int]:
     """(run descriptor, recorder metadata, first chunk's start time in ns) of ``path``, from
     its Metadata records, seeking over everything else; ({}, {}, 0) where absent."""
-    run, rec, start = {}, {}, 0
+    run: dict[str, Any] = {}
+    rec: dict[str, Any] = {}
+    start = 0
     with open_archive(os.fspath(path)) as f:
         try:
             for op, offset, body in m.records(f, os.fstat(f.fileno()).st_size,
@@ -237,7 +239,7 @@ class _Reader:
                  validate_crcs: bool):
         self.path, self.wanted, self.fields = path, channels, fields
         self.validate_crcs = validate_crcs
-        self.schemas: dict[int, tuple[str, str]] = {}
+        self.schemas: dict[int, tuple[str, str, bytes]] = {}
         self.channels: dict[int, _Channel | None] = {}
         self.slots = m.Slots(len(_FIXED))
         self.slot_of = np.full(1 << 16, m.SKIP, np.int64)
@@ -376,7 +378,8 @@ class _Reader:
         except ValueError as err:
             _drop(ch, str(err), 1)
 
-    def _plan(self, cid: int, topic: str, encoding: str, schema) -> _Channel | None:
+    def _plan(self, cid: int, topic: str, encoding: str,
+              schema: tuple[str, str, bytes] | None) -> _Channel | None:
         """What to do with the messages of a new channel: a slot of the kernel, Python, or
         nothing (topics of no interest)."""
         chunks = topic.split("/")

@@ -24,8 +24,8 @@ import zenoh
 from daq.service_cli import add_bench_arguments
 from daq.shutdown import stop_on_signals
 from daq.wire import STATE, TRUTH, BenchKeys, CodecError
-from daq.zconf import (EMBEDDED_ENDPOINT, add_zenoh_arguments, encoding, open_session,
-                       zenoh_config)
+from daq.zconf import (EMBEDDED_ENDPOINT, Declared, add_zenoh_arguments, encoding,
+                       open_session, zenoh_config)
 
 from analysis.metrics import MetricsError
 from analysis.run import STATE_SIGNALS, TRUTH_SIGNALS, MetricOptions, json_safe, run_metrics
@@ -138,9 +138,10 @@ def run(args: argparse.Namespace) -> int:
         pub = session.declare_publisher(keys.metrics, encoding=encoding())
         live = LiveAnalysis(lambda m: pub.put(json.dumps(json_safe(m))),
                             args.window, MetricOptions(args.dead_band, args.dwell_threshold))
-        subs = [session.declare_subscriber(keys.state, decoding(STATE, live.on_state)),
-                session.declare_subscriber(keys.truth, decoding(TRUTH, live.on_truth)),
-                session.liveliness().declare_token(keys.alive("analysis"))]
+        subs: list[Declared] = [
+            session.declare_subscriber(keys.state, decoding(STATE, live.on_state)),
+            session.declare_subscriber(keys.truth, decoding(TRUTH, live.on_truth)),
+            session.liveliness().declare_token(keys.alive("analysis"))]
         log.info("analysis running", extra={"bench_id": keys.bench_id})
         while not stop.wait(0.2):
             if live.cols["t"] and time.monotonic() - live.last_state_wall > args.idle:

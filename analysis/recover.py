@@ -100,7 +100,8 @@ class _Rewriter:
     def record(self, op: int, body, offset: int) -> None:
         try:
             if op == m.OP_MESSAGE:  # the bulk: parsed here, not through mcap's records
-                self.message(*_MESSAGE.unpack_from(body), bytes(body[_MESSAGE.size:]))
+                cid, seq, log_time, publish_time = _MESSAGE.unpack_from(body)
+                self.message(cid, seq, log_time, publish_time, bytes(body[_MESSAGE.size:]))
                 return
             stream = ReadDataStream(io.BytesIO(body))
             if op == m.OP_SCHEMA:

@@ -91,15 +91,16 @@ def _estimation(signals: pd.DataFrame, opts: MetricOptions, has_truth: bool) -> 
     """The friction estimation's figures (F̂_f against the truth; final σ̂ over the true σ)."""
     last = signals.iloc[-1]
 
-    def final(*cols: str) -> tuple[float, ...]:
-        return tuple(float(last.get(c, math.nan)) for c in cols)
+    def final(col: str) -> float:
+        return float(last.get(col, math.nan))
 
     nan = pd.Series(math.nan, index=signals.index)
     return summarise_friction_estimate(
         signals["x_ref"], signals["v_ref"], signals.get("f_hat", nan),
         signals["f_true"] if has_truth and "f_true" in signals else None,
-        dead_band_m=opts.dead_band_m, estimates=final("s0_hat", "s1_hat", "s_hat"),
-        truth=final("sigma0", "sigma1", "sigma2") if has_truth else (math.nan,) * 3,
+        dead_band_m=opts.dead_band_m,
+        estimates=(final("s0_hat"), final("s1_hat"), final("s_hat")),
+        truth=(final("sigma0"), final("sigma1"), final("sigma2")) if has_truth else (math.nan,) * 3,
         settle_s=opts.estimate_settle_s)
 
 

@@ -33,8 +33,8 @@ from daq.shutdown import stop_on_signals
 from daq.wire import BenchKeys
 
 from analysis.pipeline import stop_process
-from daq.zconf import (EMBEDDED_ENDPOINT, add_zenoh_arguments, encoding, open_session,
-                       zenoh_config)
+from daq.zconf import (EMBEDDED_ENDPOINT, Declared, add_zenoh_arguments, encoding,
+                       open_session, zenoh_config)
 
 log = logging.getLogger("supervisor")
 _NAME = re.compile(r"^[A-Za-z0-9_.-]+$")
@@ -87,8 +87,9 @@ class Supervisor:
         handlers = {k.run_status: self._status, k.run_start: self._start, k.run_stop: self._stop,
                     k.run_list: self._list, k.run_summary: self._summary}
         slow = {k.run_start, k.run_stop, k.run_summary}  # answered from a worker thread
-        self._entities = [session.declare_queryable(key, _answering(fn, key in slow))
-                          for key, fn in handlers.items()]
+        self._entities: list[Declared] = [
+            session.declare_queryable(key, _answering(fn, key in slow))
+            for key, fn in handlers.items()]
         self._entities.append(session.liveliness().declare_token(k.alive("supervisor")))
 
     # -- queryables (each returns the JSON answer or raises RunRequestError) -------------------

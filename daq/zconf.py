@@ -21,7 +21,7 @@ import os
 import re
 import socket
 from pathlib import Path
-from typing import Sequence
+from typing import Protocol, Sequence
 
 import zenoh
 
@@ -33,6 +33,12 @@ LOOPBACK_ANY_PORT = "tcp/127.0.0.1:0"
 #: a one-shot tool's bound on its wait for the router (bench, remote, run): a client config may
 #: say "wait forever", right for a service or the monitor, not for a command that should answer
 TOOL_CONNECT_S = 5.0
+
+
+class Declared(Protocol):
+    """A declared zenoh entity (publisher, subscriber, queryable, liveliness token)."""
+
+    def undeclare(self) -> None: ...
 
 
 def encoding(codec: "Codec | None" = None) -> zenoh.Encoding:

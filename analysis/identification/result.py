@@ -58,7 +58,7 @@ def friction_toml(ident: Identification, created: datetime.datetime | None = Non
             note = SOURCE[k].format(xi=ident.xi)
             lines.append(f"{k} = {_num(v):<14} # {UNITS[k]}, {note}")
         lines += ["", f"[{d}.ci95]"] + [f"{k} = {_num(half[k])}" for k in KEYS] + [""]
-    v = ident.valve
+    valve = ident.valve
     lines += ["[identification]",
               f'created_utc = "{created.strftime("%Y-%m-%dT%H:%M:%SZ")}"',
               f'software = "valvebench {__version__}"', f'host = "{platform.node()}"',
@@ -67,8 +67,8 @@ def friction_toml(ident: Identification, created: datetime.datetime | None = Non
               f"presliding_steps = {len(ident.presliding.steps)}",
               f"x_s_m = {_num(ident.x_s('positive'))}          # F_c/sigma0 (eq. 32), positive row",
               f"xi = {ident.xi}", *_step_lines(ident),
-              f"model = {{ m_m = {_num(v.m_m)}, k_mk = {_num(v.k_mk)}, F_mk0 = {_num(v.F_mk0)}, "
-              f"A_m = {_num(v.A_m)} }}   # kg, N/m, N, m^2 used in eq. (30)/(36)", ""]
+              f"model = {{ m_m = {_num(valve.m_m)}, k_mk = {_num(valve.k_mk)}, "
+              f"F_mk0 = {_num(valve.F_mk0)}, A_m = {_num(valve.A_m)} }}   # kg, N/m, N, m^2 used in eq. (30)/(36)", ""]
     return "\n".join(lines)
 
 

@@ -88,9 +88,11 @@ def find_kicks(sig: pd.DataFrame, opts: SegmentOptions = SegmentOptions()) -> Ki
         rows.append((x0, dx, F0, dF, ff[pre].mean(), x[on + 1:on + 1 + N_X],
                      drive[on + 1:on + 1 + N_F]))
     if not rows:
-        return Kicks(*(np.empty(0) for _ in range(5)), np.empty((0, N_X)), np.empty((0, N_F)))
+        x0, dx, F0, dF, Ff0 = (np.empty(0) for _ in range(5))
+        return Kicks(x0, dx, F0, dF, Ff0, np.empty((0, N_X)), np.empty((0, N_F)))
     cols = list(zip(*rows))
-    return Kicks(*(np.array(c) for c in cols[:5]), np.stack(cols[5]), np.stack(cols[6]))
+    x0, dx, F0, dF, Ff0 = (np.array(c) for c in cols[:5])
+    return Kicks(x0, dx, F0, dF, Ff0, np.stack(cols[5]), np.stack(cols[6]))
 
 
 def join(parts: list[Kicks]) -> Kicks:

@@ -46,7 +46,7 @@ def _loop(st: MonitorState) -> Table:
         f"[{_um(st.error_min_m).strip()}, {_um(st.error_max_m).strip()}]"
     lags = m.get("dead_zone_lag_s") or []
     lat = s.get("latency_us") or {}
-    rows = [
+    rows: list[tuple[str, str, str, str | Text]] = [
         ("position x_m", _um(st.position_m), "samples / states", f"{st.samples} / {st.states}"),
         ("reference x_d", _um(st.x_ref_m), "compute (µs)", _num(st.compute_us, "{:.0f}")),
         ("error e", _um(st.error_m), "loop latency p50/p99 (µs)",
