@@ -62,7 +62,7 @@ class CodecError(ValueError):
     """A payload that does not decode as the expected message."""
 
 
-def field_types(cls: type) -> list[tuple[str, str]]:
+def field_types(cls: type[NamedTuple]) -> list[tuple[str, str]]:
     """``[(field name, ros2 primitive), …]`` of a message class, in order."""
     hints = typing.get_type_hints(cls, include_extras=True)
     out = []
@@ -85,7 +85,7 @@ def _struct_format(fields: list[tuple[str, str]]) -> str:
 
 
 def schema_text(fields: list[tuple[str, str]], doc: dict[str, str],
-                enums: dict[str, type[enum.IntEnum]]) -> bytes:
+                enums: dict[str, type[enum.IntEnum] | type[enum.IntFlag]]) -> bytes:
     """The ``ros2msg`` text of ``fields``: one line each, ``# doc`` comments, and before a
     field of ``enums`` its members as constants of the field's type (``uint8 STATUS_FAULT=2``),
     where Foxglove looks for the names of a field's values."""
@@ -106,7 +106,7 @@ class Codec(Generic[M]):
 
     def __init__(self, cls: type[M], schema_name: str, version: int,
                  doc: dict[str, str] | None = None,
-                 enums: dict[str, type[enum.IntEnum]] | None = None):
+                 enums: dict[str, type[enum.IntEnum] | type[enum.IntFlag]] | None = None):
         fields = field_types(cls)
         self.cls = cls
         self.schema_name = schema_name
