@@ -117,7 +117,7 @@ class Codec(Generic[M]):
         fixed = fields[:-1] if self.has_string else fields
         self._struct = struct.Struct(_struct_format(fixed))
         self._n_fixed = len(fixed)
-        self._doc = doc
+        self._doc, self._enums = doc, enums
         doc = {"version": "wire format version of this message", **(doc or {})}
         self.schema = schema_text([("version", "uint8"), *fields], doc, enums or {})
         self._make = cls._make
@@ -136,7 +136,8 @@ class Codec(Generic[M]):
             raise ValueError(f"{self.cls.__name__} has no field(s) {missing}")
         cls = NamedTuple(f"{self.cls.__name__}V{version}",  # type: ignore[misc]
                          [(f, hints[f]) for f in self.cls._fields if f not in fields])
-        return Codec(cls, self.schema_name, version, self._doc)
+        enums = {k: v for k, v in (self._enums or {}).items() if k not in fields}
+        return Codec(cls, self.schema_name, version, self._doc, enums)
 
     def encode(self, msg: M) -> bytes:
         """CDR bytes of ``msg`` (encapsulation header included)."""
