@@ -1,4 +1,5 @@
-"""``valvebench analysis``: live metrics from zenoh, published back on zenoh.
+"""``valvebench live`` (formerly ``valvebench analysis``, still accepted): live metrics from
+zenoh, published back on zenoh.
 
 Subscribes to the controller state (reference, measured error, v̂) and the simulated bench's
 ground truth when there is one, and publishes JSON on ``<root>/analysis/metrics``: one message
@@ -115,7 +116,8 @@ class LiveAnalysis:
 
 
 def add_subparser(subparsers) -> None:
-    p = subparsers.add_parser("analysis", help="live metrics service", description=__doc__)
+    p = subparsers.add_parser("live", aliases=["analysis"], description=__doc__,
+                              help="live metrics service (alias: analysis, its former name)")
     add_bench_arguments(p)
     add_zenoh_arguments(p)
     p.add_argument("--window", type=float, default=20.0, help="metrics window (s)")

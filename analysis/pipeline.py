@@ -219,7 +219,7 @@ def _commands(law: str, args: argparse.Namespace, keys: BenchKeys, endpoint: str
         "daq": [*common, "daq", "--bench-id", keys.bench_id, "--listen", endpoint,
                 "--sim-mode", args.mode, "--seed", str(args.seed)],
         "recorder": [*common, "record", *link, "--out", str(out)],
-        "analysis": [*common, "analysis", *link],
+        "analysis": [*common, "live", *link],
         "controller": [*common, "controller", *link, *law_args],
     }
 

@@ -37,7 +37,7 @@ def bench(tmp_path_factory):
         router = p.start("router", "router", "--config", str(tls / "router.json5"))
         p.start("daq", "daq", *cfg("daq"), "--sim-mode", "lockstep")
         p.start("recorder", "record", *cfg("recorder"), "--out", str(tmp / "archive"))
-        p.start("analysis", "analysis", *cfg("analysis"), "--window", "2")
+        p.start("analysis", "live", *cfg("analysis"), "--window", "2")
         p.start("supervisor", "supervisor", *cfg("supervisor"), "--archive", str(tmp / "archive"),
                 "--controller-config", str(tls / "users" / "controller.json5"),
                 "--logs", str(tmp / "logs"))
