@@ -98,3 +98,9 @@ def test_descriptions_keep_their_paragraphs_and_bullets(capsys):
     after = lines[lines.index(bullets[0]) + 1]
     assert after.startswith("  ") and not after.startswith("   ")  # hangs under the bullet
     assert "" in lines[:lines.index(bullets[0])]  # a blank line before the list
+
+
+def test_the_live_service_keeps_its_former_name_as_an_alias():
+    for name in ("live", "analysis"):
+        args = build_parser(name).parse_args([name, "--window", "3"])
+        assert args.window == 3.0
