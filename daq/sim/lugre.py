@@ -20,8 +20,22 @@ trapezoidal step is off by 0.48 µm at most, backward Euler by 8.5 µm (0.93 µm
 ``tests/sim/test_sim_kernels.py`` keeps that check.
 The centring-spring preload F_mk0·sign(x) is set-valued at x = 0 and taken implicitly at the
 step's end: x1(s) = x_a − s·x_b (x_b = h·F_mk0/M > 0) and s = clip(x_a/x_b, −1, 1) solves
-s ∈ sign(x1); |s| < 1 means the preload holds the spool at x = 0 exactly, and then v1 = 0 (as at
-an end stop: the trapezoidal rule would otherwise bounce v between ±v0 while x stays 0).
+s ∈ sign(x1); |s| < 1 puts the spool at x = 0 exactly with the rule's v1, and captures it there
+(v1 = 0) if the preload alone could stop that v1 within the step, |v1| ≤ h·F_mk0/m (slower, the
+trapezoidal rule would bounce v between ±v0 while x stays 0; faster, a capture would destroy
+momentum the preload cannot absorb).
+One step cannot resolve the centre: x_b shrinks as h² while an arriving spool moves v·h per
+step. In a 10 ns integration a spool arriving at 2–20 mm/s with |drive − σ0·z| < F_mk0 is
+stopped within nm–0.5 µm by the far side's preload, bounces back nearly elastically (σ1 + σ2
+take ~5 % of v), oscillates ~0.1–1 µm about 0 on its bristles for ~1 ms and then rests;
+each swing back against the bristle deflection relaxes it, by 2 N (2.36 mm/s) to 13 N (20 mm/s)
+of hold load in total. A single step of 10 or 100 µs captured such a spool at once and kept that
+load, one of 1 µs partly: the hold depended on h (the closed-loop figures only within their
+spread, docs/controller-tuning.md section 11). :func:`spool_step` therefore redoes a step that
+reaches or crosses x = 0 in substeps of at most ``EVENT_H`` = 0.25 µs (held, the rest of the
+step in one): the hold load then agrees within 0.4 N between 10 and 100 kHz and within 1.2 N
+with the 10 ns integration (``tests/sim/test_sim_centre_hold.py``; 0.1 µs substeps: 0.6 N, at
+3x the cost). An arrival costs 1–1.5 ms of CPU at 10 kHz (0.05 ms as one step).
 
 Caching caveat (numba): a cached kernel in main_stage.py / two_stage.py is not invalidated when
 this file changes (callee or index constants); tests/sim/test_sim_kernels.py detects a stale
@@ -86,15 +100,51 @@ def g_of_v(v: float, fs: float, fc: float, vs: float, s0: float) -> float:
     return (fc + (fs - fc) * math.exp(-(v / vs) ** 2)) / s0
 
 
+EVENT_H = 2.5e-7  # s: the substep of a step that reaches x = 0 (module docstring)
+
+
 @njit(cache=True)
 def spool_step(p: np.ndarray, t: float, x0: float, v0: float, z0: float, force: float,
                damp: float, h: float) -> tuple[float, float, float, float, float]:
-    """One θ-method substep of m·ẍ = force − k·x − F_mk0·sign(x) − F_f − (B + damp)·ẋ,
-    ``force`` being the step's mean drive (N).
+    """One substep of m·ẍ = force − k·x − F_mk0·sign(x) − F_f − (B + damp)·ẋ, ``force``
+    being the step's mean drive (N): :func:`theta_step`, redone in substeps of at most
+    ``EVENT_H`` when it reaches or crosses x = 0 (the preload's kink). Returns as
+    :func:`theta_step`; v̄ = (x1 − x0)/h over the whole step."""
+    out = theta_step(p, t, x0, v0, z0, force, damp, h)
+    if h <= EVENT_H or not reaches_centre(x0, v0, out[0]):
+        return out
+    return _resolved_step(p, t, x0, v0, z0, force, damp, h)
+
+
+@njit(cache=True)
+def reaches_centre(x0: float, v0: float, x1: float) -> bool:
+    """A moving spool (m, m/s) ends its step at x1 = 0 or across it (a hold leaves smoothly)."""
+    return (x0 != 0.0 or v0 != 0.0) and x0 * x1 <= 0.0
+
+
+@njit(cache=True)
+def _resolved_step(p: np.ndarray, t: float, x0: float, v0: float, z0: float, force: float,
+                   damp: float, h: float) -> tuple[float, float, float, float, float]:
+    """:func:`theta_step` in n = ⌈h/EVENT_H⌉ substeps; once held, the rest in one."""
+    n = math.ceil(h / EVENT_H)
+    hs = h / n
+    x, v, z, ff = x0, v0, z0, 0.0
+    for k in range(n):
+        if k > 0 and x == 0.0 and v == 0.0:  # held: stays so under the step's constant drive
+            x, v, z, ff, _ = theta_step(p, t + k * hs, x, v, z, force, damp, (n - k) * hs)
+            break
+        x, v, z, ff, _ = theta_step(p, t + k * hs, x, v, z, force, damp, hs)
+    return x, v, z, ff, (x - x0) / h
+
+
+@njit(cache=True)
+def theta_step(p: np.ndarray, t: float, x0: float, v0: float, z0: float, force: float,
+               damp: float, h: float) -> tuple[float, float, float, float, float]:
+    """One θ-method substep of :func:`spool_step`'s equation, x = 0 not resolved.
 
     Returns (x1, v1, z1, F_f1, v̄): F_f1 is the friction at the step's end; v̄ = (x1 − x0)/h is
     the step's mean velocity, which hydraulics use for the displaced flow (v1 = 0 at an end stop
-    (inelastic) or while the preload holds the spool at x = 0). For θ < 1 the step is solved
+    (inelastic) or when the preload captures the spool at x = 0). For θ < 1 the step is solved
     twice, the second time with a and the direction row at the first solution's mean velocity.
     """
     v_row = v0
@@ -109,7 +159,7 @@ def spool_step(p: np.ndarray, t: float, x0: float, v0: float, z0: float, force: 
 @njit(cache=True)
 def _solve(p: np.ndarray, x0: float, v0: float, z0: float, force: float, damp: float, h: float,
            a: float, s2: float) -> tuple[float, float, float, float, float]:
-    """:func:`spool_step` with a (1/s) and the row's σ2 frozen (module docstring)."""
+    """:func:`theta_step` with a (1/s) and the row's σ2 frozen (module docstring)."""
     s0, s1, th = p[S0], p[S1], p[THETA]
     c = 1.0 / (1.0 + th * h * a)
     f0 = (s0 - s1 * a) * c * z0
@@ -124,7 +174,9 @@ def _solve(p: np.ndarray, x0: float, v0: float, z0: float, force: float, damp: f
     stop = p[STROKE]
     x1 = min(stop, max(-stop, x1))
     v_mean = (x1 - x0) / h
-    v1 = 0.0 if held or abs(x1) == stop else (v_mean - (1.0 - th) * v0) / th
+    v1 = 0.0 if abs(x1) == stop else (v_mean - (1.0 - th) * v0) / th
+    if held and abs(v1) <= h * p[PRELOAD] / p[MASS]:  # the preload alone stops it in the step
+        v1 = 0.0
     z1 = c * (z0 * (1.0 - (1.0 - th) * h * a) + h * v_mean)
     ff = s0 * z1 + s1 * (v1 - a * z1) + s2 * v1
     return x1, v1, z1, ff, v_mean

@@ -25,7 +25,11 @@ def test_spool_step_solves_the_theta_method_with_set_valued_preload(
         x0: float, v0: float, z0: float, force: float, at_centre: bool, theta: float) -> None:
     x0, v0 = (0.0, 0.0) if at_centre else (x0, v0)
     p = lugre.spool_vector(PARAMS, 0, theta)
-    x1, v1, z1, ff, vm = lugre.spool_step(p, 0.0, x0, v0, z0, force, 0.0, H)
+    x1, v1, z1, ff, vm = lugre.theta_step(p, 0.0, x0, v0, z0, force, 0.0, H)
+    resolved = lugre.spool_step(p, 0.0, x0, v0, z0, force, 0.0, H)
+    if not lugre.reaches_centre(x0, v0, x1):  # else redone in EVENT_H substeps
+        assert resolved == (x1, v1, z1, ff, vm)
+    assert resolved[4] == pytest.approx((resolved[0] - x0) / H, abs=1e-12)
     s0, s1 = p[lugre.S0], p[lugre.S1]
     v_row = v0  # where a and the row are frozen: v0, then (θ < 1) the first solution's v̄
     for _ in range(1 if theta == 1.0 else 2):
@@ -34,9 +38,14 @@ def test_spool_step_solves_the_theta_method_with_set_valued_preload(
         v_row = lugre._solve(p, x0, v0, z0, force, 0.0, H, a, s2)[4]
     assert vm == pytest.approx((x1 - x0) / H, abs=1e-12)
     v1_rule = (vm - (1.0 - theta) * v0) / theta  # the θ-method's end velocity
-    # held at the centre (x1 = 0, v1 = 0), or the rule: also when a step from |x0| ~ 1e-56 m
-    # rounds onto x1 = 0 exactly (found by hypothesis: v1 = -4e-52 m/s there, the rule's value)
-    assert (x1 == 0.0 and v1 == 0.0) or v1 == pytest.approx(v1_rule, rel=1e-9, abs=1e-12)
+    # captured at the centre (x1 = 0, v1 = 0: only if the preload alone could stop the rule's
+    # v1 within the step), or the rule: also when a step from |x0| ~ 1e-56 m rounds onto
+    # x1 = 0 exactly (found by hypothesis: v1 = -4e-52 m/s there, the rule's value)
+    capture = H * p[lugre.PRELOAD] / p[lugre.MASS]
+    if x1 == 0.0 and v1 == 0.0:
+        assert abs(v1_rule) <= capture * (1.0 + 1e-9)
+    else:
+        assert v1 == pytest.approx(v1_rule, rel=1e-9, abs=1e-12)
     z_mean = (1.0 - theta) * z0 + theta * z1
     assert z1 == pytest.approx(z0 + H * (vm - a * z_mean), rel=1e-9, abs=1e-18)
     assert ff == pytest.approx(s0 * z1 + s1 * (v1 - a * z1) + s2 * v1, rel=1e-9, abs=1e-9)
