@@ -20,15 +20,18 @@ FIGURES = ("friction_estimate_n_samples", "friction_estimate_error_rms_n",
            "sigma_hat_ratio")
 
 
-def test_feedforward_with_the_bench_friction_estimates_it_within_2_n() -> None:
+def test_feedforward_with_the_bench_friction_estimates_it_within_5_n() -> None:
     """The fixed model with the bench's own parameters (the packaged friction file), a loop
-    that slides smoothly: F̂_f within 2 N RMS of the truth (~110-150 N), signed as the truth."""
+    that slides smoothly: F̂_f within 5 N RMS of the truth (~110-150 N), signed as the truth.
+    Measured: 0.3 N with a plant that captured the spool at x = 0 in one step, 2.4 N since the
+    plant resolves the arrival (the spool bounces on its bristles there, which a model driven
+    by the reference does not see; docs/controller-tuning.md section 11)."""
     sc = Scenario(duration_s=8.0, tuning_set=SOFT, options=MetricOptions(estimate_settle_s=2.0))
     t = run_tables(sc, "feedforward", 0)
     signals = run_tables_to_signals(t.state, t.sample, t.truth)
     m = run_metrics(signals, sc.options)
     assert m["friction_estimate_n_samples"] > 3000
-    assert m["friction_estimate_error_rms_n"] < 2.0
+    assert m["friction_estimate_error_rms_n"] < 5.0
     moving = signals["f_true"].abs() > 50.0
     assert (np.sign(signals["f_hat"][moving]) == np.sign(signals["f_true"][moving])).mean() > 0.99
     assert m["sigma0_hat_ratio"] is None  # a fixed model estimates nothing
