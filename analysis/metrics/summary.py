@@ -58,17 +58,29 @@ def summarise(x_ref: pd.Series, x_m: pd.Series, *, dead_band_m: float,
     return out
 
 
+#: summary key → attribute of :class:`~.sliding.Sliding` / of the friction estimation's result
+SLIDING_FIELDS = {"sliding_n_samples": "n_samples",
+                  "sliding_velocity_error_rms_m_s": "velocity_error_rms_m_s",
+                  "reverse_motion_share": "reverse_motion_share",
+                  "chatter_freq_hz": "chatter_freq_hz", "chatter_amplitude_m": "chatter_amplitude_m",
+                  "chatter_rms_m": "chatter_rms_m", "current_ripple_a": "current_ripple_a"}
+ESTIMATE_FIELDS = {"friction_estimate_n_samples": "n_samples",
+                   "friction_estimate_error_rms_n": "error_rms_n",
+                   "friction_estimate_error_mean_n": "error_mean_n",
+                   "sigma0_hat_ratio": "sigma0_ratio", "sigma1_hat_ratio": "sigma1_ratio",
+                   "sigma_hat_ratio": "sigma_ratio"}
+
+
+def _flat(result: Any, fields: dict[str, str]) -> dict[str, Any]:
+    """``fields``' keys with the JSON-safe values of the attributes they name."""
+    return {key: _json(getattr(result, attr)) for key, attr in fields.items()}
+
+
 def _sliding(x_ref: pd.Series, v_ref: pd.Series, x_m: pd.Series, v_m: pd.Series,
              current_a: pd.Series | None, dead_band_m: float, settle_s: float) -> dict[str, Any]:
     sq = sliding_quality(x_ref, v_ref, x_m, v_m, current_a=current_a,
                          centre_band_m=dead_band_m, settle_s=settle_s)
-    return {"sliding_n_samples": sq.n_samples,
-            "sliding_velocity_error_rms_m_s": _json(sq.velocity_error_rms_m_s),
-            "reverse_motion_share": _json(sq.reverse_motion_share),
-            "chatter_freq_hz": _json(sq.chatter_freq_hz),
-            "chatter_amplitude_m": _json(sq.chatter_amplitude_m),
-            "chatter_rms_m": _json(sq.chatter_rms_m),
-            "current_ripple_a": _json(sq.current_ripple_a)}
+    return _flat(sq, SLIDING_FIELDS)
 
 
 def summarise_friction_estimate(x_ref: pd.Series, v_ref: pd.Series, f_hat: pd.Series,
@@ -81,12 +93,7 @@ def summarise_friction_estimate(x_ref: pd.Series, v_ref: pd.Series, f_hat: pd.Se
     flat dict; the centre band is the dead band ``dead_band_m``."""
     fe = friction_estimation(x_ref, v_ref, f_hat, f_true, estimates=estimates, truth=truth,
                              centre_band_m=dead_band_m, settle_s=settle_s)
-    return {"friction_estimate_n_samples": fe.n_samples,
-            "friction_estimate_error_rms_n": _json(fe.error_rms_n),
-            "friction_estimate_error_mean_n": _json(fe.error_mean_n),
-            "sigma0_hat_ratio": _json(fe.sigma0_ratio),
-            "sigma1_hat_ratio": _json(fe.sigma1_ratio),
-            "sigma_hat_ratio": _json(fe.sigma_ratio)}
+    return _flat(fe, ESTIMATE_FIELDS)
 
 
 def summarise_health(samples: pd.DataFrame | None = None, events: pd.DataFrame | None = None,
