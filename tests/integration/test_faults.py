@@ -116,12 +116,13 @@ def fifo_refused() -> str:
     return probe.stderr.strip().splitlines()[-1] if probe.returncode else ""
 
 
-def healthy_loop(client: zenoh.Session, watch: Watch, attempt: int, tries: int = 5) -> int:
+def healthy_loop(client: zenoh.Session, watch: Watch, attempt: int) -> int:
     """Arm and wait for HEALTHY enabled samples; a trip before that (the loop missed N periods
-    on a busy machine: not what is measured here) is re-armed, up to ``tries`` times; the
-    number of such trips."""
-    trips = []
-    for _ in range(tries):
+    on a busy machine, or a controller still warming up: not what is measured here) is
+    re-armed until the loop runs healthy, within READY_S; the number of such trips."""
+    trips: list[str] = []
+    end = time.monotonic() + READY_S
+    while time.monotonic() < end:
         first = query(client, KEYS.arm, {"by": "test"}, timeout_s=10.0)["latest_sample"]
         assert wait_for(lambda: watch.enabled_since(first) >= HEALTHY
                         or not query(client, KEYS.status, timeout_s=10.0)["armed"], READY_S)
@@ -129,7 +130,8 @@ def healthy_loop(client: zenoh.Session, watch: Watch, attempt: int, tries: int =
         if status["armed"]:
             return len(trips)
         trips.append(status["trip_reason"])
-    raise AssertionError(f"attempt {attempt}: the loop tripped before every fault: {trips}")
+    raise AssertionError(f"attempt {attempt}: no healthy loop within {READY_S} s, "
+                         f"{len(trips)} trips: {trips[-5:]}")
 
 
 def one_fault(p, client: zenoh.Session, tokens: Liveliness, service: list[str],
