@@ -39,11 +39,16 @@ from tests.conftest import free_port, loopback_config
 from tests.daq.benchsim import Collector
 from tests.deploy.stack import procs, wait_for
 
+#: one worker for all of them: two SCHED_FIFO daqs at once (0.85 of a core each) on a 2-core
+#: machine starve both controllers into 20-period gaps before any fault (measured: 13 trips in
+#: 120 s, no healthy loop; alone 0 trips)
+pytestmark = pytest.mark.xdist_group("faults")
 KEYS = BenchKeys("faults-test")
 N = 20  # watchdog periods (see above); 50 ms of SIGSTOP is well beyond them
 RT_PRIORITY = 20
 READY_S = 120.0  # cap on a controller coming up on a busy machine
-HEALTHY = 200  # enabled samples before the fault
+HEALTHY = 50  # enabled samples before the fault: armed and answering (a shorter wait is less likely to
+#            meet a 20-period gap of the cross-process loop on a busy machine, which trips safe)
 AFTER_STOP = 300  # samples watched after SIGCONT: still disabled
 #: 3 attempts in the quick suite, 17 more in the slow tier: 20 of 20 in all (issue #15)
 ATTEMPTS = [pytest.param(range(0, 3), id="1-3"),
