@@ -24,6 +24,8 @@ def test_run_descriptor_from_query_and_put_goes_into_the_metadata(zenoh_pair, tm
     first = {"law": "adaptive", "law_params": {"gamma": 0.5}, "tuning_file": str(tuning)}
     queryable = client.declare_queryable(
         keys.run, lambda q: q.reply(keys.run, json.dumps(first)))
+    # the recorder asks once, at start: the queryable must be visible from its session first
+    assert wait_for(lambda: any(r.ok for r in service.get(keys.run, timeout=1.0)))
     rec = RecorderService(service, keys.bench_id, tmp_path / "out").start()
     try:
         wait_subscribed(client, keys.run)
