@@ -16,7 +16,7 @@ from daq.zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, open_session, zeno
 
 from controller.service import ControllerService
 from controller.setup import DEFAULT_PROFILE, FIDELITIES, load_named_profile, make_loop
-from controller.tuning import ALL_LAWS, load_tuning
+from controller.tuning import ALL_LAWS, PACKAGED, load_tuning
 
 log = logging.getLogger("controller")
 
@@ -54,7 +54,9 @@ def parse_laws(text: str, allowed: Sequence[str] = ALL_LAWS,
 
 def add_tuning_arguments(p: argparse.ArgumentParser) -> None:
     """--tuning, --friction and --set: what :func:`tuning_from` reads."""
-    p.add_argument("--tuning", metavar="FILE.toml", help="controller tuning (default: packaged)")
+    p.add_argument("--tuning", metavar="FILE.toml|NAME",
+                   help="controller tuning: a file or a packaged name, "
+                        f"{' or '.join(PACKAGED)} (default: default)")
     p.add_argument("--friction", metavar="FILE.toml",
                    help="friction parameters (identification output) for feed-forward and as "
                         "the adaptive law's start")
@@ -135,7 +137,8 @@ def run_descriptor(args: argparse.Namespace, tuning, bench_id: str) -> dict:
     law_params = getattr(tuning, args.law)
     return {"bench_id": bench_id, "law": args.law, "profile": args.profile, "seed": args.seed,
             "duration_s": args.duration, "fidelity": args.fidelity,
-            "tuning_file": tuning.source, "tuning_set": list(tuning.overrides),
+            "tuning_file": tuning.source, "tuning_base_file": tuning.base_source,
+            "tuning_set": list(tuning.overrides),
             "friction_file": args.friction,
             "law_params": law_params._asdict(), "estimator": tuning.estimator._asdict(),
             "period_s": tuning.period_s, "software": f"valvebench {daq.__version__}",

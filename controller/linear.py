@@ -96,7 +96,8 @@ def pid_controller(pid: PIDParams, est: EstimatorParams, t: float, *, t_d: float
     pid_row = np.array([-pid.k_p, -pid.k_p * td, ki, 0.0])
     ac, bc = np.zeros((4, 4)), np.zeros((4, 1))
     ac[:2, :2], bc[:2, 0] = akf, kg[:, 0]
-    ac[2, :2], ac[2, 2], bc[2, 0] = -t * akf[0], 1.0, -t * kg[0, 0]
+    if ki:  # without an integrator its state stays 0 (not a spurious eigenvalue 1)
+        ac[2, :2], ac[2, 2], bc[2, 0] = -t * akf[0], 1.0, -t * kg[0, 0]
     ac[3] = pid_row
     cc = (1.0 + lead) * pid_row - lead * np.eye(4)[3]
     return ac, bc, cc[None, :], np.zeros((1, 1))

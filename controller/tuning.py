@@ -3,6 +3,9 @@
 Every value in the packaged ``tuning.toml`` states its source in a comment; the derivation is
 in ``docs/controller-tuning.md``. Errors are :class:`TuningError` (a ValueError) naming the
 file and the key. Relative friction-file paths are resolved against the tuning file's folder.
+A file may start with ``base = "NAME"`` (a packaged tuning) or ``base = "FILE.toml"`` (relative
+to it): its tables are then laid key by key over that file's, so a variant states only what it
+changes (``tuning_smooth.toml``). ``--tuning`` takes a path or a packaged name (:data:`PACKAGED`).
 Overrides (``--set SECTION.KEY=VALUE`` on the command line) replace values of the file before it
 is checked, so a misspelt key is an error there too, and are kept in ``Tuning.overrides``.
 """
@@ -23,6 +26,8 @@ from controller.laws.common import ConfigError, ModelParams, number, read_toml, 
 from controller.laws.friction import Friction, FrictionFileError, load_friction
 
 DEFAULT = Path(__file__).with_name("tuning.toml")
+#: packaged tunings by name: the default and the smooth adaptive law (controller-tuning.md 13)
+PACKAGED = {"default": DEFAULT, "smooth": DEFAULT.with_name("tuning_smooth.toml")}
 LAWS = ("pid", "feedforward", "adaptive")  # the controller comparison
 ALL_LAWS = (*LAWS, "identify")  # + the PID that runs the friction identification
 
@@ -45,6 +50,7 @@ class Tuning(NamedTuple):
     identify: "IdentifyTuning"
     source: str  # the tuning file's path
     overrides: tuple[str, ...] = ()  # the ``section.key=value`` applied to it
+    base_source: str | None = None  # the file its ``base`` key names, if any
 
 
 class IdentifyTuning(NamedTuple):
@@ -56,7 +62,8 @@ class IdentifyTuning(NamedTuple):
 
 def _pid(tab: dict, src: str, freeze: float) -> pid.PIDParams:
     n = lambda k, **kw: number(tab, k, src, **kw)  # noqa: E731
-    return pid.PIDParams(n("k_p", lo=0), n("T_i", lo=1e-9), n("T_d", lo=0), n("u_i", default=0),
+    t_i = math.inf if tab.get("T_i") == math.inf else n("T_i", lo=1e-9)  # inf: no integrator
+    return pid.PIDParams(n("k_p", lo=0), t_i, n("T_d", lo=0), n("u_i", default=0),
                          n("u_d", lo=0, default=0), n("f_d", lo=0, default=0),
                          n("i_max_n", lo=0, default=500.0),
                          n("freeze_band_m", lo=0, default=freeze),
@@ -83,8 +90,8 @@ def _adaptive(tab: dict, src: str, common: dict, fr: Friction) -> adaptive.Adapt
     return adaptive.AdaptiveParams(
         n("k", lo=0), n("lam", lo=0), n("gamma0", lo=0), n("gamma1", lo=0), n("r0", lo=0),
         n("r1", lo=0), n("r2", lo=0), b0, b1, b2, start, common["model"], fr,
-        n("eps_deadband", lo=0, default=0), n("leakage", lo=0, default=0),
-        common["freeze"], common["lead"], common["delay"], n("v_eps", lo=0, default=0),
+        n("track_band_m_s", lo=0, default=0), common["freeze"], common["lead"], common["delay"],
+        n("v_eps", lo=0, default=0),
         common["margin"], preload_lag_s=n("preload_lag_s", lo=0, default=0.0),
         inject_v_ref=n("inject_v_ref_m_s", lo=0, default=0.0),
         pid=_feedback(tab, src, common["freeze"]), ramp_s=n("ramp_s", lo=0, default=0.0))
@@ -175,13 +182,57 @@ def _override(doc: dict[str, Any], assignment: str) -> None:
     tab[keys[-1]] = value
 
 
+def tuning_path(name_or_path: str | Path, folder: Path = Path()) -> Path:
+    """A packaged tuning by name, or a ``.toml`` path (relative to ``folder``)."""
+    if str(name_or_path) in PACKAGED:
+        return PACKAGED[str(name_or_path)]
+    path = folder / name_or_path
+    if path.suffix != ".toml" and not path.exists():
+        raise TuningError(f"tuning {str(name_or_path)!r}: no such file or packaged tuning "
+                          f"(packaged: {', '.join(PACKAGED)})")
+    return path
+
+
+def _merged(under: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """``under`` with every key of ``over`` laid on it, table by table."""
+    out = dict(under)
+    for key, val in over.items():
+        out[key] = (_merged(out[key], val) if isinstance(val, dict)
+                    and isinstance(out.get(key), dict) else val)
+    return out
+
+
+def _anchored(doc: dict[str, Any], folder: Path) -> dict[str, Any]:
+    """``doc`` with its relative ``friction_file`` paths made absolute against ``folder``."""
+    return {k: _anchored(v, folder) if isinstance(v, dict)
+            else str(folder / v) if k == "friction_file" and isinstance(v, str) else v
+            for k, v in doc.items()}
+
+
+def _read_layered(path: Path) -> tuple[dict[str, Any], Path | None]:
+    """(the parsed file laid over the file its ``base`` key names, that base's path or None).
+    One level: a base with a base of its own is refused (the archive attaches both files)."""
+    raw = _anchored(read_toml(path, TuningError), path.parent)
+    parent = raw.pop("base", None)
+    if parent is None:
+        return raw, None
+    if not isinstance(parent, str):
+        raise TuningError(f"{path}: key 'base' must be a packaged name or a path string")
+    base = tuning_path(parent, path.parent)
+    under = _anchored(read_toml(base, TuningError), base.parent)
+    if "base" in under:
+        raise TuningError(f"{path}: its base {str(base)!r} has a 'base' of its own "
+                          "(one level only)")
+    return _merged(under, raw), base
+
+
 def load_tuning(path: str | Path | None = None, friction: Friction | None = None,
                 overrides: Sequence[str] = ()) -> Tuning:
-    """Read a tuning file (None = the packaged one); ``friction`` overrides the friction files,
-    ``overrides`` are ``section.key=value`` assignments applied to the file first."""
-    path = Path(path) if path is not None else DEFAULT
+    """Read a tuning file or packaged name (None = the default); ``friction`` overrides the
+    friction files, ``overrides`` are ``section.key=value`` assignments applied to it first."""
+    path = tuning_path(path) if path is not None else DEFAULT
     base, overrides = path.parent, tuple(overrides)
-    raw = read_toml(path, TuningError)
+    raw, base_file = _read_layered(path)
     for assignment in overrides:
         _override(raw, assignment)
     src = " --set ".join((str(path), *overrides))  # errors name the overrides too
@@ -215,7 +266,7 @@ def load_tuning(path: str | Path | None = None, friction: Friction | None = None
     if unknown:
         raise TuningError(f"{src}: unknown key(s) {unknown}")
     return Tuning(c["period"], c["lead"], est, p_pid, p_ff, p_ad, ms, ts, p_id, str(path),
-                  overrides)
+                  overrides, str(base_file) if base_file else None)
 
 
 def at_loop_rate(tuning: Tuning, rate_hz: float) -> Tuning:

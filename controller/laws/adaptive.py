@@ -7,11 +7,11 @@ e = x̂ − x_d, ε = ė + λ·e, v_r = desired velocity at t_k + lead, h = |v_r
 - σ̂0' = −r0·ε·ẑ0,  σ̂1' = r1·ε·h·ẑ1,  σ̂' = −r2·ε·v_r       (projected onto bounds)
 
 Discrete-loop measures: small γ (γ = 1 diverges at 1 kHz), v_r instead of v̂ in the observers,
-h and the σ̂ regressor, a dead band on ε and leakage towards the start values in the
-adaptation, adaptation and observer injection frozen while |x_d| < freeze_band_m, F_mk0·sign
-flipped preload_delay_s after the reference's zero crossing, the flip put through the inverse
-of the actuator lag (``preload_lag_s``, :func:`preload_lead`); above ``inject_v_ref`` γ0 grows
-with |v_r| so that the injection's equivalent velocity gain F·γ0/|v_r| does not fall.
+h and the σ̂ regressor, adaptation and observer injection frozen while |x_d| < freeze_band_m,
+adaptation frozen while the spool does not follow the reference (``track_band_m_s``,
+:func:`tracking`), F_mk0·sign flipped preload_delay_s after the reference's zero crossing,
+the flip put through the inverse of the actuator lag (``preload_lag_s``, :func:`preload_lead`);
+above ``inject_v_ref`` γ0 grows with |v_r| so that the injection's equivalent velocity gain F·γ0/|v_r| does not fall.
 
 Two further measures (docs/controller-tuning.md section 9):
 - ``pid`` set: the first three terms are replaced by the feed-forward baseline's
@@ -47,11 +47,10 @@ class AdaptiveParams(NamedTuple):
     s0_bounds: tuple[float, float]  # projection of σ̂0 (N/m)
     s1_bounds: tuple[float, float]  # projection of σ̂1 (N·s/m)
     s_bounds: tuple[float, float]  # projection of σ̂ (N·s/m)
-    start: tuple[float, float, float]  # σ̂0, σ̂1, σ̂ at start (and leakage target)
+    start: tuple[float, float, float]  # σ̂0, σ̂1, σ̂ at start
     model: ModelParams
     friction: Friction  # shape of g(v) per direction
-    eps_deadband: float = 0.0  # dead band on ε for adaptation (m/s)
-    leakage: float = 0.0  # leakage rate towards ``start`` (1/s)
+    track_band_m_s: float = 0.0  # > 0: adapt only while |v̂ − v_d| < this (m/s)
     freeze_band_m: float = 10e-6  # adaptation/injection frozen while |x_d| < this (m)
     lead_s: float = 1.5e-3  # ahead reference offset after t_k (s)
     preload_delay_s: float = 0.0  # F_mk0 flip delay after the zero crossing (s)
@@ -94,13 +93,22 @@ def _clip(x: float, b: tuple[float, float]) -> float:
 
 def _adapt(st: AdaptiveState, eps: float, h: float, vr: float, dt: float,
            p: AdaptiveParams) -> tuple[float, float, float]:
-    """Projected, dead-banded, leaky gradient step of (σ̂0, σ̂1, σ̂)."""
-    e = eps - min(max(eps, -p.eps_deadband), p.eps_deadband)
-    lk = p.leakage * dt
-    s0 = st.s0 - p.r0 * e * st.z0 * dt - lk * (st.s0 - p.start[0])
-    s1 = st.s1 + p.r1 * e * h * st.z1 * dt - lk * (st.s1 - p.start[1])
-    s = st.s - p.r2 * e * vr * dt - lk * (st.s - p.start[2])
+    """Projected gradient step of (σ̂0, σ̂1, σ̂)."""
+    s0 = st.s0 - p.r0 * eps * st.z0 * dt
+    s1 = st.s1 + p.r1 * eps * h * st.z1 * dt
+    s = st.s - p.r2 * eps * vr * dt
     return _clip(s0, p.s0_bounds), _clip(s1, p.s1_bounds), _clip(s, p.s_bounds)
+
+
+def tracking(de: float, p: AdaptiveParams) -> bool:
+    """Whether the regressors are valid: |v̂ − v_d| (m/s) inside ``p.track_band_m_s``, or no band.
+
+    The observers are driven by the reference velocity, so ẑ0, ẑ1 are the bench's bristle
+    states only while the spool follows it. In a slip or a stick the gradient would fit the
+    estimates to the error of a regressor that is not the bench's (docs/controller-tuning.md
+    section 13: without the band σ̂1 is driven to 0 and the loop stick-slips).
+    """
+    return p.track_band_m_s <= 0.0 or abs(de) < p.track_band_m_s
 
 
 def preload_lead(pre: float, pre_last: float, lag_s: float, period_s: float) -> float:
@@ -131,7 +139,8 @@ def step(t_s: float, period_s: float, m: Meas, st: AdaptiveState,
     g0 = p.gamma0 * max(1.0, abs(vr) / p.inject_v_ref) if p.inject_v_ref > 0.0 else p.gamma0
     z0 = observer_step(st.z0, vr - g0 * inj, h, period_s)
     z1 = observer_step(st.z1, vr + p.gamma1 * h * inj, h, period_s)
-    s0, s1, s = _adapt(st, eps, h, vr, period_s, p) if active else (st.s0, st.s1, st.s)
+    s0, s1, s = (_adapt(st, eps, h, vr, period_s, p) if active and tracking(de, p)
+                 else (st.s0, st.s1, st.s))
     pre, held = preload_sign(m, st.preload, p.lead_s, p.preload_delay_s, period_s,
                              p.preload_margin_m, p.preload_ramp_m)
     cmd = pre + preload_lead(pre, st.pre_f, p.preload_lag_s, period_s)

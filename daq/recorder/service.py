@@ -35,9 +35,9 @@ _STOP = object()
 _RUN_REPLY = "run-reply"  # queue tag: a descriptor from the query, stored as metadata only
 _LOG_EVERY_S = 10.0  # at most one warning per key in this time
 #: run descriptor field naming a parameter file -> attachment name (daq.wire.archive)
-_FILE_FIELDS = {"tuning_file": "tuning.toml", "friction_file": "friction.toml",
-                "profile_file": "profile.toml", "params_file": "bench_params.toml",
-                "bench_config": "bench_config.toml"}
+_FILE_FIELDS = {"tuning_file": "tuning.toml", "tuning_base_file": "tuning_base.toml",
+                "friction_file": "friction.toml", "profile_file": "profile.toml",
+                "params_file": "bench_params.toml", "bench_config": "bench_config.toml"}
 
 
 #: payload limit of keys without a codec (run descriptor, metrics: a few KiB of JSON)

@@ -24,8 +24,8 @@ PROFILE = "ros2"
 CHANNEL_METADATA = {"offered_qos_profiles": ""}
 RUN_METADATA = "valvebench.run"
 RECORDER_METADATA = "valvebench.recorder"  # recorder version, host, split index, started
-ATTACHMENTS = ("bench_params.toml", "bench_config.toml", "tuning.toml", "profile.toml",
-               "friction.toml")
+ATTACHMENTS = ("bench_params.toml", "bench_config.toml", "tuning.toml", "tuning_base.toml",
+               "profile.toml", "friction.toml")
 JSON_ENCODING = "json"
 JSON_SCHEMA_ENCODING = "jsonschema"  # of the JSON channels of archives written before
 JSON_SCHEMA = b'{"type": "object"}'

@@ -265,3 +265,41 @@ def test_run_descriptor_names_the_tuning_file_and_its_overrides_apart() -> None:
     d = run_descriptor(args, t, "bench0")
     assert Path(d["tuning_file"]).read_text() == Path(TUNING.source).read_text()
     assert d["tuning_set"] == ["pid.k_p=5e5"] and d["law_params"]["k_p"] == 5e5
+    assert d["tuning_base_file"] is None  # a layered tuning names its base too (attached)
+    smooth = run_descriptor(args, load_tuning("smooth"), "bench0")
+    assert Path(smooth["tuning_base_file"]).read_text() == Path(TUNING.source).read_text()
+
+
+def test_a_tuning_with_a_base_changes_only_what_it_states(tmp_path) -> None:
+    """``base = "default"``: the variant's keys laid over the packaged file, its relative
+    friction files still the base's; ``--tuning NAME`` finds packaged variants."""
+    from controller.tuning import DEFAULT, PACKAGED, TuningError
+    variant = tmp_path / "lab.toml"
+    variant.write_text('base = "default"\n[adaptive.pid]\nk_p = 3e5\nT_i = inf\n')
+    t = load_tuning(variant)
+    assert (t.adaptive.pid.k_p, t.adaptive.pid.T_i) == (3e5, math.inf)
+    assert t.adaptive.pid.T_d == TUNING.adaptive.pid.T_d and t.pid == TUNING.pid
+    assert t.adaptive.friction == TUNING.adaptive.friction  # the base's friction_paper.toml
+    assert (t.source, t.base_source) == (str(variant), str(DEFAULT))
+    smooth = load_tuning("smooth")
+    assert smooth.source == str(PACKAGED["smooth"]) and smooth.adaptive.track_band_m_s > 0
+    (tmp_path / "nested.toml").write_text('base = "lab.toml"\n')
+    with pytest.raises(TuningError, match="has a 'base' of its own"):
+        load_tuning(tmp_path / "nested.toml")
+    with pytest.raises(TuningError, match=r"'smoth': no such file or packaged tuning \(packaged: "
+                                          r"default, smooth\)"):
+        load_tuning("smoth")
+    (tmp_path / "typo.toml").write_text('base = "default"\n[adaptive]\ngama0 = 0\n')
+    with pytest.raises(TuningError, match=r"unknown key\(s\) \['adaptive\.gama0'\]"):
+        load_tuning(tmp_path / "typo.toml")
+
+
+def test_adaptation_waits_while_the_spool_does_not_follow_the_reference() -> None:
+    """``track_band_m_s``: no estimate moves while |v̂ − v_d| is outside the band, they move
+    inside it (the same ε either way)."""
+    p = TUNING.adaptive._replace(track_band_m_s=1e-3, ramp_s=0.0)
+    st = adaptive.initial_state(p)._replace(z0=4e-5, z1=1e-5)
+    for v_hat, moves in ((2.36e-3 + 2e-3, False), (2.36e-3 + 0.5e-3, True)):
+        m = common.Meas(1e-3 - 1e-6, 1e-3 - 1e-6, v_hat, 1e-3, 2.36e-3, 0.0, 1e-3, 2.36e-3, 0.0)
+        _, new = adaptive.step(1.0, T, m, st, p)
+        assert (new.s0 != st.s0) == moves and (new.s != st.s) == moves

@@ -47,3 +47,23 @@ def test_state_feedback_at_2_khz_survives_30_percent_friction_errors(rows):
 
     assert all(worst(s, 0.5e-3) < 1.0 for s in (0.7, 1.3))
     assert worst(0.7, 1e-3) > 1.0
+
+
+def test_the_smooth_tunings_pd_holds_the_paper_speeds_on_30_percent_benches():
+    """``--tuning smooth`` (docs/controller-tuning.md section 13): its integrator-free PD is
+    stable about sliding up to 2.36 mm/s on the nominal and ±30 % benches; the soft loop of
+    section 11 (10⁵ N/m, 4 ms) is not on −30 %. No integrator: no eigenvalue at 1."""
+    from controller.linear import sliding_radius
+    from controller.tuning import load_tuning
+
+    t = load_tuning("smooth")
+    speeds = (0.5e-3, 1e-3, 2.36e-3)
+
+    def worst(pid, f):
+        benches = plant_rows(scaled_friction(load_params(), fs=f, fc=f, sigma0=f, sigma1=f,
+                                             sigma2=f))
+        return max(sliding_radius(row, v, pid, t.estimator, t.period_s)
+                   for row in benches.values() for v in speeds)
+
+    assert all(worst(t.adaptive.pid, f) < 0.995 for f in (0.7, 1.0, 1.3))
+    assert worst(t.adaptive.pid._replace(k_p=1e5), 0.7) > 1.0

@@ -17,6 +17,7 @@ from controller.compare import Scenario, run_one, run_tables
 from controller.tuning import at_loop_rate, load_tuning
 
 TUNING = load_tuning()
+SMOOTH = load_tuning("smooth")
 SCENARIOS = {
     "nominal": Scenario(duration_s=6.0),
     "drift": Scenario(duration_s=6.0, drift=(1.3, 2.0, 4.0), start_scale=0.7),
@@ -75,8 +76,8 @@ def test_no_divergence_over_20_seeds_and_four_benches(seeds: range):
 # Targets of issue #14, missed today (docs/controller-tuning.md section 11). At 1 kHz with ~2 ms
 # of loop delay every default loop is linearly unstable about sliding (bench/loop_linear.py:
 # spectral radius 1.4-1.9) and sits in a ~140 Hz limit cycle that re-sticks every period;
-# softer, linearly stable loops slide smoothly but slip ~230 um at the preloaded centre crossing.
-# strict: when a change meets them, these fail and must be unmarked.
+# softer, linearly stable loops (``--tuning smooth``, section 13) slide smoothly but slip
+# 230-365 um at the preloaded centre crossing. strict: when a change meets them, these fail and must be unmarked.
 def target_missed(test):
     """Strict xfail, in the slow tier (~90 s of simulation for targets known to be missed)."""
     xfail = pytest.mark.xfail(strict=True, reason="#14: chatter / crossing slips at 1 kHz")
@@ -84,11 +85,13 @@ def target_missed(test):
 
 
 @target_missed
-@pytest.mark.parametrize("law", ["pid", "feedforward", "adaptive"])
-def test_every_law_slides_smoothly(law: str):
+@pytest.mark.parametrize("law,tuning", [("pid", None), ("feedforward", None), ("adaptive", None),
+                                        ("adaptive", "smooth")])
+def test_every_law_slides_smoothly(law: str, tuning: str | None):
     """Sliding (|v_ref| > 1 mm/s, outside the centre band), on the bench's true velocity: at
-    most 1 % of the samples against the reference, velocity error RMS at most 0.3 mm/s."""
-    m = run_one(Scenario(duration_s=12.0), law, 3)
+    most 1 % of the samples against the reference, velocity error RMS at most 0.3 mm/s (the
+    smooth tuning meets the first, not the second: its centre-crossing slips)."""
+    m = run_one(Scenario(duration_s=12.0, tuning=tuning), law, 3)
     assert m["reverse_motion_share"] <= 0.01
     assert m["sliding_velocity_error_rms_m_s"] <= 0.3e-3
 
@@ -104,17 +107,35 @@ def test_adaptive_beats_feedforward_under_drift():
     assert worst["feedforward"] > 1.5 * worst["adaptive"]
 
 
-@target_missed
+@pytest.mark.slow
 @pytest.mark.parametrize("start", [0.7, 1.3])
-def test_adaptive_estimate_converges_and_stays_off_its_bounds(start: float):
-    """From a start 30 % off, σ̂0 moves towards the truth over 30 s and is not parked on a
-    projection bound (they scale with the start)."""
-    st = run_tables(Scenario(duration_s=30.0, start_scale=start), "adaptive", 1).state
-    truth = TUNING.adaptive.start[0]
-    s0 = st["sigma0_hat_n_m"].to_numpy()
-    lo, hi = (b * start for b in TUNING.adaptive.s0_bounds)
-    assert abs(s0[-1] / truth - 1.0) < 0.5 * abs(start - 1.0)
+def test_smooth_adaptive_estimate_converges_and_stays_off_its_bounds(start: float):
+    """``--tuning smooth`` (docs/controller-tuning.md section 13), estimates started 30 % off:
+    σ̂0 ends within 3 % of the truth, never near a projection bound (they scale with the
+    start), the friction estimate within 10 N RMS of the bench's after 10 s, and the spool
+    slides without reversals (at most 1 % of the sliding samples; 30 s, seed 1)."""
+    from analysis.run import run_metrics, run_tables_to_signals
+
+    sc = Scenario(duration_s=30.0, start_scale=start, tuning="smooth")
+    t = run_tables(sc, "adaptive", 1)
+    m = run_metrics(run_tables_to_signals(t.state, t.sample, t.truth), sc.options)
+    s0 = t.state["sigma0_hat_n_m"].to_numpy()
+    lo, hi = (b * start for b in SMOOTH.adaptive.s0_bounds)
+    assert abs(m["sigma0_hat_ratio"] - 1.0) < 0.03
     assert lo * 1.05 < s0.min() and s0.max() < hi * 0.95
+    assert m["friction_estimate_error_rms_n"] <= 10.0
+    assert m["reverse_motion_share"] <= 0.01
+
+
+@pytest.mark.slow
+def test_smooth_adaptive_estimate_follows_a_drift():
+    """Bench F_s, F_c +30 % over 10..15 s, estimates started 30 % low: the friction estimate
+    stays within 15 N RMS of the bench's through the drift, σ̂0 follows it (ends ≥ 1.25×
+    the bench's σ0: in steady sliding σ̂0·ẑ0 carries the whole Stribeck curve); 30 s, seed 2."""
+    m = run_one(Scenario(duration_s=30.0, drift=(1.3, 10.0, 15.0), start_scale=0.7,
+                         tuning="smooth"), "adaptive", 2)
+    assert m["friction_estimate_error_rms_n"] <= 15.0
+    assert m["sigma0_hat_ratio"] >= 1.25
 
 
 def test_linear_stability_predicts_the_simulated_smoothness():

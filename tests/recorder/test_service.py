@@ -20,8 +20,11 @@ def test_run_descriptor_from_query_and_put_goes_into_the_metadata(zenoh_pair, tm
     service, client = zenoh_pair
     keys = BenchKeys("runmeta")
     tuning = tmp_path / "tuning.toml"
-    tuning.write_text("[pid]\nkp = 2.0\n")
-    first = {"law": "adaptive", "law_params": {"gamma": 0.5}, "tuning_file": str(tuning)}
+    tuning.write_text('base = "b.toml"\n[pid]\nkp = 2.0\n')
+    base = tmp_path / "b.toml"  # a layered tuning (controller.tuning): its base comes along
+    base.write_text("[pid]\nkp = 1.0\n")
+    first = {"law": "adaptive", "law_params": {"gamma": 0.5}, "tuning_file": str(tuning),
+             "tuning_base_file": str(base)}
     queryable = client.declare_queryable(
         keys.run, lambda q: q.reply(keys.run, json.dumps(first)))
     # the recorder asks once, at start: the queryable must be visible from its session first
@@ -32,7 +35,7 @@ def test_run_descriptor_from_query_and_put_goes_into_the_metadata(zenoh_pair, tm
         # the token is declared after the subscriber and may reach the client a moment later
         assert wait_for(lambda: list(client.liveliness().get(keys.alive("recorder"),
                                                              timeout=1.0)))
-        assert wait_for(lambda: len(rec.attachments) == 1)
+        assert wait_for(lambda: len(rec.attachments) == 2)
         client.put(keys.run, json.dumps({"law": "pid", "seed": 7}))
         assert wait_for(lambda: rec.messages[keys.run] == 1)
     finally:
@@ -40,9 +43,11 @@ def test_run_descriptor_from_query_and_put_goes_into_the_metadata(zenoh_pair, tm
         queryable.undeclare()
     summary, meta, attachments = summary_and_metadata(rec.writer.path)
     assert meta[archive.RUN_METADATA] == [
-        {"law": "adaptive", "law_params": '{"gamma": 0.5}', "tuning_file": str(tuning)},
+        {"law": "adaptive", "law_params": '{"gamma": 0.5}', "tuning_file": str(tuning),
+         "tuning_base_file": str(base)},
         {"law": "pid", "seed": "7"}]
-    assert attachments == {"tuning.toml": b"[pid]\nkp = 2.0\n"}
+    assert attachments == {"tuning.toml": b'base = "b.toml"\n[pid]\nkp = 2.0\n',
+                           "tuning_base.toml": b"[pid]\nkp = 1.0\n"}
     assert decoded(rec.writer.path)[keys.run] == [{"law": "pid", "seed": 7}]
 
 
