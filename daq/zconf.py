@@ -76,7 +76,10 @@ def zenoh_config(args: argparse.Namespace, default_listen: Sequence[str] = (),
     else:
         conf = zenoh.Config()
         _insert(conf, "scouting/multicast/enabled", False)
-        listen = args.listen or list(default_listen) or [LOOPBACK_ANY_PORT]
+        # a client reaches only its router and listens on nothing unless told (zenoh binds a
+        # client's listen endpoints: a client daq took the embedded peer's 127.0.0.1:7447)
+        listen = args.listen or ([] if args.mode == "client" else
+                                 list(default_listen) or [LOOPBACK_ANY_PORT])
         connect = args.connect or list(default_connect)
     _insert(conf, "mode", args.mode or ("peer" if not args.config else None))
     if listen:

@@ -111,3 +111,23 @@ def test_zenoh_config_comes_from_ZENOH_CONFIG_unless_named(monkeypatch, tmp_path
     parser = argparse.ArgumentParser()
     add_zenoh_arguments(parser)
     assert parser.parse_args([]).config is None  # the embedded loopback peer
+
+
+def test_a_client_listens_on_nothing_unless_told():
+    """``--mode client`` without ``--config``: the embedded default's listener (the daq's
+    127.0.0.1:7447) is not bound; zenoh binds a client's listen endpoints."""
+    import argparse
+    import json
+
+    from daq.zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, endpoints, zenoh_config
+
+    parser = argparse.ArgumentParser()
+    add_zenoh_arguments(parser)
+    client = zenoh_config(parser.parse_args(["--mode", "client", "-e", "tcp/127.0.0.1:1"]),
+                          default_listen=[EMBEDDED_ENDPOINT])
+    assert endpoints(client, "listen") == []
+    told = zenoh_config(parser.parse_args(["--mode", "client", "-l", "tcp/127.0.0.1:0"]),
+                        default_listen=[EMBEDDED_ENDPOINT])
+    assert endpoints(told, "listen") == ["tcp/127.0.0.1:0"]
+    peer = zenoh_config(parser.parse_args([]), default_listen=[EMBEDDED_ENDPOINT])
+    assert json.loads(peer.get_json("listen/endpoints")) == [EMBEDDED_ENDPOINT]
