@@ -1,5 +1,9 @@
 """CAN frames ⇄ values, through the bench DBC only (no bit packing anywhere else).
 
+The packing is the DBC's, compiled once at import by :mod:`daq.wire.framecodec` from the
+messages cantools parsed; cantools' own encode/decode, the reference the tests compare with,
+cost several times as much per frame (``bench/cycle_cost.py``), three frames a 1 kHz cycle.
+
 Bench → daq: every cycle the bench sends ``BenchSpool`` then ``BenchHydraulics``; the second
 closes the cycle. :class:`SampleAssembler` turns the pair into one :class:`BenchSample`,
 numbering samples by the unwrapped alive counter (a lost cycle is a gap in ``seq``) and stamping
@@ -8,34 +12,27 @@ them with the unwrapped bench clock.
 
 from __future__ import annotations
 
-import math
 import time
-from typing import cast
 
 import can
-import cantools.database.can
 
 from .errors import FrameError
 from .wire import dbc
+from .wire.framecodec import FrameCodec, compile_message, signal_range
 from .wire.messages import BadFrame, BenchSample, BenchStatus
 
 _DB = dbc.bench_database()
 SPOOL = _DB.get_message_by_name(dbc.SPOOL)
 HYDRAULICS = _DB.get_message_by_name(dbc.HYDRAULICS)
 COMMAND = _DB.get_message_by_name(dbc.COMMAND)
-_BY_ID = {m.frame_id: m for m in _DB.messages}
+CODECS: dict[str, FrameCodec] = {m.name: compile_message(m) for m in _DB.messages}
+_SPOOL, _HYDRAULICS, _COMMAND = CODECS[dbc.SPOOL], CODECS[dbc.HYDRAULICS], CODECS[dbc.COMMAND]
+_BY_ID = {m.frame_id: CODECS[m.name] for m in _DB.messages}
 _BENCH_TIME_WRAP_NS = 2**32 * 1000  # BenchTime counts µs in 32 bits
 _STATUS_BITS = (("StatusEnabled", BenchStatus.ENABLED), ("StatusFault", BenchStatus.FAULT),
                 ("StatusOverrange", BenchStatus.OVERRANGE))
-
-
-def _range(signal: cantools.database.can.Signal) -> tuple[float, float]:
-    """The DBC range of ``signal``, unbounded on a side the DBC leaves open."""
-    return (-math.inf if signal.minimum is None else signal.minimum,
-            math.inf if signal.maximum is None else signal.maximum)
-
-
-_RANGE = {s.name: _range(s) for m in (SPOOL, HYDRAULICS) for s in m.signals}
+_STATUS_MASKS = tuple((name, int(bit)) for name, bit in _STATUS_BITS)  # int &: no Flag objects
+_RANGE = {s.name: signal_range(s) for m in (SPOOL, HYDRAULICS) for s in m.signals}
 
 
 def decode(msg: can.Message) -> tuple[str, dict[str, float]]:
@@ -43,29 +40,26 @@ def decode(msg: can.Message) -> tuple[str, dict[str, float]]:
     if msg.is_error_frame or msg.is_remote_frame:
         raise FrameError(BadFrame.UNDECODABLE, f"{'error' if msg.is_error_frame else 'remote'} "
                          f"frame id 0x{msg.arbitration_id:x}")
-    spec = _BY_ID.get(msg.arbitration_id)
-    if spec is None or msg.is_extended_id != spec.is_extended_frame:
+    codec = _BY_ID.get(msg.arbitration_id)
+    if codec is None or msg.is_extended_id != codec.message.is_extended_frame:
         raise FrameError(BadFrame.UNKNOWN_ID, f"unknown frame id 0x{msg.arbitration_id:x}")
+    spec = codec.message
     if len(msg.data) != spec.length:
         raise FrameError(BadFrame.WRONG_LENGTH, f"{spec.name}: {len(msg.data)} bytes, "
                          f"expected {spec.length}")
     try:
-        signals = spec.decode(bytes(msg.data), decode_choices=False)
-    except Exception as err:  # cantools raises several types for bad payloads
+        signals = codec.decode(msg.data)
+    except Exception as err:  # a codec left to cantools raises several types for bad payloads
         raise FrameError(BadFrame.UNDECODABLE, f"{spec.name}: {err}") from err
-    # a plain (not container) frame decoded without choices: signal name -> number
-    return spec.name, cast(dict[str, float], signals)
+    return spec.name, signals
 
 
-def _frame(spec, values: dict[str, float], strict: bool = True) -> can.Message:
-    return can.Message(arbitration_id=spec.frame_id, data=spec.encode(values, strict=strict),
+def _frame(codec: FrameCodec, values: dict[str, float], strict: bool = True) -> can.Message:
+    """The frame of ``codec``'s message: ``strict``, values outside the DBC range refused
+    (``EncodeError``); else clipped to it first (a bench's converters saturate)."""
+    spec = codec.message
+    return can.Message(arbitration_id=spec.frame_id, data=codec.encode(values, strict),
                        is_extended_id=spec.is_extended_frame)
-
-
-def _bench_frame(spec, values: dict[str, float]) -> can.Message:
-    """A bench frame, every value clipped to its DBC range first (so cantools' own range
-    check, a third of a simulated cycle's time, is not needed)."""
-    return _frame(spec, {n: _clip(n, v) for n, v in values.items()}, strict=False)
 
 
 def _clip(signal: str, value: float) -> float:
@@ -84,14 +78,15 @@ def clip_sensors(position_m: float, p_a_pa: float, p_b_pa: float,
 
 def command_frame(current_a: float, enable: bool, counter: int, answers_alive: int) -> can.Message:
     """The ``AmplifierCommand`` frame (current in A)."""
-    return _frame(COMMAND, {"CurrentDemand": current_a, "Enable": int(enable),
-                            "CommandCounter": counter & 0xFF, "AnswersAlive": answers_alive & 0xFF})
+    return _frame(_COMMAND, {"CurrentDemand": current_a, "Enable": int(enable),
+                             "CommandCounter": counter & 0xFF,
+                             "AnswersAlive": answers_alive & 0xFF})
 
 
 def spool_frame(position_m: float, bench_time_s: float) -> can.Message:
     """The ``BenchSpool`` frame; the bench clock wraps in the frame as on a real bench."""
     wrapped = (bench_time_s * 1e6) % 2**32 / 1e6
-    return _bench_frame(SPOOL, {"SpoolPosition": position_m, "BenchTime": wrapped})
+    return _frame(_SPOOL, {"SpoolPosition": position_m, "BenchTime": wrapped}, strict=False)
 
 
 def hydraulics_frame(p_a_pa: float, p_b_pa: float, pilot_current_a: float, alive: int,
@@ -99,8 +94,10 @@ def hydraulics_frame(p_a_pa: float, p_b_pa: float, pilot_current_a: float, alive
     """The ``BenchHydraulics`` frame (pressures in Pa, current in A)."""
     values = {"PressureA": p_a_pa, "PressureB": p_b_pa, "PilotCurrent": pilot_current_a,
               "AliveCounter": alive & 0xFF}
-    values.update({name: int(bool(status & bit)) for name, bit in _STATUS_BITS})
-    return _bench_frame(HYDRAULICS, values)
+    bits = int(status)
+    for name, mask in _STATUS_MASKS:
+        values[name] = 1 if bits & mask else 0
+    return _frame(_HYDRAULICS, values, strict=False)
 
 
 class SampleAssembler:
