@@ -28,7 +28,7 @@ class CommandLimits:
     slew_limit_a_s: float = 2000.0  # |di/dt| is clamped to this (A/s)
     stale_periods: int = 2  # a command answering a sample this many periods old is stale
     safe_current_a: float = 0.0  # current sent with enable dropped when tripped/disarmed (A)
-    per_sample: int = 8  # commands handled per bench sample; the rest dropped before decode
+    per_sample: int = 8  # commands read per bench sample; the rest never decoded (daq.service)
 
 
 @dataclass(frozen=True)

@@ -1,27 +1,36 @@
 """The acquisition service: CAN bus ⇄ zenoh, with command validation and the watchdog.
 
-Threads: the acquisition thread (bus → samples → zenoh, and the sample-count watchdog), zenoh's
-callback thread (commands → gate → bus), and the watchdog timer thread, woken at the gate's clock
-deadline and at least once a period (the clock watchdog, which holds when samples are delayed,
-and the safe command while disarmed). The timer thread asks for ``SCHED_FIFO`` where the OS
-permits it (:func:`raise_thread_priority`). One lock guards the gate and the bus sends.
+Threads: the acquisition thread (bus → samples → zenoh, and the sample-count watchdog), the
+command thread (commands of other sessions → gate → bus; a session-local command runs in a
+zenoh callback), and the watchdog timer thread, woken at the gate's clock deadline and at least
+once a period (the clock watchdog, which holds when samples are delayed, and the safe command
+while disarmed). The timer thread asks for ``SCHED_FIFO`` where the OS permits it
+(:func:`raise_thread_priority`). One lock guards the gate and the bus sends.
 
 The controller's liveliness token is watched: its withdrawal while armed is a trip (a dead
 controller, in lock-step the only prompt sign of one, see :mod:`daq.actuation`). The daq's own
 token is declared last, once the bus is open, every subscription declared and the bench started:
 a service that sees it may arm.
 
-A command flood costs almost nothing: beyond ``command.per_sample`` commands since the latest
-sample, a command is dropped before it is even read (counted in ``commands_dropped``), so that
-the acquisition thread keeps the GIL it needs. The count is not under the lock (zenoh may call
-from more than one thread): it bounds the cost, the gate still checks every command it sees.
+A command flood costs almost nothing: at most ``command.per_sample`` commands since the latest
+sample are read (the budget). Commands of other sessions wait in a ring of ``per_sample`` in
+zenoh (Rust, no GIL), which the command thread reads only while the budget lasts; beyond it the
+thread waits for the next sample, zenoh overwrites the oldest waiting commands meanwhile, and
+the ones left are read on the next sample's budget (judged by the gate as any late command). So
+a flood takes the GIL about ``per_sample`` times a period, not once per command as a callback
+did (50,000 times a second, each in competition with the bench and acquisition threads; the
+sample rate fell to 15–95 % of nominal then, issue 19). A session-local command (the
+co-located controller) is handled in a callback, dropped beyond the budget before decode
+(``commands_dropped``). ``command_budget_used_up`` counts the samples whose budget ran out (a
+flood, or a controller sending too many). The counts are not under the lock: they bound the
+cost, the gate still checks every command it reads.
 
 ``inline`` (the co-located controller, on this service's session): commands are handled in the
 thread that publishes them. zenoh delivers a put to a subscriber of the same session inside
 ``put()`` when the subscriber's callback is not ``indirect``; zenoh-python's default callbacks
 are, and hop to a thread of their own: one more thread to wake and GIL hand-over per period,
 which took milliseconds now and then on a loaded machine (late commands, watchdog trips).
-Commands from other processes then run in zenoh's network thread. The acquisition thread
+Commands from other sessions go through the command thread either way. The acquisition thread
 stays apart from the controller's, so that a late command is still seen after the next sample.
 """
 
@@ -71,7 +80,12 @@ class DaqService:
         self._counter = 0  # AmplifierCommand.CommandCounter
         self._last_safe_sample = -1
         self._since_sample = 0  # commands since the latest sample (the flood budget)
-        self.commands_dropped = 0  # beyond the budget, not decoded
+        self._budget_open = threading.Event()  # set by each sample: the command thread may read
+        self.commands_dropped = 0  # taken off zenoh beyond the budget, not decoded
+        self.command_budget_used_up = 0  # samples after which the budget ran out
+        self._remote_commands: zenoh.Subscriber | None = None  # the ring the command thread reads
+        self._reader = threading.Thread(target=self._read_commands, name="daq-commands",
+                                        daemon=True)
         self._sample_host_ns: deque[tuple[int, int]] = deque(maxlen=64)  # (seq, host_ns)
         #: sample → accepted command latency at the daq (ns), the most recent ones
         self.latencies_ns: deque[int] = deque(maxlen=200_000)
@@ -105,9 +119,13 @@ class DaqService:
                                             priority=zenoh.Priority.REAL_TIME,
                                             congestion_control=zenoh.CongestionControl.BLOCK)
         self._event_pub = s.declare_publisher(k.event, encoding=encoding(EVENT))
-        self._declared += [self._samples, self._event_pub,
+        self._remote_commands = s.declare_subscriber(
+            k.command, zenoh.handlers.RingChannel(self.cfg.command.per_sample),
+            allowed_origin=zenoh.Locality.REMOTE)
+        self._declared += [self._samples, self._event_pub, self._remote_commands,
                            s.declare_subscriber(k.command, zenoh.handlers.Callback(
-                               self._on_command_sample, indirect=not self.inline)),
+                               self._on_command_sample, indirect=not self.inline),
+                                                allowed_origin=zenoh.Locality.SESSION_LOCAL),
                            s.declare_queryable(k.status, self._on_status),
                            s.declare_queryable(k.arm, self._on_arm),
                            s.liveliness().declare_subscriber(k.alive("controller"),
@@ -118,6 +136,7 @@ class DaqService:
             if not self._lockstep:
                 sim.start()
         self.acquisition.start()
+        self._reader.start()
         self._timer.start()
         self.events.emit(EventKind.SERVICE_START, detail=f"daq on {self.bus.channel_info}")
         if self.cfg.watchdog.arm_on_start:
@@ -152,6 +171,7 @@ class DaqService:
         if self._stop.is_set():
             return
         self._stop.set()
+        self._budget_open.set()  # the command thread, if it waits for a sample
         self.acquisition.stop()
         if self._timer.is_alive():
             self._timer.join(2.0)
@@ -162,7 +182,9 @@ class DaqService:
             self.sim.bus.shutdown()
         self.events.emit(EventKind.SERVICE_STOP, sample_seq=self.gate.latest_sample)
         for entity in reversed(self._declared):
-            entity.undeclare()
+            entity.undeclare()  # the command ring's closes it: its thread returns
+        if self._reader.is_alive():
+            self._reader.join(2.0)
         self._event_pub = None
         self.bus.shutdown()
         if self.can_log is not None:
@@ -188,6 +210,8 @@ class DaqService:
         with self._lock:  # the gate learns of the sample before anyone can answer it
             out = self.gate.on_sample(sample.seq, time.monotonic())
             self._since_sample = 0
+            if not self._budget_open.is_set():
+                self._budget_open.set()
             self._sample_host_ns.append((sample.seq, sample.host_ns))
             if out is not None:
                 self._send(out)
@@ -258,11 +282,31 @@ class DaqService:
         self.events.emit(EventKind.WATCHDOG_TRIP, detail=self.gate.trip_reason, sample_seq=seq)
 
     # -- the controller side ------------------------------------------------------------------
+    def _read_commands(self) -> None:
+        """The command thread: commands of other sessions off zenoh's ring while the budget
+        lasts, else wait for the next sample (see the module docstring); returns when the ring
+        is closed (the service closing)."""
+        assert self._remote_commands is not None
+        ring = self._remote_commands.handler  # not the subscriber: close() undeclares that
+        per_sample = self.cfg.command.per_sample
+        try:
+            while not self._stop.is_set():
+                if self._since_sample < per_sample:
+                    self._on_command_sample(ring.recv())
+                    continue
+                self._budget_open.clear()
+                if self._since_sample >= per_sample:  # no sample since: wait for one
+                    self._budget_open.wait()
+        except zenoh.ZError:  # the ring closed
+            return
+
     def _on_command_sample(self, sample: zenoh.Sample) -> None:
         if self._since_sample >= self.cfg.command.per_sample:  # a flood: no decode, no lock
             self.commands_dropped += 1
             return
         self._since_sample += 1
+        if self._since_sample == self.cfg.command.per_sample:
+            self.command_budget_used_up += 1
         try:
             cmd = COMMAND.decode(sample.payload.to_bytes())
         except CodecError as err:
@@ -351,6 +395,7 @@ class DaqService:
             "bad_frames": {code.name: n for code, n in a.bad_frames.items()},
             "rejected_commands": {r.name: n for r, n in g.rejected.items()},
             "commands_dropped": self.commands_dropped,
+            "command_budget_used_up": self.command_budget_used_up,
             "sim": None if self.sim is None else {"mode": self.cfg.sim.mode,
                                                   "overruns": self.sim.overruns},
             "config": {"source": self.cfg.source, "command": asdict(self.cfg.command),

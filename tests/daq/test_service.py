@@ -293,22 +293,57 @@ def test_a_hostile_sequence_number_does_not_lock_out_the_next_legitimate_command
     assert dict(daq.gate.rejected) == {RejectReason.OUT_OF_SEQUENCE: 1}
 
 
-def test_a_flood_beyond_the_budget_per_sample_is_dropped_unread_and_counted(zenoh_pair, channel):
-    """Issue 19: commands beyond ``command.per_sample`` since the latest sample cost nothing
-    but a count; the next sample opens the budget again."""
+def test_a_flood_from_another_session_is_read_at_most_per_sample_commands_a_sample(
+        zenoh_pair, channel):
+    """Issue 19: of 500 commands for one sample the daq reads ``command.per_sample``; the rest
+    wait in zenoh's ring (the oldest overwritten) and what is left of them is read on the next
+    sample's budget, in order, judged by the gate as late commands; then a fresh command is
+    taken again."""
     with armed_scripted(zenoh_pair, channel, **{"command.per_sample": 4}) as parts:
         daq, bench, client, samples = parts
         seq = bench.send_cycle()
         samples.get()
+        for n in range(1, 501):
+            client.put(KEYS.command, command(n, seq, current=0.001 * n))
+        first = [round(f["CurrentDemand"] * 1000) for f in bench.commands(2.0, count=4)]
+        assert bench.commands(0.05) == []  # the budget is used up until the next sample
+        seq = bench.send_cycle()
+        samples.get()
+        client.put(KEYS.command, command(1000, seq, current=0.9))
+        later: list[int] = []
+        for _ in range(3):  # the left-overs take the budget first; stale after two periods
+            later += [round(f["CurrentDemand"] * 1000) for f in bench.commands(0.5)]
+            if later and later[-1] == 900:
+                break
+            bench.send_cycle()
+            samples.get()
+        assert later[-1] == 900, later
+        read = first + later[:-1]
+        assert read == sorted(read) and len(set(read)) == len(read) and 1 <= read[0]
+        assert read[-1] <= 500 and len(later) - 1 <= 4  # at most a budget of left-overs
+        assert daq.gate.rejected.total() == 0 and daq.commands_dropped == 0
+        assert query_json(client, KEYS.status)["command_budget_used_up"] >= 1
+
+
+def test_a_flood_from_the_daqs_own_session_is_dropped_unread_and_counted(zenoh_pair, channel):
+    """Issue 19: session-local commands (the co-located controller's) beyond
+    ``command.per_sample`` since the latest sample cost nothing but a count; the next sample
+    opens the budget again."""
+    with armed_scripted(zenoh_pair, channel, **{"command.per_sample": 4}) as parts:
+        daq, bench, client, samples = parts
+        local = daq.session
+        seq = bench.send_cycle()
+        samples.get()
         for n in range(1, 51):
-            client.put(KEYS.command, command(n, seq, current=0.01 * n))
+            local.put(KEYS.command, command(n, seq, current=0.01 * n))
         assert wait_for(lambda: daq.commands_dropped == 46)
         assert [f["CurrentDemand"] for f in bench.commands(2.0, count=4)] == \
             pytest.approx([0.01, 0.02, 0.03, 0.04], abs=1e-4)
         assert bench.commands(0.05) == [] and daq.gate.rejected.total() == 0
         seq = bench.send_cycle()
         samples.get()
-        client.put(KEYS.command, command(51, seq, current=0.5))
+        local.put(KEYS.command, command(51, seq, current=0.5))
         (frame,) = bench.commands(2.0, count=1)
         assert frame["CurrentDemand"] == pytest.approx(0.5, abs=1e-4)
-        assert query_json(client, KEYS.status)["commands_dropped"] == 46
+        status = query_json(client, KEYS.status)
+        assert status["commands_dropped"] == 46 and status["command_budget_used_up"] == 1
