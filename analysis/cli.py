@@ -12,10 +12,12 @@ import json
 import math
 import sys
 import time
-from typing import Any, TextIO
+from typing import TYPE_CHECKING, Any, TextIO
 
-from analysis.batch import BatchResult, analyse, write_table
-from analysis.run import MetricOptions
+from analysis.spec import MetricOptions
+
+if TYPE_CHECKING:  # annotations only: run imports the batch analysis (pandas, numba)
+    from analysis.batch import BatchResult
 
 
 def add_subparser(subparsers) -> None:
@@ -41,6 +43,8 @@ def add_subparser(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from analysis.batch import analyse, write_table
+
     options = MetricOptions(args.dead_band, args.dwell_threshold, args.settle)
     if args.out and not args.out.lower().endswith((".csv", ".parquet")):
         raise ValueError(f"--out {args.out}: expected a .csv or .parquet file name")

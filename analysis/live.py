@@ -18,18 +18,21 @@ import threading
 import time
 from array import array
 from dataclasses import replace
+from typing import TYPE_CHECKING
 
-import pandas as pd
 import zenoh
 
+from daq.config import load_bench_config
 from daq.service_cli import add_bench_arguments
 from daq.shutdown import stop_on_signals
 from daq.wire import STATE, TRUTH, BenchKeys, CodecError
 from daq.zconf import (EMBEDDED_ENDPOINT, Declared, add_zenoh_arguments, encoding,
                        open_session, zenoh_config)
 
-from analysis.metrics import MetricsError
-from analysis.run import STATE_SIGNALS, TRUTH_SIGNALS, MetricOptions, json_safe, run_metrics
+from analysis.spec import STATE_SIGNALS, TRUTH_SIGNALS, MetricOptions
+
+if TYPE_CHECKING:  # annotations only: pandas and the metrics are imported where used
+    import pandas as pd
 
 log = logging.getLogger(__name__)
 COLUMNS = ("t", "x_meas", *STATE_SIGNALS)
@@ -94,6 +97,8 @@ class LiveAnalysis:
         self._reset()
 
     def _frame(self, i0: int, i1: int) -> pd.DataFrame:
+        import pandas as pd
+
         frame = pd.DataFrame({c: self.cols[c][i0:i1] for c in COLUMNS[1:]},
                              index=pd.Index(self._stamps[i0:i1], name="stamp_ns"))
         truth = pd.DataFrame(dict(self._truth), index=pd.Index(self._truth_stamps))
@@ -104,6 +109,9 @@ class LiveAnalysis:
             else frame
 
     def _emit(self, kind: str, i0: int, i1: int) -> None:
+        from analysis.metrics import MetricsError
+        from analysis.run import run_metrics
+
         frame = self._frame(i0, i1)
         opts = self.opts if kind == "run" or self._windows == 0 else \
             replace(self.opts, settle_s=0.0, estimate_settle_s=0.0)
@@ -130,7 +138,7 @@ def add_subparser(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from daq.config import load_bench_config
+    from analysis.run import json_safe  # and the metrics: now, not in the first window's callback
 
     bench_id = args.bench_id or load_bench_config(args.bench_config).bench_id
     keys = BenchKeys(bench_id)

@@ -26,9 +26,9 @@ from typing import Iterator
 
 import zenoh
 
+from controller.choices import DEFAULT_PROFILE, LAWS
 from controller.cli import (add_tuning_arguments, check_count, check_duration, parse_laws,
                             tuning_from)
-from controller.setup import load_named_profile
 from daq.bench_cli import NoReply, query
 from daq.wire import BenchKeys
 from daq.zconf import free_loopback_port, loopback_peer
@@ -260,6 +260,8 @@ def _run_metrics(metrics: queue.Queue, analysis: Child,
 def check_inputs(args: argparse.Namespace) -> tuple[str, ...]:
     """The laws of ``valvebench run``, after checking every input a service would refuse, so
     that a typo fails at once instead of after the services started (:class:`ValueError`)."""
+    from controller.setup import load_named_profile
+
     laws = parse_laws(args.laws)
     check_duration(args.duration)
     check_count(args.seed, "--seed", lo=0)
@@ -272,9 +274,9 @@ def check_inputs(args: argparse.Namespace) -> tuple[str, ...]:
 def add_subparser(subparsers) -> None:
     p = subparsers.add_parser("run", help="the main job: the paper's scenario for each "
                               "controller through the whole pipeline", description=__doc__)
-    p.add_argument("--laws", default="pid,feedforward,adaptive", help="comma-separated laws")
+    p.add_argument("--laws", default=",".join(LAWS), help="comma-separated laws")
     p.add_argument("--seed", type=int, default=0, help="seed of a random-phase profile")
-    p.add_argument("--profile", default="paper_sine_random_phase",
+    p.add_argument("--profile", default=DEFAULT_PROFILE,
                    help="test profile: packaged name or FILE.toml")
     p.add_argument("--duration", type=float, default=40.0, help="run length per law (s)")
     p.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep",

@@ -14,6 +14,8 @@ import time
 
 import zenoh
 
+from controller.choices import DEFAULT_PROFILE
+from controller.cli import check_count, check_duration, parse_laws
 from daq.bench_cli import query
 from daq.wire import BenchKeys
 from daq.zconf import (EMBEDDED_ENDPOINT, TOOL_CONNECT_S, add_zenoh_arguments, open_session,
@@ -52,7 +54,7 @@ def add_subparser(subparsers) -> None:
     p.add_argument("--bench-id", default="bench0",
                    help="bench id: keys are valvebench/<bench-id>/…")
     p.add_argument("--law", default="adaptive", help="start: control law")
-    p.add_argument("--profile", default="paper_sine_random_phase",
+    p.add_argument("--profile", default=DEFAULT_PROFILE,
                    help="start: test profile (a packaged name)")
     p.add_argument("--seed", type=int, default=0, help="start: seed of a random-phase profile")
     p.add_argument("--duration", type=float, help="start: run length (s)")
@@ -66,8 +68,6 @@ def add_subparser(subparsers) -> None:
 
 
 def run_remote(args: argparse.Namespace) -> int:
-    from controller.cli import check_count, check_duration
-
     check_duration(args.duration)
     check_duration(args.timeout, "--timeout")
     check_count(args.seed, "--seed", lo=0)
@@ -99,8 +99,6 @@ def add_run_subparser(subparsers) -> None:
 def _run_job(args: argparse.Namespace, local) -> int:
     if not (args.config or args.connect):
         return local(args)
-    from controller.cli import check_count, check_duration, parse_laws
-
     laws = parse_laws(args.laws)
     check_duration(args.duration)
     check_count(args.seed, "--seed", lo=0)

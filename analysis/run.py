@@ -9,34 +9,18 @@ simulated bench, ``truth`` (:class:`~daq.wire.SimTruth`). They are joined on the
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
 from analysis.metrics import summarise, summarise_friction_estimate
-from analysis.metrics.friction_estimate import DEFAULT_ESTIMATE_SETTLE_S
+from analysis.spec import STATE_SIGNALS, TRUTH_SIGNALS, MetricOptions
 
-
-#: signal column ← wire field, of the controller state and of the simulated bench's truth
-STATE_SIGNALS = {"x_ref": "x_ref_m", "v_ref": "v_ref_m_s", "v_hat": "v_hat_m_s",
-                 "f_hat": "friction_hat_n", "s0_hat": "sigma0_hat_n_m",
-                 "s1_hat": "sigma1_hat_n_s_m", "s_hat": "sigma_hat_n_s_m"}
-TRUTH_SIGNALS = {"x_true": "position_m", "v_true": "velocity_m_s", "f_true": "friction_n",
-                 "sigma0": "sigma0_n_m", "sigma1": "sigma1_n_s_m", "sigma2": "sigma2_n_s_m"}
 #: the wire fields :func:`run_tables_to_signals` reads, per channel
 SIGNAL_FIELDS = {"sample": ["seq", "stamp_ns", "position_m", "pilot_current_a"],
                  "state": ["sample_seq", "stamp_ns", *STATE_SIGNALS.values()],
                  "truth": ["stamp_ns", *TRUTH_SIGNALS.values()]}
-
-
-@dataclass(frozen=True)
-class MetricOptions:
-    dead_band_m: float = 50e-6  # centre dead band half width d (m)
-    dwell_threshold_m_s: float = 1e-4  # |v| below this counts as stuck (m/s)
-    settle_s: float = 2.0  # transient excluded from the error band (s)
-    estimate_settle_s: float = DEFAULT_ESTIMATE_SETTLE_S  # excluded from F̂_f − F_f (s)
 
 
 def run_tables_to_signals(state: pd.DataFrame, sample: pd.DataFrame,

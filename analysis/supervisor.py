@@ -27,6 +27,7 @@ from pathlib import Path
 
 import zenoh
 
+from controller.choices import DEFAULT_PROFILE, FIDELITIES, LAWS
 from daq.bench_cli import query
 from daq.service_cli import add_bench_arguments
 from daq.shutdown import stop_on_signals
@@ -47,9 +48,6 @@ class RunRequestError(ValueError):
 
 def parse_start(request: dict) -> dict:
     """The checked run parameters of a start request."""
-    from controller.setup import DEFAULT_PROFILE, FIDELITIES
-    from controller.tuning import LAWS
-
     unknown = set(request) - {"law", "profile", "seed", "duration_s", "fidelity", "by"}
     if unknown:
         raise RunRequestError(f"unknown parameters {sorted(unknown)}")

@@ -24,7 +24,7 @@ import time
 from analysis.comparison import format_table
 from controller.cli import add_tuning_arguments
 from controller.compare import Scenario, compare
-from controller.tuning import LAWS
+from controller.choices import LAWS
 
 SCENARIOS = {
     "nominal": {},

@@ -25,7 +25,7 @@ import time
 
 from controller.cli import add_tuning_arguments
 from controller.compare import Scenario, compare
-from controller.tuning import LAWS
+from controller.choices import LAWS
 
 from controller_study import SCENARIOS
 

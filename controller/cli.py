@@ -6,17 +6,22 @@ import argparse
 import logging
 import math
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
+import zenoh
 
-from daq.config import load_bench_config
+from daq.config import BenchConfig, load_bench_config
 from daq.realtime import freeze_startup_heap, tune_for_realtime
 from daq.service_cli import add_bench_arguments
 from daq.shutdown import stop_on_signals
 from daq.zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, open_session, zenoh_config
 
-from controller.service import ControllerService
-from controller.setup import DEFAULT_PROFILE, FIDELITIES, load_named_profile, make_loop
-from controller.tuning import ALL_LAWS, PACKAGED, load_tuning
+from controller.choices import ALL_LAWS, DEFAULT_PROFILE, FIDELITIES, PACKAGED
+
+if TYPE_CHECKING:  # annotations only: the functions import what they use (scipy, cantools)
+    from daq.service import DaqService
+
+    from controller.tuning import Tuning
 
 log = logging.getLogger("controller")
 
@@ -74,8 +79,9 @@ def add_law_arguments(p: argparse.ArgumentParser) -> None:
                    help="bench fidelity, selects the actuator map")
 
 
-def tuning_from(args: argparse.Namespace):
+def tuning_from(args: argparse.Namespace) -> Tuning:
     from controller.laws.friction import load_friction
+    from controller.tuning import load_tuning
 
     return load_tuning(args.tuning, load_friction(args.friction) if args.friction else None,
                        args.set)
@@ -96,6 +102,9 @@ def add_subparser(subparsers) -> None:
 
 
 def run_controller(args: argparse.Namespace) -> int:
+    from controller.service import ControllerService
+    from controller.setup import load_named_profile, make_loop
+
     check_duration(args.duration)
     check_count(args.seed, "--seed", lo=0)
     bench = load_bench_config(args.bench_config, **({"bench_id": args.bench_id}
@@ -127,7 +136,7 @@ def run_controller(args: argparse.Namespace) -> int:
     return 0
 
 
-def run_descriptor(args: argparse.Namespace, tuning, bench_id: str) -> dict:
+def run_descriptor(args: argparse.Namespace, tuning: Tuning, bench_id: str) -> dict:
     """What the recorder stores as the run's metadata (docs/design.md section 4, per-run summary)."""
     import datetime
     import platform
@@ -146,7 +155,7 @@ def run_descriptor(args: argparse.Namespace, tuning, bench_id: str) -> dict:
             "started": datetime.datetime.now(datetime.timezone.utc).isoformat()}
 
 
-def _colocated_daq(bench, session, arm: bool):
+def _colocated_daq(bench: BenchConfig, session: zenoh.Session, arm: bool) -> DaqService:
     """The daq on the controller's own session: samples reach the controller in-process."""
     import dataclasses
 

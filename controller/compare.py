@@ -13,21 +13,21 @@ import os
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from analysis.comparison import aggregate, format_table
-from analysis.run import MetricOptions, run_metrics, run_tables_to_signals
+from analysis.spec import MetricOptions
 from daq.config import load_bench_config
-from daq.recorder.writer import ArchiveWriter
 from daq.sim.params import (at_rate, load_params, random_friction, scaled_friction,
                             with_drift)
-from daq.sim.plant import make_plant
 
+from controller.choices import DEFAULT_PROFILE, LAWS
 from controller.cli import add_law_arguments, check_count, check_duration, parse_laws, tuning_from
 from controller.laws.adaptive import scaled_start
-from controller.setup import load_named_profile, make_loop
-from controller.simulate import RunTables, run_offline
-from controller.tuning import LAWS, at_loop_rate
+
+if TYPE_CHECKING:  # annotations only: the runs import the plant, loop and metrics (numba, scipy)
+    from controller.simulate import RunTables
+
 
 @dataclass(frozen=True)
 class Scenario:
@@ -35,7 +35,7 @@ class Scenario:
 
     laws: tuple[str, ...] = LAWS
     seeds: tuple[int, ...] = (0,)
-    profile: str = "paper_sine_random_phase"
+    profile: str = DEFAULT_PROFILE
     duration_s: float | None = None
     bench_params: str | None = None  # plant parameter file (None = packaged)
     bench_config: str | None = None
@@ -57,6 +57,13 @@ class Scenario:
 
 def run_tables(sc: Scenario, law: str, seed: int) -> RunTables:
     """One offline run of the scenario: its tables (and its archive when ``sc.out``)."""
+    from daq.recorder.writer import ArchiveWriter
+    from daq.sim.plant import make_plant
+
+    from controller.setup import load_named_profile, make_loop
+    from controller.simulate import run_offline
+    from controller.tuning import at_loop_rate
+
     params = load_params(sc.bench_params)
     if sc.friction_scale != 1.0:
         f = sc.friction_scale
@@ -90,6 +97,8 @@ def run_tables(sc: Scenario, law: str, seed: int) -> RunTables:
 
 def run_one(sc: Scenario, law: str, seed: int) -> dict[str, Any]:
     """One offline run; its metrics (:func:`analysis.run.run_metrics`), with law and seed."""
+    from analysis.run import run_metrics, run_tables_to_signals
+
     tables = run_tables(sc, law, seed)
     metrics = run_metrics(run_tables_to_signals(tables.state, tables.sample, tables.truth),
                           sc.options)

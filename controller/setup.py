@@ -8,11 +8,9 @@ from pathlib import Path
 from controller import actuator
 from controller.loop import ControlLoop, LoopConfig
 from controller.actuator import Actuator
+from controller.choices import ALL_LAWS, FIDELITIES
 from controller.profiles import Profile, ProfileError, load_profile
-from controller.tuning import ALL_LAWS, Tuning, load_tuning, make_law
-
-FIDELITIES = ("main_stage", "two_stage")
-DEFAULT_PROFILE = "paper_sine_random_phase"
+from controller.tuning import Tuning, load_tuning, make_law
 
 
 def profile_path(name_or_path: str) -> Path:

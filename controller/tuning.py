@@ -5,7 +5,7 @@ in ``docs/controller-tuning.md``. Errors are :class:`TuningError` (a ValueError)
 file and the key. Relative friction-file paths are resolved against the tuning file's folder.
 A file may start with ``base = "NAME"`` (a packaged tuning) or ``base = "FILE.toml"`` (relative
 to it): its tables are then laid key by key over that file's, so a variant states only what it
-changes (``tuning_smooth.toml``). ``--tuning`` takes a path or a packaged name (:data:`PACKAGED`).
+changes (``tuning_smooth.toml``). ``--tuning`` takes a path or a packaged name (:data:`controller.choices.PACKAGED`).
 Overrides (``--set SECTION.KEY=VALUE`` on the command line) replace values of the file before it
 is checked, so a misspelt key is an error there too, and are kept in ``Tuning.overrides``.
 """
@@ -19,17 +19,14 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from controller import actuator as act
+from controller.choices import ALL_LAWS, PACKAGED
 from controller.estimator import EstimatorParams, measurement_variance
 from controller.laws import (Law, adaptive, adaptive_law, feedforward, feedforward_law, identify,
                              identify_law, pid, pid_law)
 from controller.laws.common import ConfigError, ModelParams, number, read_toml, table
 from controller.laws.friction import Friction, FrictionFileError, load_friction
 
-DEFAULT = Path(__file__).with_name("tuning.toml")
-#: packaged tunings by name: the default and the smooth adaptive law (controller-tuning.md 13)
-PACKAGED = {"default": DEFAULT, "smooth": DEFAULT.with_name("tuning_smooth.toml")}
-LAWS = ("pid", "feedforward", "adaptive")  # the controller comparison
-ALL_LAWS = (*LAWS, "identify")  # + the PID that runs the friction identification
+DEFAULT = PACKAGED["default"]  # the tuning used without --tuning
 
 
 class TuningError(ConfigError):

@@ -5,9 +5,12 @@ entry-point group (pyproject.toml), so this module never imports ``controller`` 
 ``analysis``. A subcommand sets ``func(args) -> int``. Errors become ``error: …`` lines (exit 2
 for bad input, 1 for other failures) unless ``--debug`` is given.
 
-Only the named subcommand's entry point is loaded (some pull in pandas and scipy, seconds on a
-busy machine): ``valvebench bench status`` answers, or fails with its ``error:`` line, without
-them. Without a subcommand, or for ``--help``, all are loaded.
+Only the named subcommand's entry point is loaded. Without a subcommand, or for ``--help``, all
+are, so an entry point's module imports only what its parser needs: argparse, the wire
+contract, the option names and defaults (:mod:`controller.choices`, :mod:`analysis.spec`). The
+subcommand's ``func`` imports the rest (numpy, pandas, scipy, numba, matplotlib, filterpy,
+cantools: seconds on a busy machine), so ``valvebench --help`` takes ≈ 0.2 s
+(bench/cli_startup.py) and a usage error comes at once.
 
 Help is plain text: :func:`plain` strips the reST markup of the module docstrings that the
 subcommands give as descriptions, :class:`HelpFormatter` shows the defaults, and the global

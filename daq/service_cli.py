@@ -6,14 +6,16 @@ import argparse
 import logging
 import math
 import time
-
+from typing import TYPE_CHECKING
 
 from .config import load_bench_config
 from .errors import ConfigError
 from .realtime import freeze_startup_heap, tune_for_realtime
-from .service import DaqService
 from .shutdown import stop_on_signals
 from .zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, open_session, zenoh_config
+
+if TYPE_CHECKING:  # annotations only: run imports the service (cantools, python-can)
+    from .service import DaqService
 
 log = logging.getLogger("daq")
 
@@ -76,6 +78,8 @@ def check_duration(duration: float | None) -> float | None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from .service import DaqService
+
     check_duration(args.duration)
     cfg = load_bench_config(args.bench_config, **overrides(args))
     log.debug("bench configuration", extra={"config": cfg})

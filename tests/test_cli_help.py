@@ -1,6 +1,7 @@
 """``valvebench [COMMAND] --help`` reads like a tool's help (issue #18): plain words (no reST
 markup from the module docstrings), a description on every option, and the global options
-accepted after the subcommand as well."""
+accepted after the subcommand as well. It is quick (issue #20): building the parsers imports
+none of the numerical libraries (bench/cli_startup.py times it)."""
 
 from __future__ import annotations
 
@@ -19,6 +20,9 @@ ROOT = Path(__file__).resolve().parents[1]
 COMMANDS = sorted({ep.name for ep in entry_points(group=GROUP)})
 MARKUP = ("``", ":mod:`", ":func:`", ":class:`", ":meth:`", ":attr:`")
 OPTION = re.compile(r"^  (-\S.*?)(?: {2,}(\S.*))?$")  # "  -e ENDPOINT, --connect ENDPOINT  help"
+#: what a command imports when it runs, never to build its parser (seconds together)
+HEAVY = ("numpy", "scipy", "numba", "pandas", "pyarrow", "matplotlib", "filterpy", "cantools",
+         "can", "rich")
 
 
 def help_text(capsys, *argv: str) -> str:
@@ -74,11 +78,16 @@ def test_global_options_before_or_after_the_subcommand():
     assert (neither.log_format, neither.log_level, neither.debug) == ("text", "INFO", False)
 
 
-def test_the_command_line_takes_a_global_option_after_the_subcommand():
+def python(*args: str) -> subprocess.CompletedProcess:
+    """``python ARGS`` on this source tree, in a fresh interpreter."""
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(
         [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])}
-    out = subprocess.run([sys.executable, "-m", "daq.cli", "bench", "--log-format", "json",
-                          "--help"], capture_output=True, text=True, timeout=60, cwd=ROOT, env=env)
+    return subprocess.run([sys.executable, *args], capture_output=True, text=True, timeout=60,
+                          cwd=ROOT, env=env)
+
+
+def test_the_command_line_takes_a_global_option_after_the_subcommand():
+    out = python("-m", "daq.cli", "bench", "--log-format", "json", "--help")
     assert out.returncode == 0, out.stderr
     assert out.stdout.startswith("usage: valvebench bench") and "unrecognized" not in out.stderr
 
@@ -104,3 +113,18 @@ def test_the_live_service_keeps_its_former_name_as_an_alias():
     for name in ("live", "analysis"):
         args = build_parser(name).parse_args([name, "--window", "3"])
         assert args.window == 3.0
+
+
+@pytest.mark.parametrize("argv", [(), ("analyse",), ("controller",)],
+                         ids=lambda a: a[0] if a else "-")
+def test_help_imports_none_of_the_numerical_libraries(argv):
+    """Every parser for ``valvebench --help``, one for ``valvebench analyse --help``: a command
+    imports pandas, scipy, numba … in its ``func``, not with its parser."""
+    out = python("-c", f"""
+import contextlib, io, sys
+from daq.cli import main
+with contextlib.redirect_stdout(io.StringIO()), contextlib.suppress(SystemExit):
+    main([*{list(argv)!r}, "--help"])
+print(" ".join(name for name in {HEAVY!r} if name in sys.modules))""")
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == []

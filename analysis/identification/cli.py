@@ -21,12 +21,12 @@ import sys
 import time
 from pathlib import Path
 
+from controller.choices import DEFAULT_PROFILE, LAWS
+from controller.cli import check_count, check_duration
+from daq.config import load_bench_config
+from daq.wire import BenchKeys
+
 from .errors import IdentificationError
-from .experiment import read_runs, run_offline, run_pipeline
-from .fit import identify
-from .report import step_response_note, tables, write_report
-from .result import as_json, write_friction_file
-from .valve import valve_from
 
 
 def add_subparser(subparsers) -> None:
@@ -60,10 +60,13 @@ def add_subparser(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from controller.cli import check_count, check_duration
     from controller.tuning import load_tuning
-    from daq.config import load_bench_config
-    from daq.wire import BenchKeys
+
+    from .experiment import read_runs
+    from .fit import identify
+    from .report import step_response_note, tables, write_report
+    from .result import as_json, write_friction_file
+    from .valve import valve_from
 
     check_count(args.seed, "--seed", lo=0)
     check_duration(args.compare_duration, "--compare-duration")
@@ -108,6 +111,8 @@ def _folder(parent: str) -> Path:
 
 
 def _experiments(folder: Path, args: argparse.Namespace) -> list[Path]:
+    from .experiment import run_offline, run_pipeline
+
     if args.offline:
         return run_offline(folder, args.seed, args.bench_params, args.bench_config,
                            args.tuning, args.random_friction)
@@ -132,5 +137,5 @@ def _compare(args: argparse.Namespace, folder: Path, friction: Path) -> int:
     from analysis.pipeline import run as run_comparison
 
     return run_comparison(argparse.Namespace(**{
-        **vars(args), "laws": "pid,feedforward,adaptive", "profile": "paper_sine_random_phase",
+        **vars(args), "laws": ",".join(LAWS), "profile": DEFAULT_PROFILE,
         "duration": args.compare_duration, "out": str(folder), "friction": str(friction)}))

@@ -23,11 +23,11 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from analysis.spec import DEFAULT_ESTIMATE_SETTLE_S
+
 from ._signals import require_finite, unpack
 from .errors import EmptyWindowError
 from .sliding import DEFAULT_V_MIN_M_S, sliding_mask
-
-DEFAULT_ESTIMATE_SETTLE_S = 10.0  # the estimates' convergence excluded (s), issue #14
 
 
 @dataclass(frozen=True, slots=True)

@@ -21,6 +21,8 @@ from daq.shutdown import stop_on_signals
 from daq.wire import EVENT, SAMPLE, STATE, BenchKeys
 from daq.zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, open_session, zenoh_config
 
+from analysis.live import decoding
+
 from .state import MonitorState
 
 log = logging.getLogger("monitor")
@@ -42,10 +44,6 @@ class Monitor:
     """The subscriptions and the polling of one bench on an open session."""
 
     def __init__(self, session: zenoh.Session, keys: BenchKeys, state: MonitorState):
-        # here, not at the top: analysis.live imports pandas and scipy (seconds on a busy
-        # machine), and a config that cannot work must be refused before that
-        from analysis.live import decoding
-
         self.session, self.keys, self.state = session, keys, state
         s, k = session, keys
         self._entities = [

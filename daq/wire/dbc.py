@@ -1,12 +1,18 @@
-"""The bench's CAN database (``bench.dbc``), loaded once with cantools."""
+"""The bench's CAN database (``bench.dbc``), loaded once with cantools.
+
+cantools (0.2 s) is imported on the first call, not with this module: the bench configuration
+imports :func:`cycle_bits` for its bus-load check, and the command lines import the
+configuration to build their parsers (``valvebench --help``).
+"""
 
 from __future__ import annotations
 
 from functools import cache
 from importlib import resources
+from typing import TYPE_CHECKING
 
-import cantools.database
-from cantools.database.can import Database
+if TYPE_CHECKING:
+    from cantools.database.can import Database
 
 SPOOL = "BenchSpool"
 HYDRAULICS = "BenchHydraulics"
@@ -16,6 +22,9 @@ COMMAND = "AmplifierCommand"
 @cache
 def bench_database() -> Database:
     """The packaged bench DBC, parsed and strictly checked (signals inside their frames)."""
+    import cantools.database
+    from cantools.database.can import Database
+
     text = resources.files(__package__).joinpath("bench.dbc").read_text()
     db = cantools.database.load_string(text, database_format="dbc", strict=True)
     if not isinstance(db, Database):  # load_string may also return a diagnostics database

@@ -17,7 +17,7 @@ from mcap.writer import CompressionType, Writer
 
 from analysis import _mcap, archive
 from analysis.archive import ArchiveError, peek_metadata, read_run, record_dtype
-from analysis.recover import recover
+from analysis.recovery import recover
 from daq.recorder import ArchiveWriter, WriterOptions
 from daq.wire import (EVENT, LEGACY, SAMPLE, STATE, TRUTH, BenchEvent, BenchKeys, BenchSample,
                       ControllerState, SimTruth)

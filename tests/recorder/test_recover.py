@@ -10,7 +10,8 @@ import pytest
 from mcap.reader import make_reader
 
 from analysis.archive import ArchiveError, read_run
-from analysis.recover import RECOVERY_METADATA, add_subparser, recover
+from analysis.recover import add_subparser
+from analysis.recovery import RECOVERY_METADATA, recover
 from daq.recorder import ArchiveWriter, WriterOptions
 from daq.wire import SAMPLE, BenchKeys, BenchSample, archive
 

@@ -12,7 +12,7 @@ from mcap.writer import Writer
 from rosbags.highlevel import AnyReader
 
 from analysis.archive import read_run
-from analysis.recover import recover
+from analysis.recovery import recover
 from controller.compare import Scenario, run_tables
 from daq.recorder import ArchiveWriter
 from daq.wire import BenchKeys, archive, codec_for_key

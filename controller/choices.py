@@ -1,0 +1,19 @@
+"""The names the command lines offer: control laws, packaged tunings, bench fidelities and the
+default profile.
+
+Kept free of numpy, scipy and filterpy (this module imports nothing of the controller), so that
+a subcommand's options, their defaults and choices, cost nothing to build: ``valvebench
+--help`` loads every subcommand's parser.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+_HERE = Path(__file__).parent
+#: packaged tunings by name: the default and the smooth adaptive law (controller-tuning.md 13)
+PACKAGED = {"default": _HERE / "tuning.toml", "smooth": _HERE / "tuning_smooth.toml"}
+LAWS = ("pid", "feedforward", "adaptive")  # the controller comparison
+ALL_LAWS = (*LAWS, "identify")  # + the PID that runs the friction identification
+FIDELITIES = ("main_stage", "two_stage")  # the bench fidelity, selects the actuator map
+DEFAULT_PROFILE = "paper_sine_random_phase"
