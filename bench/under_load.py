@@ -23,7 +23,7 @@ import tempfile
 import time
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Iterator
+from typing import Any, Iterator
 
 from analysis.batch import analyse
 from analysis.pipeline import stop_process
@@ -70,6 +70,20 @@ def canonical(values: dict) -> str:
     return json.dumps(values, sort_keys=True)
 
 
+def placeless(value: Any) -> Any:
+    """``value`` without what says where it was written (archive paths, which differ per run and
+    split differently when a slow run outlasts the recorder's split duration): the keys
+    ``run``, ``runs`` and ``friction_file`` go, an ``ARCHIVE.mcap: reason`` keeps its reason."""
+    if isinstance(value, dict):
+        return {k: placeless(v) for k, v in value.items()
+                if k not in ("run", "runs", "friction_file")}
+    if isinstance(value, list):
+        return [placeless(v) for v in value]
+    if isinstance(value, str) and ".mcap: " in value:
+        return value.split(".mcap: ", 1)[1]
+    return value
+
+
 def main_job(out: Path, laws: str) -> str | None:
     """One ``valvebench run --duration 12`` into a fresh folder of ``out``: the archives'
     metrics per law (:func:`canonical`), None if it failed."""
@@ -92,9 +106,7 @@ def identification(out: Path) -> str | None:
           f"{os.getloadavg()[0]:.1f}", flush=True)
     if not ok:
         return None
-    values = json.loads(stdout[stdout.index("{"):])
-    values.pop("friction_file", None)
-    return canonical(values)
+    return canonical(placeless(json.loads(stdout[stdout.index("{"):])))
 
 
 def main() -> int:
