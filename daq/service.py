@@ -12,18 +12,14 @@ controller, in lock-step the only prompt sign of one, see :mod:`daq.actuation`).
 token is declared last, once the bus is open, every subscription declared and the bench started:
 a service that sees it may arm.
 
-A command flood costs almost nothing: at most ``command.per_sample`` commands since the latest
-sample are read (the budget). Commands of other sessions wait in a ring of ``per_sample`` in
-zenoh (Rust, no GIL), which the command thread reads only while the budget lasts; beyond it the
-thread waits for the next sample, zenoh overwrites the oldest waiting commands meanwhile, and
-the ones left are read on the next sample's budget (judged by the gate as any late command). So
-a flood takes the GIL about ``per_sample`` times a period, not once per command as a callback
-did (50,000 times a second, each in competition with the bench and acquisition threads; the
-sample rate fell to 15–95 % of nominal then, issue 19). A session-local command (the
-co-located controller) is handled in a callback, dropped beyond the budget before decode
-(``commands_dropped``). ``command_budget_used_up`` counts the samples whose budget ran out (a
-flood, or a controller sending too many). The counts are not under the lock: they bound the
-cost, the gate still checks every command it reads.
+A command flood costs almost nothing (:mod:`daq.command_budget`): at most
+``command.per_sample`` commands since the latest sample are read, so a flood takes the GIL
+about ``per_sample`` times a period, not once per command as a callback did (50,000 times a
+second, each in competition with the bench and acquisition threads; the sample rate fell to
+15–95 % of nominal then, issue 19). Commands left waiting are read on the next sample's budget
+and judged by the gate as any late command. ``commands_dropped`` counts session-local commands
+dropped before decode, ``command_budget_used_up`` the samples whose budget ran out (a flood, or
+a controller sending too many).
 
 ``inline`` (the co-located controller, on this service's session): commands are handled in the
 thread that publishes them. zenoh delivers a put to a subscriber of the same session inside
@@ -53,6 +49,7 @@ from .acquisition import Acquisition
 from .actuation import CommandGate, Output
 from .buses import open_input_bus, open_sim_bus
 from .can_log import CanLog
+from .command_budget import CommandBudget
 from .config import BenchConfig
 from .errors import FrameError
 from .events import EventSink
@@ -79,10 +76,7 @@ class DaqService:
         self._stop = threading.Event()
         self._counter = 0  # AmplifierCommand.CommandCounter
         self._last_safe_sample = -1
-        self._since_sample = 0  # commands since the latest sample (the flood budget)
-        self._budget_open = threading.Event()  # set by each sample: the command thread may read
-        self.commands_dropped = 0  # taken off zenoh beyond the budget, not decoded
-        self.command_budget_used_up = 0  # samples after which the budget ran out
+        self.budget = CommandBudget(cfg.command.per_sample)  # the flood budget
         self._remote_commands: zenoh.Subscriber | None = None  # the ring the command thread reads
         self._reader = threading.Thread(target=self._read_commands, name="daq-commands",
                                         daemon=True)
@@ -171,7 +165,7 @@ class DaqService:
         if self._stop.is_set():
             return
         self._stop.set()
-        self._budget_open.set()  # the command thread, if it waits for a sample
+        self.budget.release()  # the command thread, if it waits for a sample
         self.acquisition.stop()
         if self._timer.is_alive():
             self._timer.join(2.0)
@@ -209,9 +203,7 @@ class DaqService:
     def _on_sample(self, sample: BenchSample) -> None:
         with self._lock:  # the gate learns of the sample before anyone can answer it
             out = self.gate.on_sample(sample.seq, time.monotonic())
-            self._since_sample = 0
-            if not self._budget_open.is_set():
-                self._budget_open.set()
+            self.budget.on_sample()
             self._sample_host_ns.append((sample.seq, sample.host_ns))
             if out is not None:
                 self._send(out)
@@ -283,30 +275,13 @@ class DaqService:
 
     # -- the controller side ------------------------------------------------------------------
     def _read_commands(self) -> None:
-        """The command thread: commands of other sessions off zenoh's ring while the budget
-        lasts, else wait for the next sample (see the module docstring); returns when the ring
-        is closed (the service closing)."""
-        assert self._remote_commands is not None
-        ring = self._remote_commands.handler  # not the subscriber: close() undeclares that
-        per_sample = self.cfg.command.per_sample
-        try:
-            while not self._stop.is_set():
-                if self._since_sample < per_sample:
-                    self._on_command_sample(ring.recv())
-                    continue
-                self._budget_open.clear()
-                if self._since_sample >= per_sample:  # no sample since: wait for one
-                    self._budget_open.wait()
-        except zenoh.ZError:  # the ring closed
-            return
+        """The command thread: commands of other sessions off zenoh's ring, within the budget."""
+        assert self._remote_commands is not None  # the ring's handler: close() undeclares it
+        self.budget.drain(self._remote_commands.handler, self._on_command_sample, self._stop)
 
     def _on_command_sample(self, sample: zenoh.Sample) -> None:
-        if self._since_sample >= self.cfg.command.per_sample:  # a flood: no decode, no lock
-            self.commands_dropped += 1
+        if not self.budget.take():  # a flood: no decode, no lock
             return
-        self._since_sample += 1
-        if self._since_sample == self.cfg.command.per_sample:
-            self.command_budget_used_up += 1
         try:
             cmd = COMMAND.decode(sample.payload.to_bytes())
         except CodecError as err:
@@ -394,8 +369,8 @@ class DaqService:
             "samples": a.samples,
             "bad_frames": {code.name: n for code, n in a.bad_frames.items()},
             "rejected_commands": {r.name: n for r, n in g.rejected.items()},
-            "commands_dropped": self.commands_dropped,
-            "command_budget_used_up": self.command_budget_used_up,
+            "commands_dropped": self.budget.dropped,
+            "command_budget_used_up": self.budget.used_up,
             "sim": None if self.sim is None else {"mode": self.cfg.sim.mode,
                                                   "overruns": self.sim.overruns},
             "config": {"source": self.cfg.source, "command": asdict(self.cfg.command),

@@ -321,7 +321,7 @@ def test_a_flood_from_another_session_is_read_at_most_per_sample_commands_a_samp
         read = first + later[:-1]
         assert read == sorted(read) and len(set(read)) == len(read) and 1 <= read[0]
         assert read[-1] <= 500 and len(later) - 1 <= 4  # at most a budget of left-overs
-        assert daq.gate.rejected.total() == 0 and daq.commands_dropped == 0
+        assert daq.gate.rejected.total() == 0 and daq.budget.dropped == 0
         assert query_json(client, KEYS.status)["command_budget_used_up"] >= 1
 
 
@@ -336,7 +336,7 @@ def test_a_flood_from_the_daqs_own_session_is_dropped_unread_and_counted(zenoh_p
         samples.get()
         for n in range(1, 51):
             local.put(KEYS.command, command(n, seq, current=0.01 * n))
-        assert wait_for(lambda: daq.commands_dropped == 46)
+        assert wait_for(lambda: daq.budget.dropped == 46)
         assert [f["CurrentDemand"] for f in bench.commands(2.0, count=4)] == \
             pytest.approx([0.01, 0.02, 0.03, 0.04], abs=1e-4)
         assert bench.commands(0.05) == [] and daq.gate.rejected.total() == 0
