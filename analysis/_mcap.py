@@ -29,7 +29,7 @@ from daq.wire.cdr import padded_length, padding_options
 MAGIC = b"\x89MCAP0\r\n"
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE = 0x01, 0x02, 0x03, 0x04, 0x05
 OP_CHUNK, OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_ATTACHMENT = 0x06, 0x07, 0x08, 0x09
-OP_STATISTICS, OP_METADATA = 0x0B, 0x0C
+OP_STATISTICS, OP_METADATA, OP_METADATA_INDEX = 0x0B, 0x0C, 0x0D
 OP_DATA_END = 0x0F
 KNOWN = frozenset(range(0x01, 0x10))  # the record types of MCAP version 0
 MESSAGE_HEAD = 2 + 4 + 8 + 8  # channel id, sequence, log time, publish time
@@ -50,10 +50,14 @@ class Damage(Exception):
         self.resume: int | None = None
 
 
-def records(f, size: int, keep: Iterable[int]) -> Iterable[tuple[int, int, Any]]:
+def records(f, size: int, keep: Iterable[int],
+            skip: Mapping[int, int] | None = None) -> Iterable[tuple[int, int, Any]]:
     """Top-level records from ``f``'s position: (opcode, offset, body bytes if opcode in
-    ``keep`` else body length). Raises :class:`Damage` at a truncated or invalid record."""
+    ``keep`` else body length). Raises :class:`Damage` at a truncated or invalid record.
+    ``skip[offset]`` bytes after the record at ``offset`` are passed over unread (a
+    chunk's message indexes, which the summary sizes)."""
     keep = frozenset(keep)
+    skip = skip or {}
     offset = f.tell()
     while True:
         head = f.read(9)
@@ -67,16 +71,19 @@ def records(f, size: int, keep: Iterable[int]) -> Iterable[tuple[int, int, Any]]
         if length > size - offset - 9:
             raise Damage(offset, f"truncated record (opcode 0x{op:02x}, {length} bytes, "
                                  f"{size - offset - 9} left)")
+        passed = skip.get(offset, 0)
         if op in keep:
             yield op, offset, f.read(length)
+            if passed:
+                f.seek(offset + 9 + length + passed)
         else:
             yield op, offset, length
-            f.seek(offset + 9 + length)
+            f.seek(offset + 9 + length + passed)
         if op == OP_FOOTER:
             if f.read(8) != MAGIC:
                 raise Damage(offset + 9 + length, "no closing magic after the footer")
             return
-        offset += 9 + length
+        offset += 9 + length + passed
 
 
 @dataclass
@@ -89,6 +96,9 @@ class Summary:
     counts: dict[int, int] = field(default_factory=dict)
     chunks: list[tuple[int, int, int, int]] = field(default_factory=list)
     definitions: list[tuple[int, bytes]] = field(default_factory=list)  # Schema, Channel
+    indexes: dict[int, int] = field(default_factory=dict)  # chunk offset -> its message
+    # indexes' bytes (they follow it)
+    metadata: list[tuple[int, int]] = field(default_factory=list)  # (offset, record length)
 
     def chunk_at(self, offset: int) -> tuple[int, int, int, int] | None:
         """The indexed chunk starting at ``offset``."""
@@ -121,7 +131,7 @@ def read_summary(f, size: int) -> Summary:
             if crc and zlib.crc32(f.read(size - 8 - 4 - start)) != crc:
                 raise ValueError("summary CRC mismatch")
             f.seek(start)
-            keep = (OP_SCHEMA, OP_CHANNEL, OP_STATISTICS, OP_CHUNK_INDEX)
+            keep = (OP_SCHEMA, OP_CHANNEL, OP_STATISTICS, OP_CHUNK_INDEX, OP_METADATA_INDEX)
             for op, _, body in records(f, size, keep):
                 if op in (OP_SCHEMA, OP_CHANNEL):
                     out.definitions.append((op, body))
@@ -130,9 +140,13 @@ def read_summary(f, size: int) -> Summary:
                     for pos in range(46, 46 + n, 10):
                         cid, count = struct.unpack_from("<HQ", body, pos)
                         out.counts[cid] = count
+                elif op == OP_METADATA_INDEX:
+                    out.metadata.append(struct.unpack_from("<QQ", body))
                 elif op == OP_CHUNK_INDEX:
                     start, end, offset, length = struct.unpack_from("<QQQQ", body)
                     out.chunks.append((offset, length, start, end))
+                    at = 36 + int.from_bytes(body[32:36], "little")  # past the offsets map
+                    out.indexes[offset] = int.from_bytes(body[at:at + 8], "little")
             out.chunks.sort()
             out.definitions.sort(key=lambda d: d[0])  # schemas before channels
     except (Damage, OSError, ValueError, struct.error):
@@ -156,7 +170,7 @@ def data_section(f, size: int, summary: Summary,
     while pos is not None:
         f.seek(pos)
         try:
-            for op, offset, body in records(f, size, keep):
+            for op, offset, body in records(f, size, keep, summary.indexes):
                 indexed = summary.chunk_at(offset)
                 n = 9 + (body if isinstance(body, int) else len(body))
                 if indexed is not None and (op != OP_CHUNK or n != indexed[1]):
@@ -451,10 +465,11 @@ class Slots:
             out += [self.blocks[w], self.spans[w], self.offsets[w]]
         return tuple(out)
 
-    def arrays(self, slot: int) -> dict[str, np.ndarray]:
-        """Field -> 1-D array (a view of its block row), uint64 as int64 when it fits."""
+    def arrays(self, slot: int, copy: bool = False) -> dict[str, np.ndarray]:
+        """Field -> 1-D array (a view of its block row, or with ``copy`` a copy: the blocks
+        are then kept for the next rows), uint64 as int64 when it fits."""
         most = int(self.rows.max())
-        if self.capacity > most + most // 4 + 1024:
+        if not copy and self.capacity > most + most // 4 + 1024:
             self.grow(most)  # do not keep a doubled block alive
         dtype = self.dtypes[slot]
         if dtype is None or dtype.names is None:
@@ -463,6 +478,7 @@ class Slots:
         for w, names in self.fields[slot].items():
             for i, name in enumerate(names, start=int(self.spans[w][slot, 0])):
                 col = self.blocks[w][i, :n].view(dtype[name])
+                col = col.copy() if copy else col
                 if col.dtype == np.uint64 and (col.size == 0 or col.max() < 2 ** 63):
                     col = col.view(np.int64)
                 out[name] = col

@@ -33,12 +33,13 @@ skipped, as the MCAP spec requires (counted in ``RunArchive.unknown_records``).
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 from collections import Counter, deque
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
-from typing import Any, Mapping, Sequence
+from typing import Any, Iterator, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
@@ -60,6 +61,7 @@ _HEADER = int.from_bytes(CDR_LE, "little")  # the representation identifier
 _BATCH = 1 << 20  # bytes of decompressed records per pool task
 _AHEAD = 4  # batches being decompressed ahead of the reader
 _THREADS = 2  # decompressing; the calling thread walks the chunks meanwhile
+WINDOW_ROWS = 1 << 18  # messages per channel in a window of :func:`stream_run` (~4 min at 1 kHz)
 
 
 class ArchiveError(ValueError):
@@ -149,10 +151,76 @@ def read_run(path: str | os.PathLike, channels: Sequence[str] = DEFAULT_CHANNELS
     all); ``validate_crcs=False`` skips the CRC of compressed chunks (faster, as mcap's own
     reader does by default; see :func:`._mcap.decompress`). :class:`ArchiveError` if the file is not MCAP; damage
     becomes a warning."""
+    _check_channels(channels)
+    return _Reader(os.fspath(path), tuple(channels), dict(fields or {}), validate_crcs).read()
+
+
+def stream_run(path: str | os.PathLike, channels: Sequence[str] = DEFAULT_CHANNELS,
+               fields: Mapping[str, Sequence[str]] | None = None, validate_crcs: bool = True,
+               window_rows: int | None = None) -> "_Reader":
+    """:func:`read_run` a window at a time: ``reader.windows()`` yields the tables of about
+    ``window_rows`` (default :data:`WINDOW_ROWS`) messages per channel (the events whole, with the last window), then
+    ``reader.archive({})`` has the file's descriptor, warnings and damage. Memory holds a
+    few windows, whatever the file's length."""
+    _check_channels(channels)
+    return _Reader(os.fspath(path), tuple(channels), dict(fields or {}), validate_crcs,
+                   window_rows or WINDOW_ROWS)
+
+
+def message_counts(path: str | os.PathLike) -> dict[str, int] | None:
+    """Messages per table name (``sample``, ``state``, …) that the summary of the archive
+    at ``path`` counts; None if it has no sound summary (an unfinished recording)."""
+    summary = _summary(os.fspath(path))
+    if not summary.counts:
+        return None
+    out: Counter[str] = Counter()
+    for op, body in summary.definitions:
+        if op == m.OP_CHANNEL:
+            cid, _, topic, _ = m.channel(body)
+            name = _table_of(topic)
+            if name is not None:
+                out[name] += summary.counts.get(cid, 0)
+    return dict(out)
+
+
+def _summary(path: str) -> m.Summary:
+    """The summary of the file at ``path`` (:func:`._mcap.read_summary`), read once while
+    the file is unchanged (the batch asks for it to group runs and to size their analysis)."""
+    try:
+        st = os.stat(path)
+    except OSError as err:
+        raise ArchiveError(f"{path}: cannot open ({err.strerror})") from err
+    return _summary_of(path, st.st_size, st.st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=16)
+def _summary_of(path: str, size: int, mtime_ns: int) -> m.Summary:
+    with open_archive(path) as f:
+        return m.read_summary(f, size)
+
+
+def _table_of(topic: str) -> str | None:
+    """The table (``sample``, ``state``, …) whose messages a topic carries, if any."""
+    keys = _keys_of(topic)
+    return None if keys is None else next((n for n in CODECS if getattr(keys, n) == topic),
+                                          None)
+
+
+def _keys_of(topic: str) -> BenchKeys | None:
+    """The keys of the bench a topic is of (``valvebench/<bench>/…``), if it is one."""
+    parts = topic.split("/")
+    if len(parts) < 3 or parts[0] != PREFIX:
+        return None
+    try:
+        return BenchKeys(parts[1])
+    except ValueError:
+        return None
+
+
+def _check_channels(channels: Sequence[str]) -> None:
     for name in channels:
         if name not in CODECS:
             raise ValueError(f"unknown channel {name!r}; expected one of {', '.join(CODECS)}")
-    return _Reader(os.fspath(path), tuple(channels), dict(fields or {}), validate_crcs).read()
 
 
 def peek_metadata(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, Any], int]:
@@ -161,7 +229,17 @@ def peek_metadata(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, An
     run: dict[str, Any] = {}
     rec: dict[str, Any] = {}
     start = 0
+    summary = _summary(os.fspath(path))
     with open_archive(os.fspath(path)) as f:
+        if summary.metadata and summary.chunks:  # the summary's index: no walk
+            for offset, length in summary.metadata:
+                f.seek(offset)
+                record = f.read(length)
+                if len(record) == length and record[0] == m.OP_METADATA:
+                    name, meta = m.metadata(record[9:])
+                    run = m.descriptor(meta) if name == RUN_METADATA else run
+                    rec = m.descriptor(meta) if name == RECORDER_METADATA else rec
+            return run, rec, summary.chunks[0][2]
         try:
             for op, offset, body in m.records(f, os.fstat(f.fileno()).st_size,
                                               keep=(m.OP_METADATA,)):
@@ -237,9 +315,9 @@ class _Chunks:
 
 class _Reader:
     def __init__(self, path: str, channels: tuple[str, ...], fields: dict,
-                 validate_crcs: bool):
+                 validate_crcs: bool, window_rows: int | None = None):
         self.path, self.wanted, self.fields = path, channels, fields
-        self.validate_crcs = validate_crcs
+        self.validate_crcs, self.window_rows = validate_crcs, window_rows
         self.schemas: dict[int, tuple[str, str, bytes]] = {}
         self.channels: dict[int, _Channel | None] = {}
         self.slots = m.Slots(len(_FIXED))
@@ -257,16 +335,29 @@ class _Reader:
         self.loose = bytearray()  # un-chunked message records, walked like a chunk
 
     def read(self) -> RunArchive:
+        parts = list(self.windows())
+        if len(parts) == 1:
+            return self.archive(parts[0])
+        return self.archive({n: pd.concat([p[n] for p in parts], ignore_index=True)
+                             for n in self.wanted})
+
+    def windows(self) -> Iterator[dict[str, pd.DataFrame]]:
+        """The tables, about :attr:`window_rows` messages of a channel at a time (all at
+        once without it); the tables of the channels decoded in Python (events) come whole
+        with the last window, and so do the warnings about skipped messages."""
         with open_archive(self.path) as f, ThreadPoolExecutor(_THREADS) as pool:
-            self._read(f, _Chunks(pool, self.validate_crcs))
+            yield from self._read(f, _Chunks(pool, self.validate_crcs))
         if self.run_json:
             self.descriptor = {**self.run_json, **self.descriptor}
-        tables = {name: self._table(name) for name in self.wanted}
+        yield {name: self._table(name, final=True) for name in self.wanted}
+
+    def archive(self, tables: dict[str, pd.DataFrame]) -> RunArchive:
+        """The archive read, with ``tables`` (the windows' or none)."""
         return RunArchive(self.path, tables, self.descriptor, self.warnings, self.recorder,
                           self.bench_id, self.damage, dict(self.unknown))
 
     # -- the file -------------------------------------------------------------------------
-    def _read(self, f, chunks: _Chunks) -> None:
+    def _read(self, f, chunks: _Chunks) -> Iterator[dict[str, pd.DataFrame]]:
         size = os.fstat(f.fileno()).st_size
         self.summary = m.read_summary(f, size)
         self.counts = self.summary.counts
@@ -274,6 +365,9 @@ class _Reader:
             self._record(op, body)
         keep = (m.OP_SCHEMA, m.OP_CHANNEL, m.OP_MESSAGE, m.OP_CHUNK, m.OP_METADATA)
         for item in m.data_section(f, size, self.summary, keep):
+            if self.window_rows and int(self.slots.rows.max()) >= self.window_rows:
+                yield {name: self._table(name, final=False) for name in self.wanted}
+                self.slots.rows[:] = 0
             if isinstance(item, m.Damage):
                 self._chunks(chunks.drain())  # the chunks read before it are whole
                 self._flush_loose(item.offset)
@@ -383,12 +477,8 @@ class _Reader:
               schema: tuple[str, str, bytes] | None) -> _Channel | None:
         """What to do with the messages of a new channel: a slot of the kernel, Python, or
         nothing (topics of no interest)."""
-        chunks = topic.split("/")
-        if len(chunks) < 3 or chunks[0] != PREFIX:
-            return None
-        try:
-            keys = BenchKeys(chunks[1])
-        except ValueError:
+        keys = _keys_of(topic)
+        if keys is None:
             return None
         if topic == keys.run:
             self.slot_of[cid] = m.IN_PYTHON
@@ -413,8 +503,10 @@ class _Reader:
             self.slot_of[cid] = m.IN_PYTHON
         else:
             slot = _FIXED.index(name)
+            capacity = self.counts.get(cid, 1 << 16)
             self.slots.setup(slot, record_dtype(codec), fields, codec.version,
-                             self.counts.get(cid, 1 << 16))
+                             min(capacity, 2 * self.window_rows) if self.window_rows
+                             else capacity)
             self.slot_of[cid] = slot
         return _Channel(name, topic, codec, fields)
 
@@ -429,20 +521,31 @@ class _Reader:
         return [f for f in every if f in wanted]
 
     # -- tables ---------------------------------------------------------------------------
-    def _table(self, name: str) -> pd.DataFrame:
+    def _table(self, name: str, final: bool) -> pd.DataFrame:
+        """The table ``name`` of the rows read since the last window; with ``final``, the
+        warnings about its skipped messages too."""
         codec, fields = CODECS[name], self._fields_of(name)
         mine = [ch for ch in self.channels.values() if ch is not None and ch.name == name]
-        for ch in mine:
+        for ch in mine if final else ():
             for reason, n in ch.bad.items():
                 self.warnings.append(f"{self.path}: {ch.topic}: {n} message(s) skipped "
                                      f"({reason})")
         if codec.has_string:
-            rows = [r for ch in mine for r in ch.rows]
+            rows = [r for ch in mine for r in ch.rows] if final else []
             return pd.DataFrame.from_records(rows, columns=list(codec.cls._fields))[fields]
         slot = _FIXED.index(name)
         dtype = record_dtype(codec)
         if self.slots.dtypes[slot] is None:
             return pd.DataFrame({f: np.empty(0, dtype[f]) for f in fields})
+        columns = self.slots.arrays(slot, copy=self.window_rows is not None)
+        n = len(next(iter(columns.values()))) if columns else 0
+        table = pd.DataFrame({f: columns[f] if f in columns else np.full(n, np.nan, dtype[f])
+                              for f in fields}, copy=False)
+        if final:
+            self._bad_warnings(name, slot, mine)
+        return table
+
+    def _bad_warnings(self, name: str, slot: int, mine: list[_Channel]) -> None:
         topic = mine[0].topic if mine else name
         version = int(self.slots.versions[slot])
         for reason, n in zip(("payload size differs from the codec's",
@@ -452,10 +555,6 @@ class _Reader:
             if n:
                 self.warnings.append(f"{self.path}: {topic}: {n} message(s) skipped "
                                      f"({reason})")
-        columns = self.slots.arrays(slot)
-        n = len(next(iter(columns.values()))) if columns else 0
-        return pd.DataFrame({f: columns[f] if f in columns else np.full(n, np.nan, dtype[f])
-                             for f in fields}, copy=False)
 
 
 def schema_fields(data: bytes) -> tuple[str, ...]:

@@ -11,24 +11,17 @@ the batch goes on.
 from __future__ import annotations
 
 import json
-import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
+from typing import Callable, Iterable, Iterator, Mapping, Sequence
 
 import pandas as pd
 
-from analysis.archive import (DEFAULT_CHANNELS, ArchiveError, RunArchive, peek_metadata,
-                              read_run)
-from analysis.metrics import summarise_health
-from analysis.run import SIGNAL_FIELDS, MetricOptions, run_metrics, run_tables_to_signals
-from daq.wire import ControlLaw
+from analysis.archive import DEFAULT_CHANNELS, ArchiveError, RunArchive, peek_metadata, read_run
+from analysis.run import MetricOptions
+from analysis.run_analysis import RunResult, analyse_run, failed_result
 
-#: the wire fields the analysis needs (the estimates' figures read the signals' σ̂ fields)
-FIELDS = dict(SIGNAL_FIELDS, state=SIGNAL_FIELDS["state"] + ["law"])
-#: list-valued metrics kept in the row as a count (their max is a metric of its own)
-COUNTED = ("dead_zone_lag_s", "reversal_dwell_s")
 #: the figures compared side by side, per law: mean, min, max over runs
 MAIN_FIGURES = ("error_band_lo_m", "error_band_hi_m", "error_rms_m", "error_max_abs_m",
                 "measured_error_band_lo_m", "measured_error_band_hi_m", "measured_error_rms_m",
@@ -39,21 +32,6 @@ MAIN_FIGURES = ("error_band_lo_m", "error_band_hi_m", "error_rms_m", "error_max_
                 "sigma_hat_ratio", "deadline_misses",
                 "watchdog_trips", "seq_missing")
 Progress = Callable[[int, int, str], None]  # (runs done, runs in all, current label)
-
-
-@dataclass
-class RunResult:
-    """One run: its flat ``row``, the full ``metrics`` (lists kept), warnings, figures."""
-
-    files: list[str]
-    row: dict[str, Any]
-    metrics: dict[str, Any] = field(default_factory=dict)
-    warnings: list[str] = field(default_factory=list)
-    figures: list[str] = field(default_factory=list)
-
-    @property
-    def ok(self) -> bool:
-        return not self.row.get("error")
 
 
 @dataclass
@@ -77,7 +55,7 @@ def find_archives(paths: Iterable[str | os.PathLike]) -> tuple[list[str], list[R
         elif p.exists():
             files.append(str(p))
         else:
-            missing.append(_failed([str(p)], f"{p}: no such file or directory"))
+            missing.append(failed_result([str(p)], f"{p}: no such file or directory"))
     return list(dict.fromkeys(files)), missing
 
 
@@ -93,7 +71,7 @@ def group_runs(files: list[str]) -> tuple[list[list[str]], list[RunResult]]:
         try:
             descriptor, recorder, start = peek_metadata(path)
         except ArchiveError as err:
-            failed.append(_failed([path], str(err)))
+            failed.append(failed_result([path], str(err)))
             continue
         split = recorder.get("split_index")
         key = f"#{i}"
@@ -123,65 +101,6 @@ def read_parts(files: list[str], warnings: list[str],
     tables = {n: pd.concat([a.tables[n] for a in parts], ignore_index=True)
               if len(parts) > 1 else parts[0].tables[n] for n in parts[0].tables}
     return parts[0], tables
-
-
-def analyse_run(files: list[str], options: MetricOptions = MetricOptions(),
-                figures_dir: str | os.PathLike | None = None) -> RunResult:
-    """Read, concatenate and analyse the archive files of one run."""
-    warnings: list[str] = []
-    try:
-        first, tables = read_parts(files, warnings, fields=FIELDS)
-        result = _analyse_tables(files, first, tables, options, figures_dir)
-    except ArchiveError as err:
-        return _failed(files, str(err), warnings)
-    except Exception as err:  # a bad file never stops the batch  # noqa: BLE001
-        return _failed(files, f"{type(err).__name__}: {err}", warnings)
-    result.warnings = warnings + result.warnings
-    result.row["warnings"] = len(result.warnings)
-    return result
-
-
-def _analyse_tables(files, first, tables, options, figures_dir) -> RunResult:
-    if not len(tables["sample"]) or not len(tables["state"]):
-        raise ValueError("no samples or no controller states in the archive")
-    truth = tables.get("truth")
-    signals = run_tables_to_signals(tables["state"], tables["sample"],
-                                    truth if truth is not None and len(truth) else None)
-    metrics = run_metrics(signals, options)
-    d = first.descriptor
-    health = summarise_health(tables["sample"], tables.get("event"),
-                              period_s=d.get("period_s") if _number(d.get("period_s"))
-                              else None)
-    row = {"file": ";".join(files), "bench_id": d.get("bench_id", first.bench_id),
-           "law": d.get("law") or _law(tables["state"]), "seed": d.get("seed"),
-           "profile": d.get("profile"), "duration_s": float(signals.index[-1]),
-           "samples": len(tables["sample"]), **flatten(metrics), **health, "error": None}
-    result = RunResult(list(files), row, {**row, **metrics, "descriptor": d})
-    if figures_dir is not None:
-        from analysis.figures import run_figures
-
-        try:
-            result.figures = run_figures(signals, tables["state"], metrics, figures_dir,
-                                         _stem(files[0]))
-        except Exception as err:  # a figure never costs a run its figures  # noqa: BLE001
-            result.warnings.append(f"{files[0]}: figures failed ({type(err).__name__}: {err})")
-    return result
-
-
-def flatten(metrics: dict[str, Any]) -> dict[str, Any]:
-    """Scalar columns of :func:`run_metrics`: ``[lo, hi]`` pairs as ``*_lo_*``/``*_hi_*``,
-    the lags and dwells as their count (``*_count``); other lists (times) dropped."""
-    out = {}
-    for key, value in metrics.items():
-        if not isinstance(value, list):
-            out[key] = value
-            continue
-        base, unit = key.rsplit("_", 1)
-        if key.endswith(("band_m", "window_s")):
-            out[f"{base}_lo_{unit}"], out[f"{base}_hi_{unit}"] = value
-        elif key.removeprefix("measured_") in COUNTED:
-            out[f"{base}_count"] = len(value)
-    return out
 
 
 def side_by_side(runs: pd.DataFrame) -> pd.DataFrame:
@@ -250,26 +169,3 @@ def write_table(table: pd.DataFrame, out: str | os.PathLike) -> None:
         table.to_csv(out, index=False)
     else:
         raise ValueError(f"{out}: expected a .csv or .parquet file name")
-
-
-def _failed(files: list[str], error: str, warnings: list[str] | None = None) -> RunResult:
-    if not any(f in error for f in files):
-        error = f"{';'.join(files)}: {error}"
-    return RunResult(list(files), {"file": ";".join(files), "error": error,
-                                   "warnings": len(warnings or [])}, {}, list(warnings or []))
-
-
-def _law(state: pd.DataFrame) -> str | None:
-    if "law" not in state or not len(state):
-        return None
-    code = int(state["law"].mode().iloc[0])
-    return ControlLaw(code).name.lower() if code in ControlLaw._value2member_map_ else str(code)
-
-
-def _number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) \
-        and math.isfinite(value) and value > 0
-
-
-def _stem(path: str) -> str:
-    return Path(path).stem

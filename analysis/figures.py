@@ -23,18 +23,18 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 MAX_POINTS = 20_000
-ESTIMATES = (("sigma0_hat_n_m", "σ̂0 (N/m)"), ("sigma1_hat_n_s_m", "σ̂1 (N·s/m)"),
-             ("sigma_hat_n_s_m", "σ̂ (N·s/m)"))
+ESTIMATES = (("s0_hat", "σ̂0 (N/m)"), ("s1_hat", "σ̂1 (N·s/m)"), ("s_hat", "σ̂ (N·s/m)"))
 
 
-def run_figures(signals: pd.DataFrame, state: pd.DataFrame, metrics: dict[str, Any],
-                out_dir: str | os.PathLike, stem: str) -> list[str]:
-    """Write the run's figures into ``out_dir``; their paths."""
+def run_figures(signals: pd.DataFrame, metrics: dict[str, Any], out_dir: str | os.PathLike,
+                stem: str) -> list[str]:
+    """Write the run's figures into ``out_dir``; their paths. ``signals`` may be thinned
+    except within the :func:`zoom_spans`."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = [_save(response(signals, metrics), out / f"{stem}_response.png"),
              _save(error_curve(signals, metrics), out / f"{stem}_error.png")]
-    fig = estimates(state)
+    fig = estimates(signals)
     if fig is not None:
         paths.append(_save(fig, out / f"{stem}_estimates.png"))
     return paths
@@ -65,10 +65,8 @@ def response(signals: pd.DataFrame, metrics: dict[str, Any]) -> plt.Figure:
         ax.plot(s.index, s.to_numpy() * 1e3, style, lw=0.8, label=label)
     ax.set(xlabel="t (s)", ylabel="position (mm)", title="Response")
     ax.legend(loc="upper right", fontsize="small")
-    span = _span(signals)
-    zooms = (("reversal", _first(metrics, "reversal_t_s", "reversal_incomplete_t_s")),
-             ("centre crossing", _first(metrics, "dead_zone_t_s", "dead_zone_incomplete_t_s")))
-    for col, (title, t) in enumerate(zooms):
+    span = _span(float(signals.index[-1] - signals.index[0]) if len(signals) else 1.0)
+    for col, (title, t) in enumerate(_zooms(metrics)):
         zax = fig.add_subplot(grid[1, col])
         if t is None:
             zax.text(0.5, 0.5, f"no {title}", ha="center", va="center",
@@ -108,28 +106,38 @@ def error_curve(signals: pd.DataFrame, metrics: dict[str, Any]) -> plt.Figure:
     return fig
 
 
-def estimates(state: pd.DataFrame) -> plt.Figure | None:
+def estimates(signals: pd.DataFrame) -> plt.Figure | None:
     """σ̂0, σ̂1, σ̂ over time (the adaptive law's estimates); None if the run has none."""
     present = [(k, label) for k, label in ESTIMATES
-               if k in state and state[k].notna().any()]
-    if not present or "stamp_ns" not in state:
+               if k in signals and signals[k].notna().any()]
+    if not present:
         return None
-    t = (state["stamp_ns"].to_numpy() - state["stamp_ns"].iloc[0]) * 1e-9
-    step = max(1, len(t) // MAX_POINTS)
     fig, axes = plt.subplots(len(present), 1, figsize=(10, 2.2 * len(present)), sharex=True,
                              layout="constrained", squeeze=False)
     for ax, (key, label) in zip(axes[:, 0], present):
-        ax.plot(t[::step], state[key].to_numpy()[::step], "C0", lw=0.8)
+        s = _thin(signals[key])
+        ax.plot(s.index, s.to_numpy(), "C0", lw=0.8)
         ax.set_ylabel(label)
     axes[0, 0].set_title("Estimate convergence")
     axes[-1, 0].set_xlabel("t (s)")
     return fig
 
 
-def _span(signals: pd.DataFrame) -> float:
+def zoom_spans(metrics: dict[str, Any], duration_s: float) -> list[tuple[float, float]]:
+    """The time spans (s) of the zooms of a run of ``duration_s``: every sample there is
+    drawn."""
+    span = _span(duration_s)
+    return [(t - span, t + span) for _, t in _zooms(metrics) if t is not None]
+
+
+def _zooms(metrics: dict[str, Any]) -> list[tuple[str, float | None]]:
+    return [("reversal", _first(metrics, "reversal_t_s", "reversal_incomplete_t_s")),
+            ("centre crossing", _first(metrics, "dead_zone_t_s", "dead_zone_incomplete_t_s"))]
+
+
+def _span(duration_s: float) -> float:
     """Half width of the zooms (s)."""
-    duration = float(signals.index[-1] - signals.index[0]) if len(signals) else 1.0
-    return float(np.clip(duration / 200, 0.02, 0.25))
+    return float(np.clip(duration_s / 200, 0.02, 0.25))
 
 
 def _first(metrics: dict[str, Any], *keys: str) -> float | None:

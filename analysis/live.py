@@ -17,6 +17,7 @@ import logging
 import threading
 import time
 from array import array
+from bisect import bisect_left, bisect_right
 from dataclasses import replace
 from typing import TYPE_CHECKING
 
@@ -43,7 +44,10 @@ class LiveAnalysis:
 
     Truth and state arrive on different links, so they are joined by bench stamp when a
     window is evaluated, not on arrival. A stamp earlier than the last one (a restarted daq's
-    bench time, on either stream) ends the run.
+    bench time, on either stream) ends the run. The run's figures are computed as the windows
+    pass (:class:`analysis.run.RunMetricsStream`): only the rows of the current window and
+    those whose truth has not arrived yet are held, whatever the run's length (the error
+    band's percentiles keep one float per sample: the run's length is not known ahead).
     """
 
     def __init__(self, publish, window_s: float = 20.0, opts: MetricOptions = MetricOptions()):
@@ -52,13 +56,22 @@ class LiveAnalysis:
         self._reset()
 
     def _reset(self) -> None:
-        self.cols = {c: array("d") for c in COLUMNS}
+        from analysis.run import RunMetricsStream
+
+        self.cols = {c: array("d") for c in COLUMNS}  # rows from self._kept on
         self._stamps = array("q")
         self._truth = {c: array("d") for c in TRUTH_SIGNALS}
         self._truth_stamps = array("q")
         self._t0_ns: int | None = None
+        self._kept = 0  # run index of the first row held
+        self._fed = 0  # rows given to the run's stream
+        self._last_fed_ns = 0  # the stamp of the last of them
+        self._rows = 0  # rows of the run
         self._window_start = 0
         self._windows = 0
+        self._run = RunMetricsStream(self.opts)
+        self._run_error: str | None = None
+        self._span: list[float] = []  # first and last time (s) of the run
         self.last_state_wall = 0.0
 
     def on_truth(self, t) -> None:
@@ -80,11 +93,15 @@ class LiveAnalysis:
             for c, v in zip(COLUMNS, row):
                 self.cols[c].append(v)
             self._stamps.append(s.stamp_ns)
+            self._rows += 1
             self.last_state_wall = time.monotonic()
             if row[0] >= (self._windows + 1) * self.window_s:
-                self._emit("window", self._window_start, len(self._stamps))
-                self._windows += 1
-                self._window_start = len(self._stamps)
+                self._emit_window()
+
+    @property
+    def holding(self) -> bool:
+        """Whether a run is under way (a state since the last run's end)."""
+        return self._rows > 0
 
     def end_run(self) -> None:
         """Publish the whole run's metrics (if any) and start afresh."""
@@ -92,35 +109,86 @@ class LiveAnalysis:
             self._end_run()
 
     def _end_run(self) -> None:
-        if self._stamps:
-            self._emit("run", 0, len(self._stamps))
+        if self._rows:
+            self._feed(self._rows)
+            self._publish_run()
         self._reset()
 
-    def _frame(self, i0: int, i1: int) -> pd.DataFrame:
-        import pandas as pd
-
-        frame = pd.DataFrame({c: self.cols[c][i0:i1] for c in COLUMNS[1:]},
-                             index=pd.Index(self._stamps[i0:i1], name="stamp_ns"))
-        truth = pd.DataFrame(dict(self._truth), index=pd.Index(self._truth_stamps))
-        truth = truth[~truth.index.duplicated()]
-        frame = frame.join(truth, how="left")
-        frame.index = pd.Index(self.cols["t"][i0:i1], name="t_s")
-        return frame.drop(columns=list(TRUTH_SIGNALS)) if frame["x_true"].isna().any() \
-            else frame
-
-    def _emit(self, kind: str, i0: int, i1: int) -> None:
+    def _emit_window(self) -> None:
         from analysis.metrics import MetricsError
         from analysis.run import run_metrics
 
-        frame = self._frame(i0, i1)
-        opts = self.opts if kind == "run" or self._windows == 0 else \
+        frame = self._frame(self._window_start, self._rows)
+        opts = self.opts if self._windows == 0 else \
             replace(self.opts, settle_s=0.0, estimate_settle_s=0.0)
         try:
             metrics = run_metrics(frame, opts)
         except MetricsError as err:
             metrics = {"error": str(err)}
-        self.publish({"kind": kind, "window": self._windows if kind == "window" else None,
+        self.publish({"kind": "window", "window": self._windows,
                       "t_s": [frame.index[0], frame.index[-1]], **metrics})
+        self._windows += 1
+        self._window_start = self._rows
+        truth_end = self._truth_stamps[-1] if self._truth_stamps else None
+        ready = self._rows if truth_end is None else \
+            self._kept + bisect_right(self._stamps, truth_end)
+        self._feed(ready)
+
+    def _feed(self, upto: int) -> None:
+        """Give rows ``_fed``…``upto`` to the run's stream; drop what is held no more."""
+        from analysis.metrics import MetricsError
+
+        if upto > self._fed:
+            frame = self._frame(self._fed, upto)
+            self._last_fed_ns = self._stamps[upto - 1 - self._kept]
+            self._span = [self._span[0] if self._span else frame.index[0], frame.index[-1]]
+            try:
+                if self._run_error is None:
+                    self._run.add(frame)
+            except MetricsError as err:
+                self._run_error = str(err)
+            self._fed = upto
+        self._drop(min(self._fed, self._window_start))
+
+    def _drop(self, upto: int) -> None:
+        """Forget the rows before run index ``upto``, and the truth before their stamps."""
+        k = upto - self._kept
+        if k <= 0:
+            return
+        for c in COLUMNS:
+            del self.cols[c][:k]
+        del self._stamps[:k]
+        self._kept = upto
+        j = bisect_left(self._truth_stamps, self._stamps[0]) if self._stamps else \
+            bisect_right(self._truth_stamps, self._last_fed_ns)  # truth ahead stays
+        for c in TRUTH_SIGNALS:
+            del self._truth[c][:j]
+        del self._truth_stamps[:j]
+
+    def _publish_run(self) -> None:
+        from analysis.metrics import MetricsError
+
+        try:
+            if self._run_error is not None:
+                raise MetricsError(self._run_error)
+            metrics = self._run.result()
+        except MetricsError as err:
+            metrics = {"error": str(err)}
+        self.publish({"kind": "run", "window": None, "t_s": self._span, **metrics})
+
+    def _frame(self, i0: int, i1: int) -> pd.DataFrame:
+        """Rows ``i0``…``i1`` of the run (indices of the run, held), with their truth."""
+        import pandas as pd
+
+        a, b = i0 - self._kept, i1 - self._kept
+        frame = pd.DataFrame({c: self.cols[c][a:b] for c in COLUMNS[1:]},
+                             index=pd.Index(self._stamps[a:b], name="stamp_ns"))
+        truth = pd.DataFrame(dict(self._truth), index=pd.Index(self._truth_stamps))
+        truth = truth[~truth.index.duplicated()]
+        frame = frame.join(truth, how="left")
+        frame.index = pd.Index(self.cols["t"][a:b], name="t_s")
+        return frame.drop(columns=list(TRUTH_SIGNALS)) if frame["x_true"].isna().any() \
+            else frame
 
 
 def add_subparser(subparsers) -> None:
@@ -154,7 +222,7 @@ def run(args: argparse.Namespace) -> int:
             session.liveliness().declare_token(keys.alive("analysis"))]
         log.info("analysis running", extra={"bench_id": keys.bench_id})
         while not stop.wait(0.2):
-            if live.cols["t"] and time.monotonic() - live.last_state_wall > args.idle:
+            if live.holding and time.monotonic() - live.last_state_wall > args.idle:
                 live.end_run()
         live.end_run()
         for s in subs:

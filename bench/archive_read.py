@@ -1,19 +1,28 @@
-"""Benchmark: a 1-hour 1 kHz run from its MCAP archive to all metrics, beside Parquet.
+"""Benchmark: what a user runs, `valvebench analyse` on a 1 kHz run's MCAP archive, beside its
+floor and Parquet.
 
-Generates (once, cached in /tmp) an archive of 3.6 M samples, 3.6 M controller states
-and 3.6 M ground-truth messages laid out as :mod:`daq.wire.archive` says, written with
-mcap's Writer (zstd, 128 KiB chunks: the recorder's defaults), and the same tables as
-Parquet files. Then times
+Generates (once, cached in /tmp) an archive of N minutes (3 × 60 000 messages a minute:
+samples, controller states, ground truth) laid out as :mod:`daq.wire.archive` says, written
+with mcap's Writer (zstd, 128 KiB chunks: the recorder's defaults), and the same tables as
+Parquet files. Then, each in a fresh process, ``--repeat`` times, interleaved:
 
-* MCAP → tables (:func:`analysis.archive.read_run`) → :func:`analysis.run.run_metrics`,
-* Parquet (pyarrow) → the same tables → :func:`analysis.run.run_metrics`,
+* ``cli``: ``valvebench analyse --json FILE``, wall time from the shell (start-up included);
+* ``batch``: :func:`analysis.batch.analyse` in a warm process (what the CLI calls);
+* ``floor``: the zstd decompression of the same chunks (read, decompress, nothing else; one
+  thread);
+* ``parquet``: the same tables from Parquet (pyarrow) → :func:`analysis.run.run_metrics`.
 
-each in a fresh process (so that peak RSS is its own), ``--repeat`` times, and prints the
-minimum and median times, their ratio, the split read/signals/metrics (of the fastest run),
-peak RSS, and the machine. Target: MCAP ≤ 3 s (median), peak ≤ 1 GiB.
+Prints the machine and its load, the median and minimum of each, the ratios to the floor
+(medians), peak RSS of each, and whether the CLI and the in-process analysis agree. Targets
+(issue #20): the CLI on a 1-hour archive ≤ 1.5× the floor; on a 3-hour archive peak RSS
+≤ 1 GiB.
 
-    python bench/archive_read.py [--minutes 60] [--compression zstd|lz4|none] [--regenerate]
-                                 [--repeat 5] [--skip-crcs]
+``--many N`` instead analyses N copies of an archive of ``--minutes`` (say 5) from the shell:
+one ``valvebench analyse DIR`` command, and N commands of one file each, beside the in-process
+analysis of one file (target: the cost per archive ≤ 2× the in-process time).
+
+    python bench/archive_read.py [--minutes 60] [--repeat 3] [--regenerate]
+    python bench/archive_read.py --minutes 5 --many 40
 """
 
 from __future__ import annotations
@@ -31,7 +40,7 @@ import time
 import numpy as np
 import pandas as pd
 
-from analysis.archive import read_run, record_dtype
+from analysis.archive import record_dtype
 from analysis.run import SIGNAL_FIELDS, run_metrics, run_tables_to_signals
 from daq.wire import SAMPLE, STATE, TRUTH, BenchKeys
 from daq.wire.archive import RUN_METADATA
@@ -124,40 +133,135 @@ def generate(minutes: float, compression: str, chunk_kib: int,
     return path, prefix
 
 
-def measure(kind: str, path: str, validate_crcs: bool = True) -> dict:
-    """One timing (s), in this process: read, then metrics."""
+def floor(path: str) -> dict:
+    """Read every chunk of ``path`` and decompress it (one thread, no CRC): the floor."""
+    from analysis import _mcap as m
+
     t0 = time.perf_counter()
-    if kind == "mcap":
-        tables = read_run(path, channels=("sample", "state", "truth"), fields=FIELDS,
-                          validate_crcs=validate_crcs).tables
-    else:
-        tables = {n: pd.read_parquet(f"{path}.{n}.parquet", columns=f)
-                  for n, f in FIELDS.items()}
-    t1 = time.perf_counter()
-    signals = run_tables_to_signals(tables["state"], tables["sample"], tables["truth"])
-    t2 = time.perf_counter()
-    metrics = run_metrics(signals)
-    t3 = time.perf_counter()
-    return {"read_s": t1 - t0, "signals_s": t2 - t1, "metrics_s": t3 - t2, "total_s": t3 - t0,
-            "rows": len(tables["sample"]), "error_rms_m": metrics["error_rms_m"],
-            "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+    size = 0
+    with open(path, "rb") as f:
+        f.seek(8)
+        for op, _, body in m.records(f, os.fstat(f.fileno()).st_size, (m.OP_CHUNK,)):
+            if op == m.OP_CHUNK:
+                size += m.decompress(body, False).size
+    return {"total_s": time.perf_counter() - t0, "bytes": size}
 
 
-def child(kind: str, path: str, validate_crcs: bool) -> dict:
-    flag = [] if validate_crcs else ["--skip-crcs"]
-    out = subprocess.run([sys.executable, __file__, "--child", kind, path, *flag],
-                         check=True, capture_output=True, text=True, cwd=os.getcwd())
+def batch(path: str) -> dict:
+    """:func:`analysis.batch.analyse` of ``path`` in this (warm) process."""
+    from analysis.batch import analyse
+
+    t0 = time.perf_counter()
+    result = analyse([path])
+    total = time.perf_counter() - t0
+    return {"total_s": total, "error_rms_m": result.results[0].metrics["error_rms_m"]}
+
+
+def parquet(prefix: str) -> dict:
+    """The tables from Parquet, then the same signals and metrics as the CLI."""
+    t0 = time.perf_counter()
+    tables = {n: pd.read_parquet(f"{prefix}.{n}.parquet", columns=f) for n, f in FIELDS.items()}
+    metrics = run_metrics(run_tables_to_signals(tables["state"], tables["sample"],
+                                                tables["truth"]))
+    return {"total_s": time.perf_counter() - t0, "error_rms_m": metrics["error_rms_m"]}
+
+
+KINDS = {"floor": floor, "batch": batch, "parquet": parquet}
+
+
+def child(kind: str, source: str) -> dict:
+    """One measurement in a fresh process (warmed up once: numba's cache, page cache), with
+    that process's peak RSS."""
+    if kind == "cli":
+        return cli([source])
+    out = subprocess.run([sys.executable, __file__, "--child", kind, source], check=True,
+                         capture_output=True, text=True, cwd=os.getcwd())
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def runs(kind: str, path: str, repeat: int, validate_crcs: bool) -> dict:
-    """The fastest of ``repeat`` runs, with the ``min_s`` and ``median_s`` of the totals and
-    the highest peak RSS."""
-    results = [child(kind, path, validate_crcs) for _ in range(repeat)]
+def cli(paths: list[str]) -> dict:
+    """``valvebench analyse --json PATHS`` from the shell: wall time and its peak RSS."""
+    import tempfile
+
+    with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
+        t0 = time.perf_counter()
+        proc = subprocess.Popen([sys.executable, "-m", "daq.cli", "analyse", "--no-progress",
+                                 "--json", *paths], stdout=out, stderr=err, cwd=os.getcwd())
+        _, status, usage = os.wait4(proc.pid, 0)  # this child's own rusage
+        total = time.perf_counter() - t0
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        out.seek(0)
+        err.seek(0)
+        if proc.returncode != 0:
+            raise RuntimeError(f"valvebench analyse failed: {err.read().decode()[-2000:]}")
+        runs = json.loads(out.read())["runs"]
+    return {"total_s": total, "error_rms_m": runs[0]["error_rms_m"], "runs": len(runs),
+            "peak_rss_mib": usage.ru_maxrss / 1024}
+
+
+def run_child(kind: str, source: str) -> None:
+    KINDS[kind](source)  # warm-up
+    out = KINDS[kind](source)
+    out["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(json.dumps(out))
+
+
+def summary(results: list[dict]) -> dict:
     totals = [r["total_s"] for r in results]
-    return {**min(results, key=lambda r: r["total_s"]), "min_s": min(totals),
-            "median_s": statistics.median(totals),
+    return {**results[0], "min_s": min(totals), "median_s": statistics.median(totals),
             "peak_rss_mib": max(r["peak_rss_mib"] for r in results)}
+
+
+def single(path: str, prefix: str, repeat: int) -> None:
+    sources = {"cli": path, "batch": path, "floor": path, "parquet": prefix}
+    results: dict[str, list[dict]] = {k: [] for k in sources}
+    for _ in range(repeat):  # interleaved: a change of load touches every kind alike
+        for kind, source in sources.items():
+            results[kind].append(child(kind, source))
+    res = {k: summary(v) for k, v in results.items()}
+    base = res["floor"]["median_s"]
+    for kind, r in res.items():
+        print(f"{kind:<8} median {r['median_s']:6.2f} s  min {r['min_s']:6.2f} s  "
+              f"{r['median_s'] / base:5.2f}x the floor   peak RSS {r['peak_rss_mib']:5.0f} MiB")
+    print(f"floor: {res['floor']['bytes'] / 2**20:.0f} MiB of records decompressed")
+    print(f"load average (1, 5, 15 min) after the runs: {os.getloadavg()}")
+    c = res["cli"]
+    print(f"same error RMS (CLI, batch, Parquet): {c['error_rms_m']}, "
+          f"{res['batch']['error_rms_m']}, {res['parquet']['error_rms_m']}")
+    print(f"CLI start-up and writing the JSON: {c['median_s'] - res['batch']['median_s']:.2f} s"
+          f" (CLI − in-process, medians)")
+    print(f"targets: CLI ≤ 1.5x the floor: {'met' if c['median_s'] <= 1.5 * base else 'MISSED'};"
+          f" CLI peak ≤ 1 GiB: {'met' if c['peak_rss_mib'] <= 1024 else 'MISSED'}")
+
+
+def many(path: str, n: int, repeat: int) -> None:
+    """N copies of ``path``: one command over the folder, N commands, in-process per file."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="valvebench_many_") as tmp:
+        files = []
+        for i in range(n):
+            files.append(os.path.join(tmp, f"run-{i:03d}.mcap"))
+            os.link(path, files[-1]) if os.stat(path).st_dev == os.stat(tmp).st_dev \
+                else __import__("shutil").copy(path, files[-1])
+        inproc = summary([child("batch", path) for _ in range(repeat)])["median_s"]
+        t0 = time.perf_counter()
+        folder = cli([tmp])
+        one_command = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        for f in files:
+            cli([f])
+        per_file = time.perf_counter() - t0
+    print(f"{n} archives of {os.path.getsize(path) / 2**20:.0f} MiB: in-process analysis "
+          f"{inproc:.2f} s per archive (median of {repeat})")
+    for label, total in ((f"valvebench analyse DIR ({folder['runs']} runs, one command)",
+                          one_command), (f"{n} × valvebench analyse FILE", per_file)):
+        print(f"  {label}: {total:.1f} s, {total / n:.2f} s per archive = "
+              f"{total / n / inproc:.2f}x in-process")
+    print(f"load average (1, 5, 15 min) after the runs: {os.getloadavg()}")
+    print(f"target: ≤ 2x in-process per archive: one command "
+          f"{'met' if one_command / n <= 2 * inproc else 'MISSED'}, one command per file "
+          f"{'met' if per_file / n <= 2 * inproc else 'MISSED'}")
 
 
 def main() -> None:
@@ -167,37 +271,23 @@ def main() -> None:
     p.add_argument("--chunk-kib", type=int, default=128,
                    help="uncompressed chunk size (KiB; default 128, the recorder's)")
     p.add_argument("--regenerate", action="store_true")
-    p.add_argument("--repeat", type=int, default=5)
-    p.add_argument("--skip-crcs", action="store_true",
-                   help="do not check the CRCs of compressed MCAP chunks (the reader's default "
-                        "checks them)")
+    p.add_argument("--repeat", type=int, default=3)
+    p.add_argument("--many", type=int, metavar="N", help="N copies from the shell")
     p.add_argument("--child", nargs=2, help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.child:
-        measure(*args.child, not args.skip_crcs)  # warm-up: numba cache, page cache
-        print(json.dumps(measure(*args.child, not args.skip_crcs)))
+        run_child(*args.child)
         return
     print(f"machine: {platform.node()} {platform.machine()} {platform.processor()}, "
           f"{os.cpu_count()} cores, Python {platform.python_version()}, "
           f"numpy {np.__version__}, pandas {pd.__version__}")
     path, prefix = generate(args.minutes, args.compression, args.chunk_kib, args.regenerate)
-    print(f"archive: {path} ({os.path.getsize(path) / 2**20:.0f} MiB), chunk CRCs "
-          f"{'skipped' if args.skip_crcs else 'checked'}; load average before: "
-          f"{os.getloadavg()}")
-    res = {kind: runs(kind, src, args.repeat, not args.skip_crcs)
-           for kind, src in (("mcap", path), ("parquet", prefix))}
-    for kind, r in res.items():
-        print(f"{kind:<8} {r['rows']:,} samples, {args.repeat} runs: total min "
-              f"{r['min_s']:.2f} s, median {r['median_s']:.2f} s; fastest: read "
-              f"{r['read_s']:.2f} + signals {r['signals_s']:.2f} + metrics "
-              f"{r['metrics_s']:.2f}; peak RSS {r['peak_rss_mib']:.0f} MiB")
-    print(f"load average (1, 5, 15 min) after the runs: {os.getloadavg()}")
-    m, q = res["mcap"], res["parquet"]
-    print(f"MCAP / Parquet (medians): total {m['median_s'] / q['median_s']:.2f}x; fastest "
-          f"read {m['read_s'] / q['read_s']:.2f}x; same error RMS: "
-          f"{m['error_rms_m'] == q['error_rms_m']}")
-    print(f"targets: MCAP ≤ 3 s (median): {'met' if m['median_s'] <= 3 else 'MISSED'}; "
-          f"peak ≤ 1 GiB: {'met' if m['peak_rss_mib'] <= 1024 else 'MISSED'}")
+    print(f"archive: {path} ({os.path.getsize(path) / 2**20:.0f} MiB); load average before: "
+          f"{os.getloadavg()}", flush=True)
+    if args.many:
+        many(path, args.many, args.repeat)
+    else:
+        single(path, prefix, args.repeat)
 
 
 if __name__ == "__main__":

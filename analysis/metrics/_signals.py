@@ -49,14 +49,38 @@ def _check_same_index(a: pd.Series, b: pd.Series, t: np.ndarray, na: str, nb: st
 def require_finite(name: str, t: np.ndarray, x: np.ndarray, lo: int = 0,
                    hi: int | None = None) -> None:
     """Raise :class:`NonFiniteInputError` if ``x[lo:hi]`` holds NaN/±Inf, saying where."""
-    part = x[lo:hi]
-    if np.isfinite(part).all():
-        return
-    bad = np.flatnonzero(~np.isfinite(part)) + lo
-    raise NonFiniteInputError(
-        f"{name}: {bad.size} non-finite sample(s) (NaN/Inf) in the analysed span, "
-        f"first at t={t[bad[0]]:.6f} s (sample {bad[0]}), last at t={t[bad[-1]]:.6f} s "
-        f"(sample {bad[-1]})")
+    tally = FiniteTally(name)
+    tally.add(t[lo:hi], x[lo:hi], lo)
+    tally.check()
+
+
+class FiniteTally:
+    """The non-finite samples of one signal, seen a window at a time: :meth:`check` raises
+    what :func:`require_finite` would raise over all the windows together."""
+
+    def __init__(self, name: str):
+        self.name, self.count = name, 0
+        self.first: tuple[float, int] | None = None  # (t in s, sample index)
+        self.last: tuple[float, int] | None = None
+
+    def add(self, t: np.ndarray, x: np.ndarray, offset: int) -> None:
+        """Count the non-finite values of ``x`` (times ``t``, s; ``x[0]`` is sample
+        ``offset`` of the run)."""
+        if np.isfinite(x).all():
+            return
+        bad = np.flatnonzero(~np.isfinite(x))
+        self.count += bad.size
+        self.first = self.first or (float(t[bad[0]]), int(bad[0]) + offset)
+        self.last = (float(t[bad[-1]]), int(bad[-1]) + offset)
+
+    def check(self) -> None:
+        """Raise :class:`NonFiniteInputError` if any value was non-finite."""
+        if self.count:
+            assert self.first is not None and self.last is not None
+            raise NonFiniteInputError(
+                f"{self.name}: {self.count} non-finite sample(s) (NaN/Inf) in the analysed "
+                f"span, first at t={self.first[0]:.6f} s (sample {self.first[1]}), last at "
+                f"t={self.last[0]:.6f} s (sample {self.last[1]})")
 
 
 def crossing_time(t: np.ndarray, x: np.ndarray, i: np.ndarray,

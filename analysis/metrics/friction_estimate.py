@@ -14,6 +14,9 @@
 F̂_f and F_f share one sign: the friction force opposing the motion, m·ẍ = F − … − F_f on the
 bench, and the law adds +F̂_f to its force demand. NaN where there is no estimate (the PID; the
 feed-forward law's σ are fixed, not estimated) or no truth (a real bench).
+
+:class:`FrictionEstimateStream` computes the error figures a window at a time with bounded
+state (sums); :func:`friction_estimate_error` is one stream fed one window.
 """
 
 from __future__ import annotations
@@ -25,9 +28,9 @@ import pandas as pd
 
 from analysis.spec import DEFAULT_ESTIMATE_SETTLE_S
 
-from ._signals import require_finite, unpack
+from ._signals import unpack
 from .errors import EmptyWindowError
-from .sliding import DEFAULT_V_MIN_M_S, sliding_mask
+from .sliding import DEFAULT_V_MIN_M_S, SlidingSamples
 
 
 @dataclass(frozen=True, slots=True)
@@ -65,21 +68,49 @@ def friction_estimate_error(x_ref: pd.Series, v_ref: pd.Series, f_hat: pd.Series
     none or ``f_hat`` is NaN throughout (no friction model). All series share one time index
     (s)."""
     t, s = unpack(x_ref=x_ref, v_ref=v_ref, f_hat=f_hat, f_true=f_true)
-    nan = float("nan")
-    if np.isnan(s["f_hat"]).all():
-        return 0, nan, nan
-    try:
-        mask = sliding_mask(t, s["x_ref"], s["v_ref"], settle_s=settle_s, v_min_m_s=v_min_m_s,
-                            centre_band_m=centre_band_m)
-    except EmptyWindowError:  # the run is shorter than the convergence window
-        return 0, nan, nan
-    for name in ("f_hat", "f_true"):
-        require_finite(name, t[mask], s[name][mask])
-    n = int(mask.sum())
-    if n == 0:
-        return 0, nan, nan
-    d = s["f_hat"][mask] - s["f_true"][mask]
-    return n, float(np.sqrt(np.mean(d * d))), float(np.mean(d * np.sign(s["v_ref"][mask])))
+    stream = FrictionEstimateStream(centre_band_m=centre_band_m, settle_s=settle_s,
+                                    v_min_m_s=v_min_m_s)
+    stream.add(t, s["x_ref"], s["v_ref"], s["f_hat"], s["f_true"])
+    return stream.result()
+
+
+class FrictionEstimateStream:
+    """:func:`friction_estimate_error` fed a window at a time (numpy float64 arrays, t in s
+    since the run's first sample, strictly increasing and continuing the previous window), with
+    bounded state: sums over the sliding samples after ``settle_s`` (s)."""
+
+    def __init__(self, *, centre_band_m: float, settle_s: float = DEFAULT_ESTIMATE_SETTLE_S,
+                 v_min_m_s: float = DEFAULT_V_MIN_M_S):
+        self._samples = SlidingSamples(("f_hat", "f_true"), settle_s=settle_s,
+                                       v_min_m_s=v_min_m_s, centre_band_m=centre_band_m)
+        self._estimated = False  # some F̂_f is not NaN
+        self._d2 = self._d_sign = 0.0  # Σ d², Σ d·sign(v_ref) of d = F̂_f − F_f (N², N)
+
+    def add(self, t: np.ndarray, x_ref: np.ndarray, v_ref: np.ndarray, f_hat: np.ndarray,
+            f_true: np.ndarray) -> None:
+        """One window: reference position (m) and velocity (m/s), F̂_f and F_f (N)."""
+        mask = self._samples.select(t, x_ref, v_ref, {"f_hat": f_hat, "f_true": f_true})
+        self._estimated = self._estimated or not np.isnan(f_hat).all()
+        if self._samples.finite:  # else result() raises (or F̂_f is NaN throughout)
+            d = f_hat[mask] - f_true[mask]
+            self._d2 += float(np.sum(d * d))
+            self._d_sign += float(np.sum(d * np.sign(v_ref[mask])))
+
+    def result(self) -> tuple[int, float, float]:
+        """(sliding samples, RMS (N), mean along the motion (N)) as
+        :func:`friction_estimate_error`."""
+        nan = float("nan")
+        if not self._estimated:
+            return 0, nan, nan
+        try:
+            self._samples.require_window()
+        except EmptyWindowError:  # the run is shorter than the convergence window
+            return 0, nan, nan
+        self._samples.require_finite()
+        n = self._samples.n_sliding
+        if n == 0:
+            return 0, nan, nan
+        return n, float(np.sqrt(self._d2 / n)), self._d_sign / n
 
 
 def final_ratios(s0_hat: float, s1_hat: float, s_hat: float, sigma0: float, sigma1: float,

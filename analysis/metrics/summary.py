@@ -6,14 +6,16 @@ import math
 from dataclasses import asdict
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
-from .band import DEFAULT_SETTLE_S, error_band
-from .dead_zone import dead_zone_lag
-from .friction_estimate import DEFAULT_ESTIMATE_SETTLE_S, friction_estimation
-from .health import event_counts, sample_gaps
-from .reversal import DEFAULT_MIN_SPACING_S, reversal_dwell
-from .sliding import sliding_quality
+from .band import DEFAULT_SETTLE_S, ErrorBand, ErrorBandStream, error_band
+from .dead_zone import DeadZoneLag, DeadZoneStream, dead_zone_lag
+from .friction_estimate import (DEFAULT_ESTIMATE_SETTLE_S, FrictionEstimate, final_ratios,
+                                friction_estimation)
+from .health import SampleGaps, event_counts, sample_gaps
+from .reversal import DEFAULT_MIN_SPACING_S, ReversalDwell, ReversalDwellStream, reversal_dwell
+from .sliding import SlidingStream, sliding_quality
 from .velocity import DEFAULT_SMOOTHING_S
 
 
@@ -36,7 +38,47 @@ def summarise(x_ref: pd.Series, x_m: pd.Series, *, dead_band_m: float,
     dz = dead_zone_lag(x_ref, x_m, dead_band_m=dead_band_m)
     rd = reversal_dwell(x_ref, threshold_m_s=dwell_threshold_m_s, v_hat=v_hat, x_m=x_m,
                         v_ref=v_ref, min_spacing_s=min_spacing_s, smoothing_s=smoothing_s)
-    out = {
+    out = _events(band, dz, rd, dead_band_m, dwell_threshold_m_s)
+    if v_hat is not None and v_ref is not None and window_s is None:
+        out.update(_sliding(x_ref, v_ref, x_m, v_hat, current_a, dead_band_m, settle_s))
+    return out
+
+
+class SummaryStream:
+    """:func:`summarise` of a run (v̂ and v_ref given, no ``window_s``) given a window of
+    samples at a time, with the bounded state of each metric's stream; ``n_max`` bounds the
+    run's samples (for the error band's percentiles, :class:`~.band.ErrorBandStream`)."""
+
+    def __init__(self, *, dead_band_m: float, dwell_threshold_m_s: float,
+                 settle_s: float = DEFAULT_SETTLE_S, n_max: int | None = None,
+                 min_spacing_s: float = DEFAULT_MIN_SPACING_S, with_current: bool = False):
+        self.dead_band_m, self.threshold = dead_band_m, dwell_threshold_m_s
+        self.band = ErrorBandStream(settle_s=settle_s, n_max=n_max)
+        self.dead_zone = DeadZoneStream(dead_band_m=dead_band_m)
+        self.reversal = ReversalDwellStream(threshold_m_s=dwell_threshold_m_s,
+                                            min_spacing_s=min_spacing_s)
+        self.sliding = SlidingStream(centre_band_m=dead_band_m, settle_s=settle_s,
+                                     with_current=with_current)
+
+    def add(self, t: np.ndarray, x_ref: np.ndarray, x_m: np.ndarray, v_hat: np.ndarray,
+            v_ref: np.ndarray, current_a: np.ndarray | None = None) -> None:
+        """One window: times (s), reference and position (m), spool and reference velocity
+        (m/s), pilot current (A)."""
+        self.band.add(t, x_m, x_ref)
+        self.dead_zone.add(t, x_ref, x_m)
+        self.reversal.add(t, v_ref, v_hat)
+        self.sliding.add(t, x_ref, v_ref, x_m, v_hat, current_a)
+
+    def result(self) -> dict[str, Any]:
+        """The flat summary of every window so far (as :func:`summarise`)."""
+        out = _events(self.band.result(), self.dead_zone.result(), self.reversal.result(),
+                      self.dead_band_m, self.threshold)
+        return {**out, **_flat(self.sliding.result(), SLIDING_FIELDS)}
+
+
+def _events(band: ErrorBand, dz: DeadZoneLag, rd: ReversalDwell, dead_band_m: float,
+            dwell_threshold_m_s: float) -> dict[str, Any]:
+    return {
         "error_band_m": list(band.band), "error_rms_m": band.rms, "error_mean_m": band.mean,
         "error_max_abs_m": band.max_abs, "error_p1_m": band.p1, "error_p99_m": band.p99,
         "error_n_samples": band.n_samples, "error_window_s": list(band.window),
@@ -53,9 +95,6 @@ def summarise(x_ref: pd.Series, x_m: pd.Series, *, dead_band_m: float,
         "reversal_incomplete": rd.n_incomplete,
         "reversal_incomplete_t_s": [r.t_reversal_s for r in rd.reversals if not r.completed],
     }
-    if v_hat is not None and v_ref is not None and window_s is None:
-        out.update(_sliding(x_ref, v_ref, x_m, v_hat, current_a, dead_band_m, settle_s))
-    return out
 
 
 #: summary key → attribute of :class:`~.sliding.Sliding` / of the friction estimation's result
@@ -96,12 +135,26 @@ def summarise_friction_estimate(x_ref: pd.Series, v_ref: pd.Series, f_hat: pd.Se
     return _flat(fe, ESTIMATE_FIELDS)
 
 
+def summarise_friction_stream(error: tuple[int, float, float],
+                              estimates: tuple[float, float, float],
+                              truth: tuple[float, float, float]) -> dict[str, Any]:
+    """:func:`summarise_friction_estimate` from a :class:`~.friction_estimate.
+    FrictionEstimateStream`'s ``error`` (samples, RMS, mean; N) and the final σ̂ and σ."""
+    return _flat(FrictionEstimate(*error, *final_ratios(*estimates, *truth)), ESTIMATE_FIELDS)
+
+
 def summarise_health(samples: pd.DataFrame | None = None, events: pd.DataFrame | None = None,
                      *, period_s: float | None = None) -> dict[str, Any]:
     """Sample gaps and event counts as a flat dict (``events_<kind>`` per kind, lower case)."""
+    gaps = None if samples is None else sample_gaps(samples, period_s=period_s)
+    return health_summary(gaps, events)
+
+
+def health_summary(gaps: SampleGaps | None, events: pd.DataFrame | None) -> dict[str, Any]:
+    """:func:`summarise_health` of sample gaps found already (:class:`~.health.
+    SampleGapsStream`) and the events."""
     out: dict[str, Any] = {}
-    if samples is not None:
-        gaps = sample_gaps(samples, period_s=period_s)
+    if gaps is not None:
         out.update({f"samples_{k}" if k == "n_samples" else k: _json(v)
                     for k, v in asdict(gaps).items()})
     if events is not None:

@@ -413,17 +413,28 @@ def test_damaged_chunk_header_is_read_by_the_index(tmp_path, recorded, where):
 
 
 def test_lost_framing_resumes_at_the_next_indexed_chunk(tmp_path, recorded):
-    """A flipped length of a record that is not a chunk (a message index after chunk k)."""
+    """A flipped length of a record that is not a chunk (the Header, before chunk 0)."""
+    chunks = chunk_indexes(recorded)
+    run = read_run(flipped(recorded, tmp_path / "header.mcap", 8 + 8))
+    (gap,) = run.damage
+    assert (gap.offset, gap.lost) == (8, "resync")
+    assert gap.resumed_at == chunks[0].chunk_start_offset
+    ref = official(recorded)
+    for name in ("sample", "state", "truth", "event"):
+        assert_same(run.tables[name], ref[name])
+
+
+def test_message_indexes_are_passed_over_unread(tmp_path, recorded):
+    """A flipped length of a message index after chunk k costs nothing: the summary sizes a
+    chunk's message indexes, and the reader, which needs none, reads past them."""
     chunks = chunk_indexes(recorded)
     k = chunks[len(chunks) // 3]
     after = k.chunk_start_offset + k.chunk_length  # chunk k's first message index
     run = read_run(flipped(recorded, tmp_path / "mi.mcap", after + 8))
-    (gap,) = run.damage
-    assert (gap.offset, gap.lost) == (after, "resync")
-    assert gap.resumed_at == chunks[chunks.index(k) + 1].chunk_start_offset
+    assert run.damage == [] and run.warnings == []
     ref = official(recorded)
     for name in ("sample", "state", "truth", "event"):
-        assert_same(run.tables[name], ref[name])  # message indexes carry no messages
+        assert_same(run.tables[name], ref[name])
 
 
 def raw_record(opcode: int, content: bytes) -> bytes:

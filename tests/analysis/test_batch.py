@@ -11,7 +11,9 @@ import pandas as pd
 import pytest
 from mcap.writer import Writer
 
-from analysis.batch import analyse, analyse_paths, flatten
+from analysis.archive import stream_run
+from analysis.batch import analyse, analyse_paths
+from analysis.run_analysis import flatten
 from analysis.run import MetricOptions, run_metrics, run_tables_to_signals
 from daq.cli import main
 from daq.wire import EVENT, SAMPLE, STATE, TRUTH, BenchEvent, BenchKeys, EventKind, SimTruth
@@ -97,7 +99,28 @@ def same(a, b) -> bool:
     return a == b
 
 
-def test_metrics_of_an_archive_equal_run_metrics_on_its_tables(tmp_path):
+def small_windows(monkeypatch, rows: int) -> None:
+    """Read archives ``rows`` messages per channel at a time (about: a chunk at a time)."""
+    monkeypatch.setattr("analysis.archive.WINDOW_ROWS", rows)
+    monkeypatch.setattr("analysis.archive._BATCH", 1)  # every chunk a batch of its own,
+    monkeypatch.setattr("analysis.archive._AHEAD", 0)  # walked as soon as decompressed
+
+
+def close(a, b) -> bool:
+    """Equal, or for floats equal but for the last bits (sums over windows)."""
+    if isinstance(a, float) and isinstance(b, float) and np.isfinite(a):
+        return a == pytest.approx(b, rel=1e-11, abs=1e-300)
+    return same(a, b)
+
+
+@pytest.mark.parametrize("window_rows", [None, 257])
+def test_metrics_of_an_archive_equal_run_metrics_on_its_tables(tmp_path, monkeypatch,
+                                                               window_rows):
+    """Read whole (one window) the figures are run_metrics' on the tables; read 257 messages
+    at a time (16 windows, a few windows per reversal) the same but for the last bits of sums,
+    the events exactly."""
+    if window_rows:
+        small_windows(monkeypatch, window_rows)
     tables = synthetic_run("adaptive", 1, drop=(2000, 2001, 2002))
     path = write_run(tmp_path / "run.mcap", tables, descriptor("adaptive", 1))
     opts = MetricOptions(dead_band_m=40e-6, dwell_threshold_m_s=2e-4, settle_s=1.0)
@@ -105,9 +128,13 @@ def test_metrics_of_an_archive_equal_run_metrics_on_its_tables(tmp_path):
     want = expected(tables, opts)
     (run,) = result.results
     assert run.ok and run.warnings == []
+    if window_rows:
+        windows = list(stream_run(path, window_rows=window_rows).windows())
+        assert len(windows) >= 10
     for key, value in flatten(want).items():
-        assert same(run.row[key], value), key
-    for key in ("dead_zone_lag_s", "reversal_dwell_s", "reversal_t_s", "error_band_m"):
+        assert (close if window_rows else same)(run.row[key], value), key
+    for key in ("dead_zone_lag_s", "reversal_dwell_s", "reversal_t_s", "error_band_m",
+                "error_p1_m", "error_p99_m", "measured_dead_zone_lag_s"):
         assert run.metrics[key] == want[key]
     assert want["dead_zone_passages"] >= 3 and want["reversals"] >= 3
     row = result.runs.iloc[0]
@@ -139,7 +166,10 @@ def test_a_bad_file_gives_an_error_row_and_the_batch_goes_on(tmp_path):
     assert len(pd.read_csv(out)) == 4
 
 
-def test_split_files_are_one_run(tmp_path):
+@pytest.mark.parametrize("window_rows", [None, 500])
+def test_split_files_are_one_run(tmp_path, monkeypatch, window_rows):
+    if window_rows:
+        small_windows(monkeypatch, window_rows)
     tables = synthetic_run("feedforward", 2)
     half = {k: (v.iloc[:2100], v.iloc[2100:]) for k, v in tables.items()
             if k != "event"}
@@ -156,7 +186,7 @@ def test_split_files_are_one_run(tmp_path):
     assert split.row["samples"] == 4000
     want = expected(tables)
     assert split.metrics["dead_zone_lag_s"] == want["dead_zone_lag_s"]
-    assert split.row["error_rms_m"] == want["error_rms_m"]
+    assert close(split.row["error_rms_m"], want["error_rms_m"])
 
 
 def test_controllers_side_by_side(tmp_path):

@@ -65,3 +65,32 @@ def test_a_restarted_bench_time_ends_the_run_and_starts_a_new_one():
     assert [m["ground_truth"] for m in out] == [True, True]
     assert out[0]["error_band_m"] == pytest.approx([2e-6, 2e-6], abs=1e-12)
     assert out[1]["error_band_m"] == pytest.approx([4e-6, 4e-6], abs=1e-12)
+
+
+def test_a_long_run_holds_a_window_not_the_run():
+    """Truth 30 ms ahead of the states (another link), 1 s windows over 30 s: the run's
+    figures are those of the whole run (truth throughout), and the rows held stay about a
+    window's, not the run's."""
+    out: list[dict] = []
+    live = LiveAnalysis(out.append, window_s=1.0, opts=MetricOptions(settle_s=2.0))
+    w, lead, held = 0.1 * math.pi, 30, 0
+    for k in range(30_000 + lead):
+        if k < 30_000:
+            t = k * 1e-3
+            x_ref = 7.5e-3 * math.sin(w * t)
+            live.on_truth(truth(k, x_ref + 3e-6 * math.sin(7 * t), 7.5e-3 * w * math.cos(w * t)))
+        j = k - lead
+        if j >= 0:
+            t = j * 1e-3
+            x_ref, v_ref = 7.5e-3 * math.sin(w * t), 7.5e-3 * w * math.cos(w * t)
+            live.on_state(state(j, x_ref, v_ref, 5e-6 if j % 2 else -5e-6))
+        held = max(held, len(live._stamps), len(live._truth_stamps))
+    live.end_run()
+    run = out[-1]
+    assert [m["kind"] for m in out] == ["window"] * 29 + ["run"]
+    assert run["ground_truth"] is True
+    e = 3e-6 * np.sin(7 * np.arange(2000, 30_000) * 1e-3)
+    assert run["error_band_m"] == pytest.approx([e.min(), e.max()], abs=1e-12)
+    assert run["error_rms_m"] == pytest.approx(np.sqrt(np.mean(e * e)), rel=1e-9)
+    assert run["error_n_samples"] == 28_000 and run["t_s"] == pytest.approx([0.0, 29.999])
+    assert held < 1_200  # a window (1000 rows) and the truth ahead, not 30 000
