@@ -407,6 +407,13 @@ def walk(buf, pos, header, slot_of, sizes, versions, rows, bad,
 BLOCK = {8: np.int64, 4: np.int32, 2: np.int16, 1: np.uint8}
 
 
+def _unaliased(capacity: int) -> int:
+    """``capacity`` rounded up so that a block's rows are not a power of two of bytes apart:
+    a message's fields are written to every row at once, and rows 2^k bytes apart share
+    cache sets (a 2^17 capacity made the kernel 1.5 times slower)."""
+    return (capacity // 1024 + 1) * 1024 + 136
+
+
 class Slots:
     """Column storage of the fixed-size channels (``n`` slots): one integer block per field
     width (rows: the fields of every slot, columns: messages; pandas' own layout), all with
@@ -437,7 +444,7 @@ class Slots:
             raise TypeError(f"slot {slot}: a structured dtype expected, got {dtype}")
         self.dtypes[slot] = dtype
         self.sizes[slot], self.versions[slot] = dtype.itemsize, version
-        capacity = max(capacity, self.capacity)
+        capacity = max(_unaliased(capacity), self.capacity)
         used = int(self.rows.max())  # copy only what was written: fresh pages stay untouched
         for w in BLOCK:
             names = [f for f in fields if dtype[f].itemsize == w]
@@ -452,7 +459,7 @@ class Slots:
 
     def grow(self, capacity: int | None = None) -> None:
         n = int(self.rows.max())
-        capacity = capacity or max(2 * self.capacity, 1 << 16)
+        capacity = _unaliased(capacity or max(2 * self.capacity, 1 << 16))
         for w, old in self.blocks.items():
             new = np.empty((old.shape[0], capacity), old.dtype)
             new[:, :n] = old[:, :n]

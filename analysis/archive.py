@@ -159,9 +159,9 @@ def stream_run(path: str | os.PathLike, channels: Sequence[str] = DEFAULT_CHANNE
                fields: Mapping[str, Sequence[str]] | None = None, validate_crcs: bool = True,
                window_rows: int | None = None) -> "_Reader":
     """:func:`read_run` a window at a time: ``reader.windows()`` yields the tables of about
-    ``window_rows`` (default :data:`WINDOW_ROWS`) messages per channel (the events whole, with the last window), then
-    ``reader.archive({})`` has the file's descriptor, warnings and damage. Memory holds a
-    few windows, whatever the file's length."""
+    ``window_rows`` (default :data:`WINDOW_ROWS`) messages per channel (the events whole,
+    with the last window), then ``reader.archive({})`` has the file's descriptor, warnings
+    and damage. Memory holds a few windows, whatever the file's length."""
     _check_channels(channels)
     return _Reader(os.fspath(path), tuple(channels), dict(fields or {}), validate_crcs,
                    window_rows or WINDOW_ROWS)

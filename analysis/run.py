@@ -89,25 +89,69 @@ class SignalJoin:
         return table
 
     def _join(self, tables: dict[str, pd.DataFrame]) -> pd.DataFrame:
-        st = _unique(tables["state"], "sample_seq").set_index("stamp_ns")
-        out = pd.DataFrame({col: st[f] for col, f in STATE_SIGNALS.items() if f in st},
-                           index=st.index)
-        smp = _unique(tables["sample"], "seq").set_index("stamp_ns")
-        out["x_meas"] = smp["position_m"].reindex(out.index)  # (an empty frame would take
-        out["current"] = smp["pilot_current_a"].reindex(out.index)  # the sample's index)
-        truth = tables.get("truth")
-        if truth is not None and len(truth):
-            tr = _unique(truth, "stamp_ns").set_index("stamp_ns")
-            for col, f in TRUTH_SIGNALS.items():
-                if f in tr:
-                    out[col] = tr[f].reindex(out.index)
-        out = out.dropna(subset=["x_meas"]).sort_index()
+        st, smp, tr = tables["state"], tables["sample"], tables.get("truth")
+        tr = tr if tr is not None and len(tr) else None
+        ordered = _increasing(st, "stamp_ns", "sample_seq") and \
+            _increasing(smp, "stamp_ns", "seq") and (tr is None or _increasing(tr, "stamp_ns"))
+        out = _aligned(st, smp, tr) if ordered else _by_label(st, smp, tr)
         if len(out):
             self.stamp0 = int(out.index[0]) if self.stamp0 is None else self.stamp0
             self.done_ns = int(out.index[-1])
         out.index = (out.index - (self.stamp0 or 0)) * 1e-9
         out.index.name = "t_s"
         return out
+
+
+def _by_label(st: pd.DataFrame, smp: pd.DataFrame, tr: pd.DataFrame | None) -> pd.DataFrame:
+    """The join by pandas labels (indexed by stamp, ns): any order, repeated messages."""
+    st = _unique(st, "sample_seq").set_index("stamp_ns")
+    out = pd.DataFrame({col: st[f] for col, f in STATE_SIGNALS.items() if f in st},
+                       index=st.index)
+    smp = _unique(smp, "seq").set_index("stamp_ns")
+    out["x_meas"] = smp["position_m"].reindex(out.index)  # (an empty frame would take
+    out["current"] = smp["pilot_current_a"].reindex(out.index)  # the sample's index)
+    if tr is not None:
+        tr = _unique(tr, "stamp_ns").set_index("stamp_ns")
+        for col, f in TRUTH_SIGNALS.items():
+            if f in tr:
+                out[col] = tr[f].reindex(out.index)
+    return out.dropna(subset=["x_meas"]).sort_index()
+
+
+def _aligned(st: pd.DataFrame, smp: pd.DataFrame, tr: pd.DataFrame | None) -> pd.DataFrame:
+    """:func:`_by_label` of tables whose stamps (and keys) strictly increase, the common case,
+    by array positions: the same frame, without pandas' label alignment."""
+    stamps = st["stamp_ns"].to_numpy()
+    from_sample = _matcher(smp, stamps)
+    position = from_sample("position_m")
+    keep = ~np.isnan(position)
+    cols = {col: st[f].to_numpy()[keep] for col, f in STATE_SIGNALS.items() if f in st}
+    cols["x_meas"] = position[keep]
+    cols["current"] = from_sample("pilot_current_a")[keep]
+    if tr is not None:
+        from_truth = _matcher(tr, stamps)
+        for col, f in TRUTH_SIGNALS.items():
+            if f in tr:
+                cols[col] = from_truth(f)[keep]
+    return pd.DataFrame(cols, index=pd.Index(stamps[keep], name="stamp_ns"))
+
+
+def _matcher(table: pd.DataFrame, stamps: np.ndarray):
+    """A function: a column of ``table`` (stamps increasing) at ``stamps``, NaN where it has
+    no row."""
+    keys = table["stamp_ns"].to_numpy()
+    at = np.minimum(np.searchsorted(keys, stamps), max(keys.size - 1, 0))
+    found = keys[at] == stamps if keys.size else np.zeros(stamps.size, bool)
+
+    def column(name: str) -> np.ndarray:
+        values = table[name].to_numpy(dtype=np.float64)
+        return np.where(found, values[at], np.nan) if values.size else \
+            np.full(stamps.size, np.nan)
+    return column
+
+
+def _increasing(table: pd.DataFrame, *columns: str) -> bool:
+    return all(bool(np.all(np.diff(table[c].to_numpy()) > 0)) for c in columns)
 
 
 def _unique(table: pd.DataFrame, key: str) -> pd.DataFrame:
@@ -190,7 +234,8 @@ class RunMetricsStream:
                 **self._estimation(has_truth)}
 
     def _estimation(self, has_truth: bool) -> dict[str, Any]:
-        """The friction estimation's figures (F̂_f against the truth; final σ̂ over the true σ)."""
+        """The friction estimation's figures (F̂_f against the truth; final σ̂ over the true
+        σ)."""
         assert self.last is not None and self.estimate is not None
         last = self.last
 

@@ -102,7 +102,7 @@ class RunPass:
         if len(signals):
             self.duration_s = float(signals.index[-1])
             if self.step:
-                self.thinned.append(signals.iloc[::self.step])
+                self.thinned.append(signals.iloc[::self.step].copy())  # a view keeps the window
 
     def row(self, files: list[str], descriptor: dict[str, Any],
             bench_id: str | None) -> tuple[dict[str, Any], dict[str, Any]]:

@@ -55,3 +55,17 @@ def test_a_message_repeated_in_a_later_window_is_counted_not_joined_twice() -> N
     b = join.add(pd.concat([state.iloc[290:300], state.iloc[300:]]), sample.iloc[300:],
                  truth.iloc[300:], final=True)
     assert len(a) + len(b) == 2000 and join.late["state"] == 10
+
+
+def test_ordered_tables_join_by_position_as_by_label() -> None:
+    """The fast join (stamps increasing) gives the frame of pandas' label join, with samples,
+    truth or states missing here and there, and with no sample or no truth at all."""
+    from analysis.run import _aligned, _by_label
+
+    tables = synthetic_run("adaptive", 3, drop=(10, 11, 500))
+    st, smp, tr = tables["state"], tables["sample"], tables["truth"]
+    cases = [(st, smp, tr), (st.iloc[::3], smp, tr.iloc[::2]), (st, smp.iloc[:0], tr),
+             (st, smp, None), (st.iloc[:0], smp, tr)]
+    for state, sample, truth in cases:
+        pd.testing.assert_frame_equal(_aligned(state, sample, truth),
+                                      _by_label(state, sample, truth))
