@@ -2,10 +2,10 @@
 
 A run is one archive file, or the files the recorder split it into (same run descriptor in
 ``valvebench.run``, same recording in ``valvebench.recorder``, distinct ``split_index``):
-their tables are concatenated in split order. Every run goes through
-:func:`analysis.run.run_metrics` (the figures of ``valvebench simulate``) and
-:func:`analysis.metrics.summarise_health`. A file that fails gives a row with ``error`` set;
-the batch goes on.
+they are read in split order as one stream. Every run goes through
+:func:`analysis.run_analysis.analyse_run` (a window at a time: the figures of
+:func:`analysis.run.run_metrics`, as ``valvebench simulate`` gives them, and the run's
+health). A file that fails gives a row with ``error`` set; the batch goes on.
 """
 
 from __future__ import annotations
