@@ -119,25 +119,67 @@ def side_by_side(runs: pd.DataFrame) -> pd.DataFrame:
 
 def iter_runs(paths: Iterable[str | os.PathLike], options: MetricOptions = MetricOptions(),
               figures_dir: str | os.PathLike | None = None,
-              progress: Progress | None = None) -> Iterator[RunResult]:
-    """Analyse the runs of ``paths`` one after the other (one run in memory at a time)."""
+              progress: Progress | None = None, workers: int = 1) -> Iterator[RunResult]:
+    """Analyse the runs of ``paths`` in their order: one after the other (one run in memory at
+    a time), or with ``workers`` > 1 that many at once in worker processes (the results, and
+    their order, are those of one worker)."""
     files, missing = find_archives(paths)
     yield from missing
     groups, failed = group_runs(files)
     yield from failed
+    results = _in_workers(groups, options, figures_dir, workers) if workers > 1 and \
+        len(groups) > 1 else (analyse_run(g, options, figures_dir) for g in groups)
     for i, group in enumerate(groups):
         if progress:
             progress(i, len(groups), os.path.basename(group[0]))
-        yield analyse_run(group, options, figures_dir)
+        yield next(results)
     if progress:
         progress(len(groups), len(groups), "")
 
 
+def _in_workers(groups: list[list[str]], options: MetricOptions,
+                figures_dir: str | os.PathLike | None, workers: int) -> Iterator[RunResult]:
+    """:func:`analyse_run` of each group in ``workers`` processes, in the groups' order. A
+    worker that dies (killed, out of memory) costs its run an error row; the rest go on in
+    this process."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures.process import BrokenProcessPool
+
+    # fork where there is one: the workers start with this process's modules imported
+    methods = multiprocessing.get_all_start_methods()
+    context = multiprocessing.get_context("fork" if "fork" in methods else None)
+    pool = ProcessPoolExecutor(min(workers, len(groups)), mp_context=context,
+                               initializer=_worker_start)
+    try:
+        futures = [pool.submit(analyse_run, g, options, figures_dir) for g in groups]
+        broken = False
+        for group, future in zip(groups, futures):
+            if broken:
+                yield analyse_run(group, options, figures_dir)
+                continue
+            try:
+                yield future.result()
+            except BrokenProcessPool as err:
+                broken = True
+                yield failed_result(group, f"the worker process analysing it died ({err})")
+    finally:  # also when the caller stops early: no run goes on behind its back
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _worker_start() -> None:
+    """A worker decompresses on one thread: the workers share the machine's cores."""
+    import analysis.archive
+
+    analysis.archive._THREADS = 1
+
+
 def analyse(paths: Iterable[str | os.PathLike], options: MetricOptions = MetricOptions(),
             figures_dir: str | os.PathLike | None = None,
-            progress: Progress | None = None) -> BatchResult:
-    """All runs of ``paths``: the per-run table, the side-by-side table, the results."""
-    results = list(iter_runs(paths, options, figures_dir, progress))
+            progress: Progress | None = None, workers: int = 1) -> BatchResult:
+    """All runs of ``paths``: the per-run table, the side-by-side table, the results
+    (``workers``: see :func:`iter_runs`)."""
+    results = list(iter_runs(paths, options, figures_dir, progress, workers))
     runs = pd.DataFrame([r.row for r in results])
     if "error" not in runs:
         runs["error"] = None

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from typing import TYPE_CHECKING, Any, TextIO
@@ -38,6 +39,9 @@ def add_subparser(subparsers) -> None:
                    help="|v| below this counts as stuck (m/s)")
     p.add_argument("--settle", type=float, metavar="S", default=defaults.settle_s,
                    help="transient excluded from the error band (s)")
+    p.add_argument("--workers", type=_workers, metavar="N", default=os.cpu_count() or 1,
+                   help="runs analysed at once, each in a process of its own (default: the "
+                        "machine's cores, %(default)s here); the results are those of 1")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=run)
 
@@ -52,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
     if args.report and not args.no_figures:
         figures = f"{args.report.rstrip('/')}/figures"
     bar = None if args.no_progress or not sys.stderr.isatty() else ProgressBar(sys.stderr)
-    result = analyse(args.paths, options, figures, bar)
+    result = analyse(args.paths, options, figures, bar, args.workers)
     if args.out:
         write_table(result.runs, args.out)
     if args.report:
@@ -65,6 +69,16 @@ def run(args: argparse.Namespace) -> int:
     print(json.dumps(to_json(result), indent=1, default=_default) if args.json
           else format_summary(result))
     return 0 if any(r.ok for r in result.results) else 2
+
+
+def _workers(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: not a number of workers") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"{text}: at least 1 worker")
+    return n
 
 
 class ProgressBar:

@@ -18,8 +18,9 @@ Prints the machine and its load, the median and minimum of each, the ratios to t
 ≤ 1 GiB.
 
 ``--many N`` instead analyses N copies of an archive of ``--minutes`` (say 5) from the shell:
-one ``valvebench analyse DIR`` command, and N commands of one file each, beside the in-process
-analysis of one file (target: the cost per archive ≤ 2× the in-process time).
+one ``valvebench analyse DIR`` command with one worker and with two, and N commands of one file
+each, beside the in-process analysis of one file (targets: the cost per archive ≤ 2× the
+in-process time, issue #20; two workers ≥ 1.7× one, issue #17).
 
     python bench/archive_read.py [--minutes 60] [--repeat 3] [--regenerate]
     python bench/archive_read.py --minutes 5 --many 40
@@ -179,14 +180,16 @@ def child(kind: str, source: str) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def cli(paths: list[str]) -> dict:
-    """``valvebench analyse --json PATHS`` from the shell: wall time and its peak RSS."""
+def cli(paths: list[str], workers: int = 1) -> dict:
+    """``valvebench analyse --json --workers N PATHS`` from the shell: wall time and its peak
+    RSS (the largest of its processes)."""
     import tempfile
 
     with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
         t0 = time.perf_counter()
         proc = subprocess.Popen([sys.executable, "-m", "daq.cli", "analyse", "--no-progress",
-                                 "--json", *paths], stdout=out, stderr=err, cwd=os.getcwd())
+                                 "--json", "--workers", str(workers), *paths], stdout=out,
+                                stderr=err, cwd=os.getcwd())
         _, status, usage = os.wait4(proc.pid, 0)  # this child's own rusage
         total = time.perf_counter() - t0
         proc.returncode = os.waitstatus_to_exitcode(status)
@@ -245,23 +248,27 @@ def many(path: str, n: int, repeat: int) -> None:
             os.link(path, files[-1]) if os.stat(path).st_dev == os.stat(tmp).st_dev \
                 else __import__("shutil").copy(path, files[-1])
         inproc = summary([child("batch", path) for _ in range(repeat)])["median_s"]
-        t0 = time.perf_counter()
-        folder = cli([tmp])
-        one_command = time.perf_counter() - t0
+        timed = {}
+        for workers in (1, 2):
+            t0 = time.perf_counter()
+            runs = cli([tmp], workers)["runs"]
+            timed[f"valvebench analyse --workers {workers} DIR ({runs} runs)"] = \
+                time.perf_counter() - t0
         t0 = time.perf_counter()
         for f in files:
             cli([f])
-        per_file = time.perf_counter() - t0
+        timed[f"{n} × valvebench analyse FILE"] = time.perf_counter() - t0
     print(f"{n} archives of {os.path.getsize(path) / 2**20:.0f} MiB: in-process analysis "
           f"{inproc:.2f} s per archive (median of {repeat})")
-    for label, total in ((f"valvebench analyse DIR ({folder['runs']} runs, one command)",
-                          one_command), (f"{n} × valvebench analyse FILE", per_file)):
+    for label, total in timed.items():
         print(f"  {label}: {total:.1f} s, {total / n:.2f} s per archive = "
               f"{total / n / inproc:.2f}x in-process")
+    one, two, shell = timed.values()
+    print(f"--workers 2 / --workers 1: {one / two:.2f}x faster (target ≥ 1.7x, issue #17)")
     print(f"load average (1, 5, 15 min) after the runs: {os.getloadavg()}")
     print(f"target: ≤ 2x in-process per archive: one command "
-          f"{'met' if one_command / n <= 2 * inproc else 'MISSED'}, one command per file "
-          f"{'met' if per_file / n <= 2 * inproc else 'MISSED'}")
+          f"{'met' if one / n <= 2 * inproc else 'MISSED'}, one command per file "
+          f"{'met' if shell / n <= 2 * inproc else 'MISSED'}")
 
 
 def main() -> None:

@@ -246,3 +246,20 @@ def test_progress_bar_on_batches(tmp_path):
     text = stream.getvalue()
     assert "[..........] 0/3 r0.mcap" in text and "[##########] 3/3" in text
     assert text.endswith("\n") and text.count("\n") == 1
+
+
+def test_workers_give_the_results_of_one(tmp_path, capsys):
+    """Four runs and a bad file on two worker processes: the same rows, in the same order,
+    with the same warnings, as one after the other; the CLI takes --workers."""
+    for seed, law in enumerate(("pid", "feedforward", "adaptive", "adaptive")):
+        write_run(tmp_path / f"run{seed}.mcap", synthetic_run(law, seed), descriptor(law, seed))
+    (tmp_path / "run9.mcap").write_text("not a recording")
+    one, two = analyse([tmp_path], workers=1), analyse([tmp_path], workers=2)
+    pd.testing.assert_frame_equal(one.runs, two.runs)
+    assert [r.warnings for r in one.results] == [r.warnings for r in two.results]
+    assert two.runs["error"].notna().sum() == 1 and len(two.runs) == 5
+    assert main(["analyse", str(tmp_path), "--workers", "2", "--json", "--no-progress"]) == 0
+    assert len(json.loads(capsys.readouterr().out)["runs"]) == 5
+    with pytest.raises(SystemExit) as bad:
+        main(["analyse", str(tmp_path), "--workers", "0"])
+    assert bad.value.code == 2 and "at least 1 worker" in capsys.readouterr().err
