@@ -11,11 +11,13 @@ health). A file that fails gives a row with ``error`` set; the batch goes on.
 from __future__ import annotations
 
 import json
+import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Iterable, Iterator, Mapping, Sequence
+from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
+import numpy as np
 import pandas as pd
 
 from analysis.archive import DEFAULT_CHANNELS, ArchiveError, RunArchive, peek_metadata, read_run
@@ -180,10 +182,37 @@ def analyse(paths: Iterable[str | os.PathLike], options: MetricOptions = MetricO
     """All runs of ``paths``: the per-run table, the side-by-side table, the results
     (``workers``: see :func:`iter_runs`)."""
     results = list(iter_runs(paths, options, figures_dir, progress, workers))
-    runs = pd.DataFrame([r.row for r in results])
-    if "error" not in runs:
-        runs["error"] = None
+    runs = runs_table([r.row for r in results])
     return BatchResult(runs, side_by_side(runs), results)
+
+
+#: the columns that say what a run is, first in the table, as text (the rest are figures)
+IDENTITY = ("file", "bench_id", "law", "profile", "started", "software", "tuning_sha256",
+            "error")
+
+
+def runs_table(rows: list[dict[str, Any]]) -> pd.DataFrame:
+    """One row per run with one dtype per column whatever the batch, so that tables of
+    several batches concatenate and their Parquet files share a schema: the
+    :data:`IDENTITY` columns first, as pandas' ``string``; ``seed``, the counts (integers in
+    every run that has them) and ``warnings`` as nullable ``Int64``; ``ground_truth`` as
+    ``boolean``; every other figure as ``float64`` (None: NaN)."""
+    names = dict.fromkeys([*IDENTITY, *(k for row in rows for k in row)])
+    return pd.DataFrame({c: _typed(c, pd.Series([r.get(c) for r in rows], dtype=object))
+                         for c in names})
+
+
+def _typed(name: str, column: pd.Series) -> pd.Series:
+    if name in IDENTITY:
+        return column.astype("string")
+    values = [v for v in column if v is not None and not (isinstance(v, float) and math.isnan(v))]
+    if name == "ground_truth" or (values and all(isinstance(v, (bool, np.bool_))
+                                                  for v in values)):
+        return column.astype("boolean")
+    if name in ("seed", "warnings") or (values and all(
+            isinstance(v, (int, np.integer)) and not isinstance(v, bool) for v in values)):
+        return column.astype("Int64")
+    return pd.to_numeric(column, errors="coerce").astype("float64")
 
 
 def analyse_paths(paths: Iterable[str | os.PathLike], out: str | os.PathLike | None = None,

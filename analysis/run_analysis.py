@@ -10,6 +10,8 @@ the signals (about :data:`analysis.figures.MAX_POINTS` rows), once for the zooms
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 import os
 from dataclasses import dataclass, field
@@ -113,7 +115,9 @@ class RunPass:
         health = health_summary(self.gaps.result(), pd.concat(self.events, ignore_index=True))
         row = {"file": ";".join(files), "bench_id": descriptor.get("bench_id", bench_id),
                "law": descriptor.get("law") or _law(self.laws), "seed": descriptor.get("seed"),
-               "profile": descriptor.get("profile"), "duration_s": self.duration_s,
+               "profile": descriptor.get("profile"), "started": descriptor.get("started"),
+               "software": descriptor.get("software"), "tuning_sha256": _tuning_hash(descriptor),
+               "duration_s": self.duration_s,
                "samples": self.gaps.n, **flatten(metrics), **health, "error": None}
         return row, metrics
 
@@ -192,6 +196,17 @@ def failed_result(files: list[str], error: str, warnings: list[str] | None = Non
         error = f"{';'.join(files)}: {error}"
     return RunResult(list(files), {"file": ";".join(files), "error": error,
                                    "warnings": len(warnings or [])}, {}, list(warnings or []))
+
+
+def _tuning_hash(descriptor: dict[str, Any]) -> str | None:
+    """SHA-256 of the law's parameters and the estimator's as the run used them (canonical
+    JSON of the descriptor's ``law_params`` and ``estimator``): runs with one hash ran one
+    tuning, whatever the files were called. None without them (an older archive)."""
+    used = {k: descriptor[k] for k in ("law_params", "estimator") if k in descriptor}
+    if not used:
+        return None
+    text = json.dumps(used, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def _law(laws: np.ndarray) -> str | None:

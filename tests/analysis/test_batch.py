@@ -263,3 +263,24 @@ def test_workers_give_the_results_of_one(tmp_path, capsys):
     with pytest.raises(SystemExit) as bad:
         main(["analyse", str(tmp_path), "--workers", "0"])
     assert bad.value.code == 2 and "at least 1 worker" in capsys.readouterr().err
+
+
+def test_the_table_has_one_schema_whatever_the_batch(tmp_path):
+    """A batch with a failed file and one without: every shared column has one dtype, the
+    identity columns come first, and the Parquet files of both concatenate."""
+    a, b = tmp_path / "a", tmp_path / "b"
+    a.mkdir(), b.mkdir()
+    write_run(a / "run0.mcap", synthetic_run("pid", 0), descriptor("pid", 0))
+    write_run(b / "run1.mcap", synthetic_run("adaptive", 1), descriptor("adaptive", 1))
+    (b / "bad.mcap").write_text("not a recording")
+    one, two = analyse([a]).runs, analyse([b]).runs
+    assert list(one.columns[:8]) == ["file", "bench_id", "law", "profile", "started",
+                                     "software", "tuning_sha256", "error"]
+    assert dict(one.dtypes) == {c: two.dtypes[c] for c in one.columns}
+    assert one["error"].dtype == "string" and one["seed"].dtype == "Int64"
+    assert one["error_rms_m"].dtype == "float64" and one["dead_zone_passages"].dtype == "Int64"
+    assert one["started"].iloc[0] == "2026-12-13T00:00:00"
+    for name, table in (("one", one), ("two", two)):
+        table.to_parquet(tmp_path / f"{name}.parquet", index=False)
+    both = pd.concat([pd.read_parquet(tmp_path / f"{n}.parquet") for n in ("one", "two")])
+    assert len(both) == 3 and both["error"].notna().sum() == 1
