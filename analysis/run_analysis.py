@@ -21,7 +21,7 @@ from typing import Any, Iterator
 import numpy as np
 import pandas as pd
 
-from analysis.archive import message_counts, peek_metadata, stream_run
+from analysis.archive import DEFAULT_CHANNELS, message_counts, peek_metadata, stream_run
 from analysis.metrics.health import SampleGapsStream
 from analysis.metrics.summary import health_summary
 from analysis.run import SIGNAL_FIELDS, MetricOptions, RunMetricsStream, SignalJoin
@@ -29,7 +29,6 @@ from daq.wire import ControlLaw
 
 #: the wire fields the analysis needs (the estimates' figures read the signals' σ̂ fields)
 FIELDS = dict(SIGNAL_FIELDS, state=SIGNAL_FIELDS["state"] + ["law"])
-CHANNELS = ("sample", "state", "truth", "event")
 #: list-valued metrics kept in the row as a count (their max is a metric of its own)
 COUNTED = ("dead_zone_lag_s", "reversal_dwell_s")
 THINNED_ROWS = 20_000  # rows of signals kept for the figures' overviews
@@ -58,7 +57,7 @@ def signal_windows(files: list[str], warnings: list[str],
     join = SignalJoin()
     empty: dict[str, pd.DataFrame] = {}
     for path in files:
-        reader = stream_run(path, CHANNELS, FIELDS)
+        reader = stream_run(path, DEFAULT_CHANNELS, FIELDS)
         for tables in reader.windows():
             empty = {n: t.iloc[:0] for n, t in tables.items()}
             yield join.add(tables["state"], tables["sample"], tables["truth"]), tables
