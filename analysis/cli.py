@@ -40,8 +40,9 @@ def add_subparser(subparsers) -> None:
     p.add_argument("--settle", type=float, metavar="S", default=defaults.settle_s,
                    help="transient excluded from the error band (s)")
     p.add_argument("--workers", type=_workers, metavar="N", default=os.cpu_count() or 1,
-                   help="runs analysed at once, each in a process of its own (default: the "
-                        "machine's cores, %(default)s here); the results are those of 1")
+                   help="runs analysed at once, each in a process of its own holding up to "
+                        "~0.6 GiB (default: the machine's cores, %(default)s here); the "
+                        "results are those of 1")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=run)
 
