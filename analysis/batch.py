@@ -171,9 +171,9 @@ def _in_workers(groups: list[list[str]], options: MetricOptions,
 
 def _worker_start() -> None:
     """A worker decompresses on one thread: the workers share the machine's cores."""
-    import analysis.archive
+    import analysis._reader
 
-    analysis.archive._THREADS = 1
+    analysis._reader._THREADS = 1
 
 
 def analyse(paths: Iterable[str | os.PathLike], options: MetricOptions = MetricOptions(),

@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
-from analysis import _mcap, archive
+from analysis import _mcap, _reader, archive
 from analysis.archive import ArchiveError, peek_metadata, read_run, record_dtype
 from analysis.recovery import recover
 from daq.recorder import ArchiveWriter, WriterOptions
@@ -262,8 +262,8 @@ def test_crc_of_a_compressed_chunk_is_checked_unless_skipped(tmp_path, good):
 
 @pytest.mark.parametrize("damage", [None, "corrupt", "truncated"])
 def test_chunks_in_many_batches_stay_in_file_order(tmp_path, good, monkeypatch, damage):
-    monkeypatch.setattr(archive, "_BATCH", 1)  # a batch per chunk, the fewest ahead
-    monkeypatch.setattr(archive, "_AHEAD", 1)
+    monkeypatch.setattr(_reader, "_BATCH", 1)  # a batch per chunk, the fewest ahead
+    monkeypatch.setattr(_reader, "_AHEAD", 1)
     chunks = chunk_indexes(good)
     index = chunks[len(chunks) // 2]
     start, length = index.chunk_start_offset, index.chunk_length

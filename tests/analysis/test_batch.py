@@ -102,8 +102,8 @@ def same(a, b) -> bool:
 def small_windows(monkeypatch, rows: int) -> None:
     """Read archives ``rows`` messages per channel at a time (about: a chunk at a time)."""
     monkeypatch.setattr("analysis.archive.WINDOW_ROWS", rows)
-    monkeypatch.setattr("analysis.archive._BATCH", 1)  # every chunk a batch of its own,
-    monkeypatch.setattr("analysis.archive._AHEAD", 0)  # walked as soon as decompressed
+    monkeypatch.setattr("analysis._reader._BATCH", 1)  # every chunk a batch of its own,
+    monkeypatch.setattr("analysis._reader._AHEAD", 0)  # walked as soon as decompressed
 
 
 def close(a, b) -> bool:
