@@ -39,7 +39,7 @@ from daq.wire.cdr import CDR_LE, MESSAGE_ENCODING
 from . import _kernel as k
 from . import _mcap as m
 from .archive import (CODECS, Gap, RunArchive, keys_of, open_archive, record_dtype,
-                      recorded_codec)
+                      recorded_codec, summary_of)
 
 _FIXED = tuple(n for n, c in CODECS.items() if not c.has_string)  # kernel slots, in order
 _HEADER = int.from_bytes(CDR_LE, "little")  # the representation identifier
@@ -137,7 +137,7 @@ class Reader:
     # -- the file -------------------------------------------------------------------------
     def _read(self, f, chunks: _Chunks) -> Iterator[dict[str, pd.DataFrame]]:
         size = os.fstat(f.fileno()).st_size
-        self.summary = m.read_summary(f, size)
+        self.summary = summary_of(self.path)  # (the batch has read it: cached)
         self.counts = self.summary.counts
         for op, body in self.summary.definitions:
             self._record(op, body)

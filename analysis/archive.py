@@ -21,6 +21,7 @@ skipped, as the MCAP spec requires (counted in ``RunArchive.unknown_records``).
 
 from __future__ import annotations
 
+import copy
 import functools
 import os
 from collections import Counter
@@ -158,7 +159,7 @@ def stream_run(path: str | os.PathLike, channels: Sequence[str] = DEFAULT_CHANNE
 def message_counts(path: str | os.PathLike) -> dict[str, int] | None:
     """Messages per table name (``sample``, ``state``, …) that the summary of the archive
     at ``path`` counts; None if it has no sound summary (an unfinished recording)."""
-    summary = _summary(os.fspath(path))
+    summary = summary_of(os.fspath(path))
     if not summary.counts:
         return None
     out: Counter[str] = Counter()
@@ -171,14 +172,20 @@ def message_counts(path: str | os.PathLike) -> dict[str, int] | None:
     return dict(out)
 
 
-def _summary(path: str) -> m.Summary:
+def summary_of(path: str) -> m.Summary:
     """The summary of the file at ``path`` (:func:`._mcap.read_summary`), read once while
-    the file is unchanged (the batch asks for it to group runs and to size their analysis)."""
+    the file is unchanged (the batch asks for it to group runs, to size their analysis and to
+    read them)."""
+    return _summary_of(path, *_version(path))
+
+
+def _version(path: str) -> tuple[int, int]:
+    """(size, mtime in ns) of the file at ``path``: what keys the caches of its summary."""
     try:
         st = os.stat(path)
     except OSError as err:
         raise ArchiveError(f"{path}: cannot open ({err.strerror})") from err
-    return _summary_of(path, st.st_size, st.st_mtime_ns)
+    return st.st_size, st.st_mtime_ns
 
 
 @functools.lru_cache(maxsize=16)
@@ -213,12 +220,19 @@ def _check_channels(channels: Sequence[str]) -> None:
 
 def peek_metadata(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, Any], int]:
     """(run descriptor, recorder metadata, first chunk's start time in ns) of ``path``, from
-    its Metadata records, seeking over everything else; ({}, {}, 0) where absent."""
+    its Metadata records, seeking over everything else; ({}, {}, 0) where absent. Read once
+    while the file is unchanged (a copy each call)."""
+    path = os.fspath(path)
+    return copy.deepcopy(_peek(path, *_version(path)))
+
+
+@functools.lru_cache(maxsize=64)
+def _peek(path: str, size: int, mtime_ns: int) -> tuple[dict[str, Any], dict[str, Any], int]:
     run: dict[str, Any] = {}
     rec: dict[str, Any] = {}
     start = 0
-    summary = _summary(os.fspath(path))
-    with open_archive(os.fspath(path)) as f:
+    summary = summary_of(path)
+    with open_archive(path) as f:
         if summary.metadata and summary.chunks:  # the summary's index: no walk
             for offset, length in summary.metadata:
                 f.seek(offset)
