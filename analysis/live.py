@@ -66,7 +66,6 @@ class LiveAnalysis:
         self._kept = 0  # run index of the first row held
         self._fed = 0  # rows given to the run's stream
         self._last_fed_ns = 0  # the stamp of the last of them
-        self._rows = 0  # rows of the run
         self._window_start = 0
         self._windows = 0
         self._run = RunMetricsStream(self.opts)
@@ -93,10 +92,14 @@ class LiveAnalysis:
             for c, v in zip(COLUMNS, row):
                 self.cols[c].append(v)
             self._stamps.append(s.stamp_ns)
-            self._rows += 1
             self.last_state_wall = time.monotonic()
             if row[0] >= (self._windows + 1) * self.window_s:
                 self._emit_window()
+
+    @property
+    def _rows(self) -> int:
+        """Rows of the run so far: those dropped and those held."""
+        return self._kept + len(self._stamps)
 
     @property
     def holding(self) -> bool:
