@@ -21,8 +21,8 @@ from typing import Any, NamedTuple
 from valvebench.controller import actuator as act
 from valvebench.controller.choices import ALL_LAWS, PACKAGED
 from valvebench.controller.estimator import EstimatorParams, measurement_variance
-from valvebench.controller.laws import (Law, adaptive, adaptive_law, feedforward, feedforward_law,
-                                        identify, identify_law, pid, pid_law)
+from valvebench.controller.laws import (Law, adaptive, adaptive_law, crossing, feedforward,
+                                        feedforward_law, identify, identify_law, pid, pid_law)
 from valvebench.controller.laws.common import ConfigError, ModelParams, number, read_toml, table
 from valvebench.controller.laws.friction import Friction, FrictionFileError, load_friction
 
@@ -91,7 +91,25 @@ def _adaptive(tab: dict, src: str, common: dict, fr: Friction) -> adaptive.Adapt
         n("v_eps", lo=0, default=0),
         common["margin"], preload_lag_s=n("preload_lag_s", lo=0, default=0.0),
         inject_v_ref=n("inject_v_ref_m_s", lo=0, default=0.0),
-        pid=_feedback(tab, src, common["freeze"]), ramp_s=n("ramp_s", lo=0, default=0.0))
+        pid=_feedback(tab, src, common["freeze"]), ramp_s=n("ramp_s", lo=0, default=0.0),
+        crossing=_crossing(tab, src))
+
+
+def _crossing(tab: dict, src: str) -> crossing.CrossingParams | None:
+    """The law's ``crossing`` table (docs/controller-tuning.md section 14), or None: not governed."""
+    if "crossing" not in tab:
+        return None
+    t = table(tab, "crossing", src)
+    d = crossing.CrossingParams._field_defaults
+    n = lambda k, lo: number(t, k, src, lo=lo, default=d[k])  # noqa: E731
+    p = crossing.CrossingParams(n("past_m", 0.0), n("flip_s", 0.0), n("arrive_m", 0.0),
+                                n("wait_s", 0.0), n("dwell_s", 0.0), n("restart_s", 1e-6),
+                                n("catch_up_s", 1e-6), n("min_speed_m_s", 0.0))
+    if not p.flip_s <= p.wait_s:
+        raise TuningError(f"{src}: key 'crossing.wait_s' = {p.wait_s!r} must be at least "
+                          f"'crossing.flip_s' = {p.flip_s!r}: the flip waits for the spool "
+                          "after its earliest time, not before")
+    return p
 
 
 def _feedback(tab: dict, src: str, freeze: float) -> pid.PIDParams | None:
@@ -244,7 +262,7 @@ def load_tuning(path: str | Path | None = None, friction: Friction | None = None
         fr_ff = _friction(ff, "friction_file", base, src, friction)
         p_ff = feedforward.FFParams(_pid(table(ff, "pid", src), src, c["freeze"]), c["model"],
                                     fr_ff, c["lead"], c["delay"], number(ff, "v_eps", src, lo=0),
-                                    c["margin"])
+                                    c["margin"], crossing=_crossing(ff, src))
         ad = table(doc, "adaptive", src)
         fr_ad = _friction(ad, "friction_file", base, src, friction)
         p_ad = _adaptive(ad, src, c, fr_ad)

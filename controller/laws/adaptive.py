@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+from valvebench.controller.laws import crossing
 from valvebench.controller.laws.common import (Meas, ModelParams, observer_step, preload_sign,
                                                smooth_abs)
 from valvebench.controller.laws.feedforward import pid_with_model
@@ -62,6 +63,7 @@ class AdaptiveParams(NamedTuple):
     inject_v_ref: float = 0.0  # > 0: γ0 × max(1, |v_r|/this) above this speed (m/s)
     pid: PIDParams | None = None  # set: PID(e) + m_m·ẍ_d + k_mk·x_d instead of the k·ε terms
     ramp_s: float = 0.0  # > 0: friction estimate weighted min(1, t/ramp_s) (s)
+    crossing: crossing.CrossingParams | None = None  # set: the centre crossing governed
 
 
 class AdaptiveState(NamedTuple):
@@ -80,6 +82,7 @@ class AdaptiveState(NamedTuple):
     pre_f: float = 0.0  # preload factor of the last period (before the lag inversion)
     integral: float = 0.0  # ∫e dt of ``AdaptiveParams.pid`` (m·s)
     f_hat: float = 0.0  # friction estimate in u, w·(σ̂0·ẑ0 − σ̂1·h·ẑ1 + σ̂·v_r) (N)
+    gov: crossing.CrossingState = crossing.CrossingState()  # the crossing plan in force
 
 
 def initial_state(p: AdaptiveParams) -> AdaptiveState:
@@ -130,6 +133,9 @@ def preload_lead(pre: float, pre_last: float, lag_s: float, period_s: float) -> 
 def step(t_s: float, period_s: float, m: Meas, st: AdaptiveState,
          p: AdaptiveParams) -> tuple[float, AdaptiveState]:
     """One step: (force demand u (N), new state)."""
+    gov = st.gov
+    if p.crossing is not None:
+        m, gov = crossing.govern(t_s, period_s, p.lead_s, m, gov, p.crossing, p.friction)
     e = m.x_hat - m.x_d
     de = m.v_hat - m.v_d
     eps = de + p.lam * e
@@ -138,12 +144,15 @@ def step(t_s: float, period_s: float, m: Meas, st: AdaptiveState,
     active = abs(m.x_d) >= p.freeze_band_m
     inj = eps if active else 0.0
     g0 = p.gamma0 * max(1.0, abs(vr) / p.inject_v_ref) if p.inject_v_ref > 0.0 else p.gamma0
-    z0 = observer_step(st.z0, vr - g0 * inj, h, period_s)
+    rest = crossing.rest_bristle(t_s, gov, p.crossing) if p.crossing is not None else None
+    z0 = observer_step(st.z0, vr - g0 * inj, h, period_s) if rest is None else rest
     z1 = observer_step(st.z1, vr + p.gamma1 * h * inj, h, period_s)
     s0, s1, s = (_adapt(st, eps, h, vr, period_s, p) if active and tracking(de, p)
                  else (st.s0, st.s1, st.s))
     pre, held = preload_sign(m, st.preload, p.lead_s, p.preload_delay_s, period_s,
                              p.preload_margin_m, p.preload_ramp_m)
+    if p.crossing is not None:
+        pre, held = crossing.preload(t_s, period_s, gov, p.crossing, (pre, held))
     cmd = pre + preload_lead(pre, st.pre_f, p.preload_lag_s, period_s)
     mod, integral = p.model, st.integral
     if p.pid is None:
@@ -154,7 +163,7 @@ def step(t_s: float, period_s: float, m: Meas, st: AdaptiveState,
     f_hat = w * (s0 * z0 - s1 * h * z1 + s * vr)
     u = u_fb + mod.F_mk0 * cmd + f_hat
     return u, AdaptiveState(m.x_hat, m.v_hat, eps, z0, z1, s0, s1, s, u, held, pre, integral,
-                            f_hat)
+                            f_hat, gov)
 
 
 def scaled_start(p: AdaptiveParams, scale: float) -> AdaptiveParams:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-from valvebench.controller.laws import pid
+from valvebench.controller.laws import crossing, pid
 from valvebench.controller.laws.common import (Meas, ModelParams, observer_step, preload_sign,
                                                smooth_abs)
 from valvebench.controller.laws.friction import Friction, g
@@ -27,6 +27,7 @@ class FFParams(NamedTuple):
     v_eps: float = 0.0  # smoothing of |v| in h (m/s)
     preload_margin_m: float = 4e-6  # flip only once s·x̂ >= −margin (m); inf: no check
     preload_ramp_m: float = 0.0  # > 0: ramp F_mk0 over |x_d| < ramp instead of flipping (m)
+    crossing: crossing.CrossingParams | None = None  # set: the centre crossing governed
 
 
 class FFState(NamedTuple):
@@ -38,6 +39,7 @@ class FFState(NamedTuple):
     preload: float = 0.0
     u: float = 0.0
     f_hat: float = 0.0
+    gov: crossing.CrossingState = crossing.CrossingState()  # the crossing plan in force
 
 
 def lugre_ff(z: float, v: float, fr: Friction, v_eps: float, dt_s: float) -> tuple[float, float]:
@@ -59,9 +61,15 @@ def pid_with_model(t_s: float, period_s: float, m: Meas, integral: float, p: pid
 def step(t_s: float, period_s: float, m: Meas, s: FFState,
          p: FFParams) -> tuple[float, FFState]:
     """One step: (force demand u (N), new state)."""
+    gov = s.gov
+    if p.crossing is not None:
+        m, gov = crossing.govern(t_s, period_s, p.lead_s, m, gov, p.crossing, p.friction)
     u_fb, integral = pid_with_model(t_s, period_s, m, s.integral, p.pid, p.model)
-    f_f, z = lugre_ff(s.z, m.v_ahead, p.friction, p.v_eps, period_s)
+    rest = crossing.rest_bristle(t_s, gov, p.crossing) if p.crossing is not None else None
+    f_f, z = lugre_ff(s.z if rest is None else rest, m.v_ahead, p.friction, p.v_eps, period_s)
     pre, held = preload_sign(m, s.preload, p.lead_s, p.preload_delay_s, period_s,
                              p.preload_margin_m, p.preload_ramp_m)
+    if p.crossing is not None:
+        pre, held = crossing.preload(t_s, period_s, gov, p.crossing, (pre, held))
     u = u_fb + p.model.F_mk0 * pre + f_f
-    return u, FFState(integral, z, held, u, f_f)
+    return u, FFState(integral, z, held, u, f_f, gov)

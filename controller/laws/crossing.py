@@ -1,0 +1,182 @@
+"""The centre crossing as a designed event: the law's reference rests at x = 0 while the preload flips.
+
+Where the spool passes x = 0 the centring spring's preload flips by 2·F_mk0 (100 N) at once.
+No command with a 1 ms period and a 0.5 ms actuator lag can flip with it: a spool that keeps
+sliding gets the flip microseconds early or late, and either is launched or is stopped by the
+spring and then breaks away across the Stribeck slope (the ~250 µm slip of
+docs/controller-tuning.md section 13). The spring itself gives a better moment: a spool at
+x = 0 is held by it for any net force within ±F_mk0, so a flip of the command there moves
+nothing.
+
+The governor makes that the plan. The law tracks a *governed* reference x_g(t) = x_d(t − Δ(t)):
+
+1. the reference comes to rest ``past_m`` beyond the centre (the spring stops the spool at
+   x = 0, and the position feedback keeps it pressed there);
+2. ``flip_s`` into the rest, once the spool estimate is at the centre, the law's preload term
+   flips (the spool is held by the spring);
+3. ``dwell_s`` after the flip the reference's speed ramps back from 0 over ``restart_s``: the spool
+   leaves the centre with the friction its model expects, its bristles relaxing as in sliding;
+4. the lag Δ it has built up then decays with time constant ``catch_up_s``, at a speed within
+   Δ/catch_up_s of the reference's (a slow catch-up keeps the spool out of the steeper Stribeck
+   slope that a soft loop cannot hold; section 14).
+
+Errors, metrics and everything published are against the test profile's x_d: the lag is paid
+for in max |e|, as it should be. Between crossings Δ = 0 and x_g = x_d.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from valvebench.controller.laws.common import Meas, observer_step, sign
+from valvebench.controller.laws.friction import Friction, g
+
+
+PLAN_PERIODS = 4  # a crossing is planned this many periods past the lead before the rest
+
+
+class CrossingParams(NamedTuple):
+    """The crossing plan (s, m, m/s)."""
+
+    past_m: float = 2e-6  # the rest is this far past the centre until the flip, then at it (m)
+    flip_s: float = 2e-3  # the preload term flips no sooner than this after the rest began (s)
+    arrive_m: float = 1e-6  # … and once the spool estimate is within this of the centre (m)
+    wait_s: float = 20e-3  # … or this long after the rest began, arrived or not (s)
+    dwell_s: float = 2e-3  # the reference rests this long after the flip (s)
+    restart_s: float = 10e-3  # its speed ramps from 0 back to the profile's over this (s)
+    catch_up_s: float = 0.1  # time constant of the lag's decay afterwards (s)
+    min_speed_m_s: float = 0.2e-3  # crossings slower than this are not governed (m/s)
+
+
+class CrossingState(NamedTuple):
+    """The plan in force: no crossing planned while ``t_stop`` is NaN."""
+
+    lag_s: float = 0.0  # Δ at ``t_s`` while no crossing is planned (s)
+    t_s: float = 0.0  # when ``lag_s`` held (s)
+    t_stop: float = math.nan  # when the reference comes to rest (s)
+    lag_stop: float = 0.0  # Δ at t_stop (s)
+    direction: float = 0.0  # sign of the crossing's velocity
+    t_flip: float = math.inf  # when the flip acts, once decided (s)
+    z_m: float = 0.0  # bristle state driven by the spool's estimated velocity v̂ (m)
+
+
+def _smoothstep(s: float) -> tuple[float, float]:
+    """The quintic smoothstep 10s³ − 15s⁴ + 6s⁵ on [0, 1] and its integral from 0 to s."""
+    return s**3 * (10.0 - 15.0 * s + 6.0 * s * s), s**4 * (2.5 - 3.0 * s + s * s)
+
+
+def lag(t: float, st: CrossingState, p: CrossingParams) -> tuple[float, float, float]:
+    """(Δ (s), rate r = dτ/dt, dr/dt (1/s)) of the governed time τ = t − Δ at time t."""
+    if math.isnan(st.t_stop) or t < st.t_stop:
+        d = st.lag_s * math.exp(-(t - st.t_s) / p.catch_up_s)
+        return d, 1.0 + d / p.catch_up_s, -d / p.catch_up_s**2
+    t_restart = st.t_flip + p.dwell_s
+    if t < t_restart:
+        return st.lag_stop + (t - st.t_stop), 0.0, 0.0
+    rested = t_restart - st.t_stop
+    s = (t - t_restart) / p.restart_s
+    if s < 1.0:
+        r, integral = _smoothstep(s)
+        d = st.lag_stop + rested + p.restart_s * (s - integral)
+        return d, r, 30.0 * s * s * (1.0 - s) ** 2 / p.restart_s
+    d_end = st.lag_stop + rested + 0.5 * p.restart_s
+    d = d_end * math.exp(-(t - t_restart - p.restart_s) / p.catch_up_s)
+    return d, 1.0 + d / p.catch_up_s, -d / p.catch_up_s**2
+
+
+def resting(t: float, st: CrossingState, p: CrossingParams) -> bool:
+    """Whether the governed reference rests at the centre at time t."""
+    return not math.isnan(st.t_stop) and st.t_stop <= t < st.t_flip + p.dwell_s
+
+
+def governed(t: float, x: float, v: float, a: float, st: CrossingState,
+             p: CrossingParams) -> tuple[float, float, float]:
+    """(x_g, v_g, a_g) at t from the profile's (x_d, v_d, a_d) at t, Δ expanded to second order."""
+    if resting(t, st, p):  # pressed on the spring's centre until the flip, then at it
+        return (st.direction * p.past_m if t < st.t_flip else 0.0), 0.0, 0.0
+    d, r, dr = lag(t, st, p)
+    v_tau = v - a * d
+    return x - v * d + 0.5 * a * d * d, r * v_tau, r * r * a + dr * v_tau
+
+
+def plan(t: float, period_s: float, lead_s: float, m: Meas, st: CrossingState,
+         p: CrossingParams) -> CrossingState:
+    """The state for this step: a finished crossing handed to the catch-up; the flip decided
+    once the spool is at the centre; a new crossing planned once the governed reference will
+    reach its rest within ``PLAN_PERIODS`` periods past the lead (before any rule of the
+    law's own could see the crossing in a command's period)."""
+    if not math.isnan(st.t_stop):
+        if math.isinf(st.t_flip):
+            return _flip(t, period_s, m, st, p)
+        if t < st.t_flip + p.dwell_s + p.restart_s:
+            return st
+        d, _, _ = lag(t, st, p)
+        st = CrossingState(lag_s=d, t_s=t, z_m=st.z_m)
+    x, v, _ = governed(t, m.x_d, m.v_d, m.a_d, st, p)
+    if abs(v) < p.min_speed_m_s:
+        return st
+    direction = sign(v)
+    to_go = (direction * p.past_m - x) / v  # time until the rest position (s)
+    if x * direction >= 0.0 or not 0.0 <= to_go <= lead_s + PLAN_PERIODS * period_s:
+        return st
+    t_stop = t + to_go
+    d_stop, _, _ = lag(t_stop, st, p)
+    return st._replace(t_stop=t_stop, lag_stop=d_stop, direction=direction)
+
+
+def _flip(t: float, period_s: float, m: Meas, st: CrossingState,
+          p: CrossingParams) -> CrossingState:
+    """The plan with the flip's time decided by this step's command (acting over
+    [t + T, t + 2T]) if it is due: ``flip_s`` into the rest and the spool at the centre, or
+    ``wait_s`` into it."""
+    earliest = st.t_stop + p.flip_s
+    if t + 2.0 * period_s <= earliest:
+        return st
+    arrived = st.direction * m.x_hat >= -p.arrive_m
+    if not arrived and t + 2.0 * period_s < st.t_stop + p.wait_s:
+        return st
+    return st._replace(t_flip=max(earliest, t + period_s))
+
+
+def govern(t: float, period_s: float, lead_s: float, m: Meas, st: CrossingState,
+           p: CrossingParams, fr: Friction) -> tuple[Meas, CrossingState]:
+    """(the law's input with the governed reference, new state); x_m and the estimates kept.
+
+    The state also carries a bristle z_m driven by v̂ through the law's friction shape ``fr``
+    (:func:`rest_bristle`).
+    """
+    z_m = observer_step(st.z_m, m.v_hat, abs(m.v_hat) / g(fr, m.v_hat), period_s)
+    st = plan(t, period_s, lead_s, m, st._replace(z_m=z_m), p)
+    now = governed(t, m.x_d, m.v_d, m.a_d, st, p)
+    ahead = governed(t + lead_s, m.x_ahead, m.v_ahead, m.a_ahead, st, p)
+    return m._replace(x_d=now[0], v_d=now[1], a_d=now[2], x_ahead=ahead[0], v_ahead=ahead[1],
+                      a_ahead=ahead[2]), st
+
+
+def rest_bristle(t: float, st: CrossingState, p: CrossingParams) -> float | None:
+    """The bristle state the law's friction model takes at rest, from the reference's stop to
+    the flip: z_m, or None (the law's own observer).
+
+    The law's observers are driven by the reference's speed, so at rest they hold the
+    bristle of sliding at v_d. The spool's rest friction is that of its own speed on arrival,
+    which the sliding ripple puts ±1 mm/s off v_d: over the Stribeck slope (~2000 N·s/m at
+    2.4 mm/s) ±2 N, more than the ~1 N between the rest friction and break-away. A flip
+    on the wrong friction then launches the spool (drift bench, seed 2: a 340 µm slip).
+    """
+    if not resting(t, st, p) or t >= st.t_flip:
+        return None
+    return st.z_m
+
+
+def preload(t: float, period_s: float, st: CrossingState, p: CrossingParams,
+            own: tuple[float, float]) -> tuple[float, float]:
+    """(preload factor in [−1, 1] over the command's period [t + T, t + 2T], held sign).
+
+    While a crossing is planned: the old side until the flip, then the new one, the period
+    with the flip getting the average; otherwise ``own``, the law's own rule.
+    """
+    if math.isnan(st.t_stop):
+        return own
+    f = min(max((t + 2.0 * period_s - st.t_flip) / period_s, 0.0), 1.0)
+    return st.direction * (2.0 * f - 1.0), (st.direction if f == 1.0 else -st.direction)

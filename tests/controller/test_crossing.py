@@ -1,0 +1,151 @@
+"""The centre-crossing governor (controller/laws/crossing.py): the law's reference rests past the
+centre while the preload flips, restarts smoothly and catches up; closed loop, the spool crosses
+the preloaded centre without a slip."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from valvebench.controller.compare import Scenario, run_one, run_tables
+from valvebench.controller.laws import crossing
+from valvebench.controller.laws.common import Meas
+from valvebench.controller.laws.friction import PAPER
+from valvebench.controller.tuning import TuningError, load_tuning
+
+T, LEAD = 1e-3, 1.5e-3
+P = crossing.CrossingParams()
+V = -2.356e-3  # the paper sine's speed at its zero crossing (m/s)
+
+
+def drive(x0: float = 30e-6, steps: int = 200, v: float = V, spool: float = 0.0):
+    """Govern a straight reference x_d = x0 + v·t through zero, the spool estimate held at
+    ``spool``; per step (t, x_d, x_g, v_g, preload factor, state)."""
+    st, out = crossing.CrossingState(), []
+    for k in range(steps):
+        t = k * T
+        x = x0 + v * t
+        m = Meas(spool, spool, 0.0, x, v, 0.0, x + v * LEAD, v, 0.0)
+        g, st = crossing.govern(t, T, LEAD, m, st, P, PAPER)
+        pre, _ = crossing.preload(t, T, st, P, (math.copysign(1.0, x + v * 2 * T), 0.0))
+        out.append((t, x, g.x_d, g.v_d, pre, st))
+    return out
+
+
+def test_reference_rests_past_the_centre_then_restarts_and_catches_up() -> None:
+    run = drive()
+    rest = [r for r in run if r[3] == 0.0]
+    assert rest, "the governed reference never rested"
+    t_flip = rest[0][5].t_flip
+    # 2 µm past x = 0 (moving −) until the flip, then at the centre
+    assert all(r[2] == pytest.approx(-P.past_m) for r in rest if r[0] < t_flip)
+    assert all(r[2] == 0.0 for r in rest if r[0] >= t_flip)
+    assert rest[-1][0] - rest[0][0] == pytest.approx(P.flip_s + P.dwell_s, abs=T)
+    far = [r for r in run if r[1] > 20e-6]  # before the crossing: no change
+    assert all(r[2] == r[1] and r[3] == V for r in far)
+    xg = np.array([r[2] for r in run])
+    back = np.diff(xg)[np.diff(xg) > 1e-12]  # backwards: only the return to the centre
+    assert back == pytest.approx([P.past_m])
+    assert np.max(np.abs(np.diff(xg))) <= abs(V) * T * (1 + 0.1) + 1e-12  # no jump
+    vg = np.array([r[3] for r in run])
+    after = [r for r in run if r[0] > rest[-1][0]]
+    assert np.max(np.abs(np.diff([r[3] for r in after]))) < 0.25 * abs(V)  # smooth restart
+    assert np.max(np.abs(vg)) <= abs(V) * (1 + (P.flip_s + P.dwell_s + P.restart_s) / P.catch_up_s)
+    lag_m = np.array([r[2] - r[1] for r in run])  # x_g − x_d > 0: behind a reference moving −
+    assert lag_m.min() > -1e-12
+    # rest + half the restart, times the speed: what the catch-up then takes back
+    assert lag_m.max() == pytest.approx(abs(V) * (P.flip_s + P.dwell_s + P.restart_s / 2),
+                                        rel=0.15)
+    assert lag_m[-1] < 0.25 * lag_m.max()  # decaying: 0.2 s is ~1.8 catch-up time constants
+
+
+def test_the_preload_flips_inside_the_rest_never_before() -> None:
+    run = drive()
+    rest_start = next(r[5].t_stop for r in run if r[3] == 0.0)  # between two samples
+    flipped = [r for r in run if r[4] != 1.0]
+    assert flipped
+    # a command at t acts over [t + T, t + 2T]: it carries the new sign only for periods that
+    # start after the rest began plus flip_s
+    assert flipped[0][0] + 2 * T > rest_start + P.flip_s
+    restart = rest_start + P.flip_s + P.dwell_s
+    assert flipped[0][0] + T < restart - P.dwell_s / 2  # and acts well before the restart
+    assert all(r[4] == -1.0 for r in run if r[0] > restart)
+
+
+def test_the_flip_waits_for_a_lagging_spool() -> None:
+    """A spool estimate 3 µm short of the centre: no flip (the spring would launch it) until
+    ``wait_s`` into the rest; the reference rests meanwhile."""
+    run = drive(spool=3e-6)  # moving −, so +3 µm is short of the centre
+    rest_start = next(r[5].t_stop for r in run if r[3] == 0.0)
+    flipped = [r for r in run if r[4] != 1.0]
+    assert flipped[0][0] + 2 * T > rest_start + P.wait_s
+    assert all(r[3] == 0.0 for r in run if rest_start + T < r[0] < rest_start + P.wait_s)
+
+
+def test_slow_crossings_and_references_at_rest_are_not_governed() -> None:
+    for v in (0.0, 0.1e-3):
+        run = drive(x0=3e-6, v=v)
+        assert all(r[2] == r[1] for r in run) and all(math.isnan(r[5].t_stop) for r in run)
+
+
+def test_a_crossing_table_that_waits_less_than_its_earliest_flip_is_refused(tmp_path) -> None:
+    f = tmp_path / "t.toml"
+    f.write_text('base = "default"\n[adaptive.crossing]\nflip_s = 5e-3\nwait_s = 4e-3\n')
+    with pytest.raises(TuningError, match=r"crossing.wait_s.*flip_s"):
+        load_tuning(str(f))
+    f.write_text('base = "default"\n[adaptive.crossing]\ndwel_s = 4e-3\n')
+    with pytest.raises(TuningError, match="adaptive.crossing.dwel_s"):
+        load_tuning(str(f))
+
+
+def test_the_smooth_tuning_governs_both_model_based_laws() -> None:
+    smooth = load_tuning("smooth")
+    assert smooth.adaptive.crossing is not None and smooth.feedforward.crossing is not None
+    assert load_tuning().adaptive.crossing is None  # the default law keeps the paper's rule
+
+
+def crossing_error(law: str, seed: int, scenario: Scenario) -> tuple[float, float, float]:
+    """(max |e| (m) within 0.3 s after each zero crossing of the reference past the settling
+    window, reverse-motion share, max |v| (m/s) there) on the bench's truth."""
+    t = run_tables(scenario, law, seed)
+    st = t.state.set_index("stamp_ns")
+    truth = t.truth.set_index("stamp_ns").reindex(st.index)
+    time_s = (st.index.to_numpy() - st.index[0]) * 1e-9
+    xr, x = st["x_ref_m"].to_numpy(), truth["position_m"].to_numpy()
+    v, vr = truth["velocity_m_s"].to_numpy(), st["v_ref_m_s"].to_numpy()
+    zc = np.where((np.diff(np.sign(xr)) != 0) & (time_s[1:] > 2.0))[0]
+    assert len(zc) >= 1, "no zero crossing after the settling window"
+    near = np.zeros(len(xr), bool)
+    for k in zc:
+        near[k:k + 300] = True
+    sliding = near & (np.abs(vr) > 1e-3)
+    reverse = float(np.mean(v[sliding] * vr[sliding] < 0.0))
+    return float(np.abs(x - xr)[near].max()), reverse, float(np.abs(v[near]).max())
+
+
+@pytest.mark.timeout(300)
+@pytest.mark.parametrize("law", ["adaptive", "feedforward"])
+def test_the_spool_crosses_the_preloaded_centre_without_a_slip(law: str) -> None:
+    """The nominal bench (F_mk0 = 50 N), seeds 0, 1, 3 (their random phases put a crossing
+    after the settling window within 8 s): every crossing after the settling
+    window within 25 µm of the test profile's reference, no reverse motion, and the spool never
+    faster than 1.5× the reference (a slip runs to ~60 mm/s; docs/controller-tuning.md 14)."""
+    for seed in (0, 1, 3):
+        e, reverse, v = crossing_error(law, seed, Scenario(duration_s=8.0, tuning="smooth"))
+        assert e <= 25e-6, (law, seed, e)
+        assert reverse <= 0.01, (law, seed, reverse)
+        assert v <= 1.5 * 2.356e-3, (law, seed, v)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(600)
+def test_the_crossing_converges_in_the_plant_step() -> None:
+    """The same crossing at 10 kHz (the file's) and 100 kHz of plant integration: max |e| and
+    the dead-zone lag agree within 2 µm and 1 ms (seed 1, 12 s)."""
+    runs = [run_one(Scenario(duration_s=12.0, tuning="smooth", laws=("adaptive",),
+                             rate_hz=rate), "adaptive", 1) for rate in (1e4, 1e5)]
+    assert runs[0]["error_max_abs_m"] == pytest.approx(runs[1]["error_max_abs_m"], abs=2e-6)
+    lag = [np.nanmax(np.abs(r["dead_zone_lag_s"])) for r in runs]
+    assert lag[0] == pytest.approx(lag[1], abs=1e-3)
