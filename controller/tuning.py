@@ -102,9 +102,8 @@ def _crossing(tab: dict, src: str) -> crossing.CrossingParams | None:
     t = table(tab, "crossing", src)
     d = crossing.CrossingParams._field_defaults
     n = lambda k, lo: number(t, k, src, lo=lo, default=d[k])  # noqa: E731
-    p = crossing.CrossingParams(n("past_m", 0.0), n("flip_s", 0.0), n("arrive_m", 0.0),
-                                n("wait_s", 0.0), n("dwell_s", 0.0), n("restart_s", 1e-6),
-                                n("catch_up_s", 1e-6), n("min_speed_m_s", 0.0))
+    limits = {"restart_s": 1e-6, "catch_up_s": 1e-6}
+    p = crossing.CrossingParams(**{k: n(k, limits.get(k, 0.0)) for k in d})
     if not p.flip_s <= p.wait_s:
         raise TuningError(f"{src}: key 'crossing.wait_s' = {p.wait_s!r} must be at least "
                           f"'crossing.flip_s' = {p.flip_s!r}: the flip waits for the spool "
