@@ -30,6 +30,7 @@ from mcap.data_stream import ReadDataStream
 from mcap.records import Attachment, Channel, Header, Metadata, Schema
 from mcap.writer import CompressionType, Writer
 
+from valvebench.daq.recorder.summary import finish as finish_file
 from valvebench.daq.recorder.writer import WriterOptions
 
 from . import _mcap as m
@@ -175,7 +176,7 @@ def recover(source: str | os.PathLike, target: str | os.PathLike,
     report = Recovery(source, target)
     temp = target.with_name(f".{target.name}.recovering")
     try:
-        with open_archive(str(source)) as f, open(temp, "wb") as out:
+        with open_archive(str(source)) as f, open(temp, "w+b") as out:
             _rewrite(f, out, report)
         os.replace(temp, target)
     finally:
@@ -205,7 +206,7 @@ def _rewrite(f, out, report: Recovery) -> None:
     rewriter.define(pending)
     rewriter.start()
     writer.add_metadata(RECOVERY_METADATA, _provenance(report))
-    writer.finish()
+    finish_file(writer, out)  # the summary without mcap's empty groups
 
 
 def _provenance(report: Recovery) -> dict[str, str]:

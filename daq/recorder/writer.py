@@ -8,8 +8,9 @@ is stored as metadata :data:`~valvebench.daq.wire.archive.CLOCK_METADATA` in eve
 Crash safety: chunks are small and the open chunk is completed and handed to the OS at least
 every ``flush_interval_s`` of wall time (on a write, or on :meth:`ArchiveWriter.poll` when the
 stream is idle), so a SIGKILL loses at most that much data; :meth:`ArchiveWriter.close` writes
-the indexed summary. Files split by duration (log time) and size; each file gets the recorder
-metadata, the run metadata and the attachments again.
+the indexed summary (:func:`.summary.finish`: without the empty groups mcap's writer indexes).
+Files split by duration (log time) and size; each file gets the recorder metadata, the run
+metadata and the attachments again.
 
 Not thread-safe: one thread writes (the recorder's writer thread, or an offline run).
 """
@@ -29,6 +30,7 @@ from typing import IO, Any, Callable
 from mcap.writer import CompressionType, Writer
 
 from .. import __version__
+from . import summary
 from .clock import RunClock
 from ..events import event_level, event_text
 from ..wire import (DEFAULT_BENCH_ID, EVENT, MESSAGE_ENCODING, SCHEMA_ENCODING, BenchKeys,
@@ -215,7 +217,7 @@ class ArchiveWriter:
         """Write the indexed summary and close the file; idempotent."""
         if self._writer is None or self._file is None:
             return
-        self._writer.finish()
+        summary.finish(self._writer, self._file)  # without mcap's empty summary groups
         self._file.close()
         self._writer = self._file = None
 
@@ -255,7 +257,7 @@ class ArchiveWriter:
         path = self._file_path(len(self.files))
         try:
             self.folder.mkdir(parents=True, exist_ok=True)
-            self._file = open(path, "xb")
+            self._file = open(path, "x+b")  # read too: summary.finish rewrites the tail
         except OSError as err:
             raise ArchiveError(f"cannot write archive {path}: {err.strerror or err}") from err
         self.files.append(path)

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pytest
 from mcap.reader import make_reader
+from mcap.records import SummaryOffset
+from mcap.stream_reader import StreamReader
 from mcap.writer import Writer
 from rosbags.highlevel import AnyReader
 
@@ -16,6 +18,7 @@ from valvebench.analysis.archive import read_run
 from valvebench.analysis.recovery import recover
 from valvebench.controller.compare import Scenario, run_tables
 from valvebench.daq.recorder import ArchiveWriter
+from valvebench.daq.recorder.summary import drop_empty_summary_offsets
 from valvebench.daq.wire import BenchKeys, archive, codec_for_key
 
 from .archive_check import doctor, summary_and_metadata
@@ -118,3 +121,43 @@ def test_recover_keeps_the_profile_of_its_source(tmp_path, profile):
     recover(src, tmp_path / "out.mcap")
     with open(tmp_path / "out.mcap", "rb") as f:
         assert make_reader(f).get_header().profile == profile
+
+
+@pytest.mark.parametrize("attached", [{}, {"tuning.toml": b"[pid]\nkp = 1.0\n"}])
+def test_the_checker_finds_nothing_with_or_without_attachments(tmp_path, attached):
+    """mcap's writer indexes an empty attachment group (a Summary Offset the checker calls an
+    error) unless ArchiveWriter drops it; the file and its recovered copy still read fully."""
+    path = tmp_path / "run.mcap"
+    with ArchiveWriter(path, KEYS.bench_id) as w:
+        for name, data in attached.items():
+            w.attach(name, data)
+        for i in range(20):
+            for key, payload, msg in one_of_each(i):
+                w.write(key, payload, T0 + i * 1_000_000,
+                        stamp_ns=getattr(msg, "stamp_ns", None))
+    recover(path, tmp_path / "recovered.mcap")
+    for copy in (path, tmp_path / "recovered.mcap"):
+        report = doctor(copy)
+        assert (report["errors"], report["warnings"]) == (0, 0), (copy, report["findings"])
+        summary, meta, attachments = summary_and_metadata(copy)  # through the summary's index
+        assert attachments == attached and summary.statistics.message_count == 20 * 7
+        offsets = summary_offsets(copy)
+        assert len(offsets) >= 4 and all(o.group_length > 0 for o in offsets), offsets
+        assert assert_same_as_the_codecs(copy, KEYS) == 20 * 5
+        run = read_run(copy, channels=("sample", "state"))
+        assert run.warnings == [] and len(run.tables["sample"]) == len(run.tables["state"]) == 20
+
+
+def summary_offsets(path: Path) -> list[SummaryOffset]:
+    """The file's Summary Offset records, as mcap's stream reader finds them."""
+    with open(path, "rb") as f:
+        return [r for r in StreamReader(f).records if isinstance(r, SummaryOffset)]
+
+
+def test_a_file_that_is_not_complete_mcap_is_refused_by_the_summary_rewrite(tmp_path):
+    path = tmp_path / "cut.mcap"
+    with ArchiveWriter(path, KEYS.bench_id) as w:
+        w.write(KEYS.metrics, b"{}", T0)
+    path.write_bytes(path.read_bytes()[:-3])
+    with open(path, "r+b") as f, pytest.raises(ValueError, match="no footer"):
+        drop_empty_summary_offsets(f)
