@@ -17,8 +17,10 @@ whose two low bits give a padding count (eProsima Fast CDR sets them), and up to
 :data:`MAX_PADDING` zero bytes after the last field that bring the payload to a multiple of
 4 bytes (RTPS pads serialized data so). Anything else after the last field is refused.
 
-Only flat messages are supported: primitives, plus at most one ``string`` as the last field.
-That keeps encode + decode of a sample to one ``struct`` call each.
+Messages are flat: primitives, fields of a fixed nested type of :data:`NESTED` (ROS 2's
+``builtin_interfaces/Time``, :class:`Time`: its members inline, as CDR lays out a nested
+struct, and its definition appended to the schema as rosbag2 writes one), plus at most one
+``string`` as the last field. That keeps encode + decode of a sample to one ``struct`` call each.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ U8 = Annotated[int, "uint8"]
 U16 = Annotated[int, "uint16"]
 U32 = Annotated[int, "uint32"]
 U64 = Annotated[int, "uint64"]
+I32 = Annotated[int, "int32"]
 I64 = Annotated[int, "int64"]
 F64 = Annotated[float, "float64"]
 Str = Annotated[str, "string"]
@@ -44,6 +47,7 @@ _PRIMITIVES = {
     "uint16": ("H", 2),
     "uint32": ("I", 4),
     "uint64": ("Q", 8),
+    "int32": ("i", 4),
     "int64": ("q", 8),
     "float64": ("d", 8),
 }
@@ -62,16 +66,73 @@ class CodecError(ValueError):
     """A payload that does not decode as the expected message."""
 
 
+NS_PER_S = 1_000_000_000
+
+
+class Time(NamedTuple):
+    """ROS 2's ``builtin_interfaces/Time``: ``sec`` (s) + ``nanosec`` (ns, < 10⁹) since the
+    Unix epoch."""
+
+    sec: I32
+    nanosec: U32
+
+    @classmethod
+    def of_ns(cls, ns: int) -> "Time":
+        """The Time of ``ns`` since the epoch; ``ValueError`` where ``sec`` leaves int32
+        (before 1901 or after 2038)."""
+        sec, nanosec = divmod(int(ns), NS_PER_S)
+        if not -(2**31) <= sec < 2**31:
+            raise ValueError(f"{ns} ns since the epoch does not fit builtin_interfaces/Time")
+        return cls(sec, nanosec)
+
+    @property
+    def ns(self) -> int:
+        """This time in ns since the epoch."""
+        return self.sec * NS_PER_S + self.nanosec
+
+
+TIME_TYPE = "builtin_interfaces/Time"  # its name in a ros2msg field line and MSG: header
+Stamp = Annotated[Time, TIME_TYPE]  # a field holding a Time
+#: the nested types a message field may have: ros2msg type name -> its class (primitives only)
+NESTED: dict[str, type[Any]] = {TIME_TYPE: Time}
+#: what separates the definitions of a ros2msg schema (rosbag2's, and Foxglove's parser's)
+DEFINITION_SEPARATOR = "=" * 80
+
+
 def field_types(cls: type[NamedTuple]) -> list[tuple[str, str]]:
-    """``[(field name, ros2 primitive), …]`` of a message class, in order."""
+    """``[(field name, ros2 type), …]`` of a message class, in order: a primitive,
+    ``string``, or a type of :data:`NESTED`."""
     hints = typing.get_type_hints(cls, include_extras=True)
     out = []
     for name in cls._fields:
         meta = getattr(hints[name], "__metadata__", None)
-        if not meta or (meta[0] not in _PRIMITIVES and meta[0] != "string"):
+        kind = meta[0] if meta else None
+        if kind in NESTED and getattr(hints[name], "__origin__", None) is not NESTED[kind]:
+            raise TypeError(f"{cls.__name__}.{name}: a {kind} field holds {NESTED[kind]}")
+        if kind not in _PRIMITIVES and kind != "string" and kind not in NESTED:
             raise TypeError(f"{cls.__name__}.{name}: annotate with a daq.wire.cdr alias")
-        out.append((name, meta[0]))
+        out.append((name, kind))
     return out
+
+
+def flat_fields(fields: list[tuple[str, str]]) -> list[tuple[str, str]]:
+    """``fields`` with each nested field's members inline, named ``field.member``
+    (``stamp.sec``, ``stamp.nanosec``): the wire order, and the columns of a table."""
+    out = []
+    for name, kind in fields:
+        if kind in NESTED:
+            out += [(f"{name}.{member}", t) for member, t in field_types(NESTED[kind])]
+        else:
+            out.append((name, kind))
+    return out
+
+
+def definitions(kinds: typing.Iterable[str]) -> str:
+    """The ros2msg definitions of the nested types ``kinds``, each after the separator line
+    and ``MSG: <type>``, as they follow a message's own fields in its schema."""
+    return "".join(f"{DEFINITION_SEPARATOR}\nMSG: {kind}\n"
+                   + "".join(f"{t} {name}\n" for name, t in field_types(NESTED[kind]))
+                   for kind in dict.fromkeys(kinds))
 
 
 def _struct_format(fields: list[tuple[str, str]]) -> str:
@@ -88,7 +149,8 @@ def schema_text(fields: list[tuple[str, str]], doc: dict[str, str],
                 enums: dict[str, type[enum.IntEnum] | type[enum.IntFlag]]) -> bytes:
     """The ``ros2msg`` text of ``fields``: one line each, ``# doc`` comments, and before a
     field of ``enums`` its members as constants of the field's type (``uint8 STATUS_FAULT=2``),
-    where Foxglove looks for the names of a field's values."""
+    where Foxglove looks for the names of a field's values; then the definitions of the nested
+    types used (:func:`definitions`)."""
     unknown = set(enums) - {name for name, _ in fields}
     if unknown:
         raise TypeError(f"enums for fields that do not exist: {sorted(unknown)}")
@@ -97,7 +159,8 @@ def schema_text(fields: list[tuple[str, str]], doc: dict[str, str],
         for member in enums.get(name, ()):
             lines.append(f"{kind} {name.upper()}_{member.name}={int(member)}")
         lines.append(f"{kind} {name}" + (f"  # {doc[name]}" if name in doc else ""))
-    return "".join(line + "\n" for line in lines).encode()
+    nested = definitions(kind for _, kind in fields if kind in NESTED)
+    return ("".join(line + "\n" for line in lines) + nested).encode()
 
 
 class Codec(Generic[M]):
@@ -114,9 +177,15 @@ class Codec(Generic[M]):
         self.has_string = fields[-1][1] == "string"
         if any(kind == "string" for _, kind in fields[:-1]):
             raise TypeError(f"{cls.__name__}: a string may only be the last field")
-        fixed = fields[:-1] if self.has_string else fields
+        #: the wire's fields with nested ones inline (``stamp.sec``…): the tables' columns
+        self.flat_fields = flat_fields(fields)
+        self.columns = tuple(name for name, _ in self.flat_fields)
+        #: (index, class) of the nested fields, in order
+        self._nested = tuple((i, NESTED[kind]) for i, (_, kind) in enumerate(fields)
+                             if kind in NESTED)
+        fixed = self.flat_fields[:-1] if self.has_string else self.flat_fields
         self._struct = struct.Struct(_struct_format(fixed))
-        self._n_fixed = len(fixed)
+        self._compile(fields)
         self._doc, self._enums = doc, enums
         doc = {"version": "wire format version of this message", **(doc or {})}
         self.schema = schema_text([("version", "uint8"), *fields], doc, enums or {})
@@ -139,12 +208,73 @@ class Codec(Generic[M]):
         enums = {k: v for k, v in (self._enums or {}).items() if k not in fields}
         return Codec(cls, self.schema_name, version, self._doc, enums)
 
+    def flat(self, msg: M) -> tuple:
+        """The values of ``msg`` in :attr:`columns` order (nested fields' members inline);
+        :class:`TypeError` names a nested field that does not hold its class."""
+        try:
+            return self._flat(msg)
+        except TypeError:
+            self._check_nested(msg)
+            raise
+
+    def from_flat(self, values: typing.Iterable[Any]) -> M:
+        """The message of ``values`` in :attr:`columns` order (a table row)."""
+        values = tuple(values)
+        if len(values) != len(self.columns):
+            raise ValueError(f"{self.cls.__name__}: {len(values)} values for the "
+                             f"{len(self.columns)} columns {self.columns}")
+        return self._make(self._nest0(values))
+
+    def _check_nested(self, msg: Any) -> None:
+        for i, cls in self._nested:
+            if not isinstance(msg[i], cls):
+                raise TypeError(f"{self.cls.__name__}.{self.cls._fields[i]}: a {cls.__name__} "
+                                f"expected, got {msg[i]!r}")
+
+    def _compile(self, fields: list[tuple[str, str]]) -> None:
+        """The 1 kHz path as one generated expression each (every value indexed: no Python
+        loop, no slice), from ``fields``: ``_flat(msg)``; ``_pack(msg)``, the bytes of a
+        fixed-size message; ``_message(values)``, the message of the struct's values (after
+        header and version); ``_nest0``/``_nest2``, the inverse of ``_flat`` on values from
+        index 0 (all fields) or 2 (the struct's, without a string), as a plain tuple."""
+        env: dict[str, Any] = {"new": tuple.__new__, "M": self.cls, "H": CDR_LE_HEADER,
+                               "V": self.version, "pack": self._struct.pack}
+        flat, nest = [], []  # per field: its values in the message; in the flat values
+        j = 0  # the flat index
+        for i, (_, kind) in enumerate(fields):
+            if kind in NESTED:
+                env[f"T{i}"] = NESTED[kind]
+                n = len(NESTED[kind]._fields)
+                flat += [f"m[{i}][{k}]" for k in range(n)]
+                nest.append(f"new(T{i}, ({', '.join(f'v[o + {j + k}]' for k in range(n))},))")
+                j += n
+            else:
+                flat.append(f"m[{i}]")
+                nest.append(f"v[o + {j}]")
+                j += 1
+        fixed = len(fields) - self.has_string
+
+        def code(parts: list[str], offset: int) -> str:
+            return ", ".join(parts).replace("o + ", f"{offset} + " if offset else "") + ","
+
+        self._flat = eval(f"lambda m: ({code(flat, 0)})", env)
+        self._nest0 = eval(f"lambda v: ({code(nest, 0)})", env)
+        self._nest2 = eval(f"lambda v: ({code(nest[:fixed], 2)})", env)
+        self._message = eval(f"lambda v: new(M, ({code(nest[:fixed], 2)}))", env)
+        if not self.has_string:
+            self._pack = eval(f"lambda m: pack(H, V, {code(flat, 0)})", env)
+
     def encode(self, msg: M) -> bytes:
         """CDR bytes of ``msg`` (encapsulation header included)."""
         if not self.has_string:
-            return self._struct.pack(CDR_LE_HEADER, self.version, *msg)
-        head = self._struct.pack(CDR_LE_HEADER, self.version, *msg[:-1])
-        text = msg[-1].encode() + b"\x00"
+            try:
+                return self._pack(msg)
+            except TypeError:  # a nested field that is not its class: say which
+                self._check_nested(msg)
+                raise
+        values = self.flat(msg)
+        head = self._struct.pack(CDR_LE_HEADER, self.version, *values[:-1])
+        text = values[-1].encode() + b"\x00"
         pad = -(len(head) - 4) % 4
         return head + b"\x00" * pad + struct.pack("<I", len(text)) + text
 
@@ -153,17 +283,19 @@ class Codec(Generic[M]):
         try:
             values = self._struct.unpack_from(data)
         except struct.error as err:
+            if len(data) > 4:  # another wire version (of another length) says so first
+                self._check_header(bytes(data[:4]), data[4])
             raise CodecError(f"{self.cls.__name__}: {len(data)} bytes is too short") from err
         if not self.has_string:
             if values[0] != CDR_LE_HEADER or values[1] != self.version or (
                     len(data) != self._struct.size):  # the common case in one test
                 self._check_header(values[0], values[1])
                 self._check_end(data, self._struct.size)
-            return self._make(values[2:])
+            return self._message(values)
         self._check_header(values[0], values[1])
         text, end = self._decode_text(data)
         self._check_end(data, end)
-        return self._make(values[2:] + (text,))
+        return self._make(self._nest2(values) + (text,))
 
     def _check_header(self, encapsulation: bytes, version: int) -> None:
         if encapsulation[:2] != CDR_LE:

@@ -10,28 +10,24 @@ from __future__ import annotations
 
 import struct
 
-from .cdr import CDR_LE_HEADER
+from .cdr import CDR_LE_HEADER, TIME_TYPE, Time, definitions
 
 SCHEMA_NAME = "rcl_interfaces/msg/Log"
 #: the ros2msg text with its dependency, as rosbag2 writes it (definitions joined by a line of
 #: 80 "=" and "MSG: <type>")
-SCHEMA = b"""byte DEBUG=10
+SCHEMA = f"""byte DEBUG=10
 byte INFO=20
 byte WARN=30
 byte ERROR=40
 byte FATAL=50
-builtin_interfaces/Time stamp
+{TIME_TYPE} stamp
 uint8 level
 string name
 string msg
 string file
 string function
 uint32 line
-================================================================================
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
-"""
+{definitions([TIME_TYPE])}""".encode()
 
 _HEAD = struct.Struct("<iIB")  # stamp.sec, stamp.nanosec, level
 
@@ -39,8 +35,7 @@ _HEAD = struct.Struct("<iIB")  # stamp.sec, stamp.nanosec, level
 def encode(stamp_ns: int, level: int, name: str, msg: str, file: str = "",
            function: str = "", line: int = 0) -> bytes:
     """One Log message; ``stamp_ns`` is ns since the epoch."""
-    sec, nanosec = divmod(stamp_ns, 1_000_000_000)
-    body = bytearray(_HEAD.pack(sec, nanosec, level))
+    body = bytearray(_HEAD.pack(*Time.of_ns(stamp_ns), level))
     for text in (name, msg, file, function):
         _align(body, 4)
         data = text.encode() + b"\x00"
