@@ -276,7 +276,7 @@ class Reader:
             return None
         self.bench_id = keys.bench_id
         codec = recorded_codec(codec, schema[2])
-        fields = [f for f in self._fields_of(name) if f in codec.cls._fields]
+        fields = [f for f in self._fields_of(name) if f in codec.columns]
         if codec.has_string:
             self.slot_of[cid] = k.IN_PYTHON
         else:
@@ -289,14 +289,17 @@ class Reader:
         return _Channel(name, topic, codec, fields)
 
     def _fields_of(self, name: str) -> list[str]:
-        every = list(CODECS[name].cls._fields)
+        """The columns of table ``name`` asked for: all, or those of ``fields[name]`` (a
+        nested field's name, ``stamp``, stands for its members' columns)."""
+        every = list(CODECS[name].columns)
         wanted = self.fields.get(name)
         if wanted is None:
             return every
-        unknown = [f for f in wanted if f not in every]
+        members = {c: c.split(".", 1)[0] for c in every}
+        unknown = [f for f in wanted if f not in every and f not in members.values()]
         if unknown:
             raise ValueError(f"{name}: unknown field(s) {unknown}; the fields are {every}")
-        return [f for f in every if f in wanted]
+        return [c for c in every if c in wanted or members[c] in wanted]
 
     # -- tables ---------------------------------------------------------------------------
     def _table(self, name: str, final: bool) -> pd.DataFrame:
@@ -310,14 +313,15 @@ class Reader:
                                      f"({reason})")
         if codec.has_string:
             rows = [r for ch in mine for r in ch.rows] if final else []
-            return pd.DataFrame.from_records(rows, columns=list(codec.cls._fields))[fields]
+            return pd.DataFrame.from_records([codec.flat(r) for r in rows],
+                                             columns=list(codec.columns))[fields]
         slot = _FIXED.index(name)
         dtype = record_dtype(codec)
         if self.slots.dtypes[slot] is None:
             return pd.DataFrame({f: np.empty(0, dtype[f]) for f in fields})
         columns = self.slots.arrays(slot, copy=self.window_rows is not None)
         n = len(next(iter(columns.values()))) if columns else 0
-        table = pd.DataFrame({f: columns[f] if f in columns else np.full(n, np.nan, dtype[f])
+        table = pd.DataFrame({f: columns[f] if f in columns else _missing(n, dtype[f])
                               for f in fields}, copy=False)
         if final:
             self._bad_warnings(name, slot, mine)
@@ -333,6 +337,12 @@ class Reader:
             if n:
                 self.warnings.append(f"{self.path}: {topic}: {n} message(s) skipped "
                                      f"({reason})")
+
+
+def _missing(n: int, dtype: np.dtype) -> np.ndarray:
+    """The column of a field the recorded wire version lacks: NaN, of ``dtype`` if it is a
+    float, else float64 (an integer has no NaN)."""
+    return np.full(n, np.nan, dtype if dtype.kind == "f" else np.float64)
 
 
 def _drop(ch: _Channel, reason: str, n: int) -> None:

@@ -33,7 +33,7 @@ import pandas as pd
 
 from valvebench.daq.wire import COMMAND, EVENT, LEGACY, SAMPLE, STATE, TRUTH, BenchKeys, Codec
 from valvebench.daq.wire.archive import RECORDER_METADATA, RUN_METADATA
-from valvebench.daq.wire.cdr import field_types
+from valvebench.daq.wire.cdr import DEFINITION_SEPARATOR
 from valvebench.daq.wire.keys import PREFIX
 
 from . import _mcap as m
@@ -45,7 +45,7 @@ CODECS: dict[str, Codec] = {"sample": SAMPLE, "state": STATE, "truth": TRUTH,
                             "command": COMMAND, "event": EVENT}
 DEFAULT_CHANNELS = ("sample", "state", "truth", "event")
 _NUMPY = {"bool": "?", "uint8": "u1", "uint16": "<u2", "uint32": "<u4", "uint64": "<u8",
-          "int64": "<i8", "float64": "<f8"}
+          "int32": "<i4", "int64": "<i8", "float64": "<f8"}
 WINDOW_ROWS = 1 << 18  # messages per channel in a window of :func:`stream_run` (~4 min at 1 kHz)
 
 
@@ -95,7 +95,9 @@ class Gap:
 @dataclass
 class RunArchive:
     """The tables of one archive file: ``tables[name]`` has the wire field names as columns
-    (uint64 fields as int64 when every value fits), one row per message in file order."""
+    (:attr:`~valvebench.daq.wire.Codec.columns`: a nested field's members as ``stamp.sec``,
+    ``stamp.nanosec``; uint64 fields as int64 when every value fits), one row per message in
+    file order. A field the recorded wire version lacks is a column of NaN (float64)."""
 
     path: str
     tables: dict[str, pd.DataFrame]
@@ -114,8 +116,9 @@ class RunArchive:
 
 def record_dtype(codec: Codec) -> np.dtype:
     """The numpy dtype of the fixed part of ``codec``'s CDR payload: the 4-byte header
-    (``_header``), ``version``, then each field aligned to its size after the header."""
-    fields = [f for f in field_types(codec.cls) if f[1] != "string"]
+    (``_header``), ``version``, then each field (a nested one's members: ``stamp.sec``…)
+    aligned to its size after the header."""
+    fields = [f for f in codec.flat_fields if f[1] != "string"]
     names, formats, offsets, offset = ["_header", "version"], ["<u4", "u1"], [0, 4], 1
     for name, kind in fields:
         size = np.dtype(_NUMPY[kind]).itemsize
@@ -273,9 +276,12 @@ def open_archive(path: str):
 
 
 def schema_fields(data: bytes) -> tuple[str, ...]:
-    """The field names of a ros2msg schema text (``type name  # comment`` lines)."""
+    """The field names of a ros2msg schema text (``type name  # comment`` lines) up to the
+    definitions of the nested types, if any (:data:`~valvebench.daq.wire.cdr.DEFINITION_SEPARATOR`)."""
     names = []
     for line in data.decode(errors="replace").splitlines():
+        if line.strip() == DEFINITION_SEPARATOR:
+            break
         words = line.split("#", 1)[0].split()
         if len(words) >= 2 and "=" not in words[1]:
             names.append(words[1])
