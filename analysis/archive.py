@@ -277,7 +277,8 @@ def open_archive(path: str):
 
 def schema_fields(data: bytes) -> tuple[str, ...]:
     """The field names of a ros2msg schema text (``type name  # comment`` lines) up to the
-    definitions of the nested types, if any (:data:`~valvebench.daq.wire.cdr.DEFINITION_SEPARATOR`)."""
+    definitions of the nested types, if any (the
+    :data:`~valvebench.daq.wire.cdr.DEFINITION_SEPARATOR` line)."""
     names = []
     for line in data.decode(errors="replace").splitlines():
         if line.strip() == DEFINITION_SEPARATOR:

@@ -29,10 +29,11 @@ from pathlib import Path
 from valvebench.daq.recorder.writer import ArchiveWriter, WriterOptions
 from valvebench.daq.wire import (COMMAND, MESSAGE_ENCODING, SAMPLE, SCHEMA_ENCODING, STATE, TRUTH,
                                  AmplifierCommand, BenchKeys, BenchSample, ControllerState,
-                                 SimTruth, archive, codec_for_key)
+                                 SimTruth, Time, archive, codec_for_key)
 
 KEYS = BenchKeys()
 PERIOD_NS = 1_000_000
+ORIGIN_NS = time.time_ns()  # the wall-clock time of the stream's bench time 0
 
 
 def stream(seconds: float) -> list[tuple[str, bytes, int]]:
@@ -40,12 +41,15 @@ def stream(seconds: float) -> list[tuple[str, bytes, int]]:
     out = []
     for i in range(int(seconds * 1000)):
         t = i * PERIOD_NS
-        out += [(KEYS.truth, TRUTH.encode(SimTruth(*[t if f == "stamp_ns" else 0.001
-                                                      for f in SimTruth._fields])), t),
-                (KEYS.sample, SAMPLE.encode(BenchSample(i, t, t, 1e-3, 1e7, 9e6, 0.01, 1, 1)), t),
+        wall = Time.of_ns(ORIGIN_NS + t)
+        out += [(KEYS.truth, TRUTH.encode(SimTruth(*[t if f == "stamp_ns" else wall if f == "stamp"
+                                                      else 0.001 for f in SimTruth._fields])), t),
+                (KEYS.sample, SAMPLE.encode(BenchSample(i, t, wall, t, 1e-3, 1e7, 9e6, 0.01, 1,
+                                                        1)), t),
                 (KEYS.command, COMMAND.encode(AmplifierCommand(i, i, t, 0.01, True)), t),
                 (KEYS.state, STATE.encode(ControllerState(*[
-                    _state_value(f, i, t) for f in ControllerState._fields])), t)]
+                    wall if f == "stamp" else _state_value(f, i, t)
+                    for f in ControllerState._fields])), t)]
     return out
 
 
@@ -55,10 +59,13 @@ def _state_value(field: str, i: int, t: int) -> object:
 
 def write_archive_writer(path: Path, messages: list[tuple[str, bytes, int]]) -> None:
     options = WriterOptions()
-    with ArchiveWriter(path, KEYS.bench_id, options, origin_ns=time.time_ns()) as writer:
+    with ArchiveWriter(path, KEYS.bench_id, options, origin_ns=ORIGIN_NS) as writer:
         writer.write(KEYS.run, json.dumps({"law": "pid"}).encode())
         for key, payload, stamp in messages:
-            writer.write(key, payload, stamp_ns=stamp if key != KEYS.command else None)
+            if key == KEYS.command:
+                writer.write(key, payload)
+            else:
+                writer.write(key, payload, stamp_ns=stamp, wall_ns=ORIGIN_NS + stamp)
 
 
 def write_foxglove(path: Path, messages: list[tuple[str, bytes, int]]) -> None:

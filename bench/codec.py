@@ -14,13 +14,14 @@ import statistics
 import struct
 import timeit
 
-from valvebench.daq.wire import COMMAND, EVENT, SAMPLE, TRUTH
+from valvebench.daq.wire import COMMAND, EVENT, SAMPLE, TRUTH, Time
 
+WALL = Time.of_ns(1_797_000_123_456_000_000)  # the stamp: origin + stamp_ns
 EXAMPLES = {
-    SAMPLE: SAMPLE.cls(123456, 123_456_000_000, 1_797_000_000_000_000_000, 1.234e-3, 2.5e6,
+    SAMPLE: SAMPLE.cls(123456, 123_456_000_000, WALL, 1_797_000_000_000_000_000, 1.234e-3, 2.5e6,
                        2.4e6, 0.31, 64, 1),
     COMMAND: COMMAND.cls(99, 123456, 1_797_000_000_000_000_000, 0.31, True),
-    TRUTH: TRUTH.cls(123_456_000_000, *([1.0] * 14)),
+    TRUTH: TRUTH.cls(123_456_000_000, WALL, *([1.0] * 14)),
     EVENT: EVENT.cls(1_797_000_000_000_000_000, 123456, 3, 0.0, 7, 4, "STALE: command 12"),
 }
 
@@ -32,8 +33,8 @@ def per_call_us(fn, number: int = 100_000, repeat: int = 7) -> float:
 def main() -> None:
     print(f"machine: {platform.node()} {platform.machine()}, {os.cpu_count()} cores, "
           f"Python {platform.python_version()}")
-    floor_struct = struct.Struct("<QQQddddBB")
-    s = EXAMPLES[SAMPLE]
+    floor_struct = struct.Struct("<QQiIQddddBB")
+    s = SAMPLE.flat(EXAMPLES[SAMPLE])
     floor = per_call_us(lambda: floor_struct.unpack(floor_struct.pack(*s)))
     print(f"baseline struct pack+unpack of BenchSample's fields: {floor:.2f} µs")
     for codec, msg in EXAMPLES.items():

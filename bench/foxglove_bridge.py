@@ -32,7 +32,7 @@ from pathlib import Path
 import zenoh
 
 from valvebench.analysis import foxglove as bridge
-from valvebench.daq.wire import SAMPLE, BenchKeys, BenchSample
+from valvebench.daq.wire import SAMPLE, BenchKeys, BenchSample, Time
 from valvebench.daq.zconf import free_loopback_port, loopback_peer
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -104,7 +104,7 @@ def per_message_us(n: int = 20000) -> dict[str, tuple[float, float]]:
     context = foxglove.Context()
     fox = bridge.Bridge(BenchKeys("bench-fox"), context)
     server = bridge.start_server("127.0.0.1", 0, context, bridge.listener(fox), backlog=n * 2)
-    sample = FakeSample(SAMPLE.encode(BenchSample(1, 2, 3, 1e-3, 1e6, 2e6, 0.1, 1, 1)))
+    sample = FakeSample(SAMPLE.encode(BenchSample(1, 2, Time(3, 4), 5, 1e-3, 1e6, 2e6, 0.1, 1, 1)))
     forward = fox.forwards[fox.keys.sample]
     out = {}
     try:

@@ -106,6 +106,6 @@ class ControlLoop:
         s = self._law_state
         get = lambda name: float(getattr(s, name, _NAN))  # noqa: E731
         return ControllerState(
-            sample.seq, sample.stamp_ns, m.x_d, m.v_d, k.x, k.v, k.p22, m.x_m - m.x_d,
-            get("eps"), get("z0"), get("z1"), get("s0"), get("s1"), get("s"), get("f_hat"), u,
-            current, cost_s * 1e6, int(LAW_IDS[self.cfg.law.name]))
+            sample.seq, sample.stamp_ns, sample.stamp, m.x_d, m.v_d, k.x, k.v, k.p22,
+            m.x_m - m.x_d, get("eps"), get("z0"), get("z1"), get("s0"), get("s1"), get("s"),
+            get("f_hat"), u, current, cost_s * 1e6, int(LAW_IDS[self.cfg.law.name]))

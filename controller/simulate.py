@@ -1,11 +1,11 @@
 """Offline runs: the simulated bench (through the daq's own frame and command path) and a
 controller loop in one process, no zenoh; the result is the run's tables, and optionally an
-MCAP archive laid out as the recorder writes one (log time = bench time)."""
+MCAP archive laid out as the recorder writes one (log time = the run's origin + bench time,
+which is each stamped message's ``stamp``)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import pandas as pd
 
@@ -13,15 +13,15 @@ from valvebench.daq.config import BenchConfig
 from valvebench.daq.recorder.writer import ArchiveWriter
 from valvebench.daq.sim.api import Plant
 from valvebench.daq.sim.offline import OfflineBench
-from valvebench.daq.wire import (COMMAND, SAMPLE, STATE, TRUTH, AmplifierCommand, BenchKeys,
-                                 BenchSample, ControllerState, SimTruth)
+from valvebench.daq.wire import COMMAND, SAMPLE, STATE, TRUTH, BenchKeys, Codec
 
 from valvebench.controller.loop import ControlLoop
 
 
 @dataclass
 class RunTables:
-    """One run's messages as DataFrames with the wire field names."""
+    """One run's messages as DataFrames with the wire field names (a nested field's members as
+    columns of their own: ``stamp.sec``, ``stamp.nanosec``, as the archive reader gives them)."""
 
     sample: pd.DataFrame
     state: pd.DataFrame
@@ -31,8 +31,10 @@ class RunTables:
 
 def run_offline(loop: ControlLoop, plant: Plant, bench_cfg: BenchConfig,
                 writer: ArchiveWriter | None = None) -> RunTables:
-    """Step bench and loop until the loop's profile is over (recording into ``writer``)."""
-    bench = OfflineBench(plant, bench_cfg)
+    """Step bench and loop until the loop's profile is over (recording into ``writer``); the
+    messages are stamped with the writer's origin when it has one (else: now is bench time 0)."""
+    origin_ns = writer.run_clock.origin_ns if writer is not None else None
+    bench = OfflineBench(plant, bench_cfg, origin_ns)
     samples, states, commands, truths = [], [], [], []
     record = _recorder(writer, BenchKeys(bench_cfg.bench_id))
     while not loop.finished:
@@ -48,8 +50,8 @@ def run_offline(loop: ControlLoop, plant: Plant, bench_cfg: BenchConfig,
         if state is not None:
             states.append(state)
         bench.command(command)
-    return RunTables(_frame(samples, BenchSample), _frame(states, ControllerState),
-                     _frame(commands, AmplifierCommand), _frame(truths, SimTruth))
+    return RunTables(_frame(samples, SAMPLE), _frame(states, STATE), _frame(commands, COMMAND),
+                     _frame(truths, TRUTH))
 
 
 def _recorder(writer: ArchiveWriter | None, keys: BenchKeys):
@@ -57,13 +59,13 @@ def _recorder(writer: ArchiveWriter | None, keys: BenchKeys):
     def record(sample, truth, command, state) -> None:
         if writer is None:
             return
-        writer.write(keys.truth, TRUTH.encode(truth), stamp_ns=truth.stamp_ns)
-        writer.write(keys.sample, SAMPLE.encode(sample), stamp_ns=sample.stamp_ns)
-        writer.write(keys.command, COMMAND.encode(command))  # at the bench's now
+        writer.write_message(keys.truth, TRUTH, truth)
+        writer.write_message(keys.sample, SAMPLE, sample)
+        writer.write_message(keys.command, COMMAND, command)  # at the bench's now
         if state is not None:
-            writer.write(keys.state, STATE.encode(state), stamp_ns=state.stamp_ns)
+            writer.write_message(keys.state, STATE, state)
     return record
 
 
-def _frame(rows: list, cls: type[NamedTuple]) -> pd.DataFrame:
-    return pd.DataFrame.from_records(rows, columns=list(cls._fields))
+def _frame(rows: list, codec: Codec) -> pd.DataFrame:
+    return pd.DataFrame.from_records([codec.flat(r) for r in rows], columns=list(codec.columns))

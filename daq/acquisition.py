@@ -11,6 +11,7 @@ import can
 
 from . import frames
 from .errors import FrameError
+from .origin import BenchOrigin
 from .wire.messages import BadFrame, BenchSample
 
 log = logging.getLogger(__name__)
@@ -18,14 +19,16 @@ log = logging.getLogger(__name__)
 
 class Acquisition:
     """Reads ``bus`` in a thread; hands each sample to ``on_sample`` and each bad frame to
-    ``on_bad_frame(error)``. A bad frame never stops the reader."""
+    ``on_bad_frame(error)``. A bad frame never stops the reader. Samples are stamped with
+    ``origin`` (default: one the first sample sets)."""
 
     def __init__(self, bus: can.BusABC, on_sample: Callable[[BenchSample], None],
                  on_bad_frame: Callable[[FrameError], None],
-                 on_frame: Callable[[can.Message], None] | None = None):
+                 on_frame: Callable[[can.Message], None] | None = None,
+                 origin: BenchOrigin | None = None):
         self.bus = bus
         self._on_sample, self._on_bad_frame, self._on_frame = on_sample, on_bad_frame, on_frame
-        self._assembler = frames.SampleAssembler()
+        self._assembler = frames.SampleAssembler(origin)
         self.frames_received = 0
         self.samples = 0
         self.bad_frames: Counter[BadFrame] = Counter()

@@ -7,7 +7,8 @@ cost several times as much per frame (``bench/cycle_cost.py``), three frames a 1
 Bench → daq: every cycle the bench sends ``BenchSpool`` then ``BenchHydraulics``; the second
 closes the cycle. :class:`SampleAssembler` turns the pair into one :class:`BenchSample`,
 numbering samples by the unwrapped alive counter (a lost cycle is a gap in ``seq``) and stamping
-them with the unwrapped bench clock.
+them with the unwrapped bench clock (``stamp_ns``) and that time on the wall clock (``stamp``:
+the frames carry no wall time; :class:`~valvebench.daq.origin.BenchOrigin` adds it).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import time
 import can
 
 from .errors import FrameError
+from .origin import BenchOrigin
 from .wire import dbc
 from .wire.framecodec import FrameCodec, compile_message, signal_range
 from .wire.messages import BadFrame, BenchSample, BenchStatus
@@ -101,9 +103,12 @@ def hydraulics_frame(p_a_pa: float, p_b_pa: float, pilot_current_a: float, alive
 
 
 class SampleAssembler:
-    """Pairs the two bench frames of a cycle into a :class:`BenchSample`."""
+    """Pairs the two bench frames of a cycle into a :class:`BenchSample`, stamped with the
+    wall-clock ``origin`` of the bench clock (the frames carry bench time only; a new one is
+    set by the first sample)."""
 
-    def __init__(self) -> None:
+    def __init__(self, origin: BenchOrigin | None = None) -> None:
+        self.origin = BenchOrigin() if origin is None else origin
         self._spool: dict[str, float] | None = None
         self._seq = -1
         self._stamp_ns = -1
@@ -126,8 +131,9 @@ class SampleAssembler:
         status = 0
         for bit_name, bit in _STATUS_BITS:
             status |= bit if signals[bit_name] else 0
-        return BenchSample(self._seq, self._stamp_ns, time.time_ns(),
-                           float(spool["SpoolPosition"]), float(signals["PressureA"]),
+        host_ns = time.time_ns()
+        return BenchSample(self._seq, self._stamp_ns, self.origin.stamp(self._stamp_ns, host_ns),
+                           host_ns, float(spool["SpoolPosition"]), float(signals["PressureA"]),
                            float(signals["PressureB"]), float(signals["PilotCurrent"]),
                            int(signals["AliveCounter"]), int(status))
 

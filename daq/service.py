@@ -53,6 +53,7 @@ from .command_budget import CommandBudget
 from .config import BenchConfig
 from .errors import FrameError
 from .events import EventSink
+from .origin import BenchOrigin
 from .realtime import fifo_priority
 from .wire import COMMAND, EVENT, SAMPLE, TRUTH, BenchKeys, CodecError
 from .wire.messages import BenchSample, EventKind, RejectReason
@@ -90,8 +91,10 @@ class DaqService:
         self.can_log: CanLog | None = None
         self._timer = threading.Thread(target=self._watch, name="daq-watchdog", daemon=True)
         self.bus = open_input_bus(cfg)
+        #: the bench clock's wall-clock origin: stamps the samples and the simulated truth
+        self.origin = BenchOrigin()
         self.acquisition = Acquisition(self.bus, self._on_sample, self._on_bad_frame,
-                                       self._log_frame if cfg.can_log else None)
+                                       self._log_frame if cfg.can_log else None, self.origin)
 
     # -- lifecycle ----------------------------------------------------------------------------
     def start(self) -> "DaqService":
@@ -157,7 +160,8 @@ class DaqService:
         self._declared.append(truth)
         self.sim = SimBenchNode(open_sim_bus(self.cfg), plant, self.cfg.period_s,
                                 lockstep=self.cfg.sim.mode == "lockstep",
-                                on_truth=lambda t: truth.put(TRUTH.encode(t)))
+                                on_truth=lambda t: truth.put(TRUTH.encode(t)),
+                                origin=self.origin)
         return self.sim
 
     def close(self) -> None:

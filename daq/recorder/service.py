@@ -2,8 +2,9 @@
 
 Threads: zenoh's callback threads only stamp the receive time and queue (key, bytes); one
 writer thread (``recorder-writer``) decodes the bench time stamps, writes and flushes. Log
-times follow the run's clock (:mod:`valvebench.daq.recorder.clock`): the receive time
-(``time.time_ns()``) of the first stamped message anchors bench time to the wall clock.
+times follow the run's clock (:mod:`valvebench.daq.recorder.clock`): the ``stamp`` of the
+first stamped message (the daq's wall-clock time of its bench time) anchors bench time to the
+wall clock; for an older wire version without one, its receive time (``time.time_ns()``).
 
 Memory is bounded (:class:`RecorderLimits`): a payload larger than its key's limit is dropped
 before it is copied out of zenoh, the queue to the writer holds at most so many messages and
@@ -26,7 +27,8 @@ from typing import Any
 
 import zenoh
 
-from ..wire import BenchKeys, Codec, CodecError, codec_for_key
+from ..wire import BenchKeys, Codec, CodecError, codec_for_key, decode_known
+from .clock import bench_times
 from .writer import ArchiveWriter, WriterOptions
 
 log = logging.getLogger(__name__)
@@ -48,8 +50,8 @@ OTHER_KEYS = "(keys beyond max_keys)"
 
 def _fixed_size(codec: Codec) -> int:
     """Bytes of ``codec``'s payload with an empty string (if it has one)."""
-    n = len(codec.cls._fields)
-    return len(codec.encode(codec.cls._make([0] * (n - codec.has_string)
+    n = len(codec.columns)
+    return len(codec.encode(codec.from_flat([0] * (n - codec.has_string)
                                             + [""] * codec.has_string)))
 
 
@@ -265,9 +267,9 @@ class RecorderService:
         if key == _RUN_REPLY:
             self._set_run(payload)
             return
-        stamp_ns = self._stamp(key, payload)
+        stamp_ns, wall_ns = self._stamp(key, payload)
         with self._lock:
-            self._writer.write(key, payload, recv_ns, stamp_ns)
+            self._writer.write(key, payload, recv_ns, stamp_ns, wall_ns)
             self.messages[key] += 1
             self.bytes += len(payload)
         if key == self.keys.run:
@@ -278,20 +280,22 @@ class RecorderService:
             self._asked_again = True
             self.session.get(self.keys.run, self._on_run_reply, timeout=2.0)
 
-    def _stamp(self, key: str, payload: bytes) -> int | None:
-        """The message's bench time (``stamp_ns``), or None: no codec, no stamp, undecodable."""
+    def _stamp(self, key: str, payload: bytes) -> tuple[int | None, int | None]:
+        """The message's bench time (``stamp_ns``) and its ``stamp`` (ns since the epoch), each
+        None where it has none (no codec, no stamp, an older wire version without ``stamp``,
+        undecodable)."""
         if key not in self._codecs:
             self._codecs[key] = codec_for_key(self.keys, key)
         codec = self._codecs[key]
         if codec is None:
-            return None
+            return None, None
         try:
-            return getattr(codec.decode(payload), "stamp_ns", None)
+            return bench_times(decode_known(codec, payload))
         except CodecError as err:
             with self._lock:
                 self.bad[key] += 1
             self._warn(key, "undecodable payload stored as it arrived", str(err))
-            return None
+            return None, None
 
     def _set_run(self, payload: bytes) -> None:
         try:

@@ -31,10 +31,10 @@ from mcap.writer import CompressionType, Writer
 
 from .. import __version__
 from . import summary
-from .clock import RunClock
+from .clock import RunClock, bench_times
 from ..events import event_level, event_text
 from ..wire import (DEFAULT_BENCH_ID, EVENT, MESSAGE_ENCODING, SCHEMA_ENCODING, BenchKeys,
-                    CodecError, codec_for_key)
+                    Codec, CodecError, codec_for_key)
 from ..wire import archive, ros_log
 from .errors import ArchiveError
 
@@ -127,15 +127,16 @@ class ArchiveWriter:
 
     # -- the public API -----------------------------------------------------------------------
     def write(self, key: str, payload: bytes, received_ns: int | None = None,
-              stamp_ns: int | None = None) -> None:
+              stamp_ns: int | None = None, wall_ns: int | None = None) -> None:
         """Store ``payload`` as it is on the channel of ``key`` (registered on first use),
-        logged at bench time ``stamp_ns`` when the message has one, else at the bench's now
+        logged at bench time ``stamp_ns`` when the message has one (``wall_ns``: its
+        ``stamp``, ns since the epoch, if it carries one), else at the bench's now
         (:class:`RunClock`); ``received_ns`` is its arrival (default: now)."""
         received_ns = time.time_ns() if received_ns is None else received_ns
         if stamp_ns is None:
             log_time_ns = self.run_clock.unstamped(received_ns)
         else:
-            log_time_ns = self.run_clock.stamped(stamp_ns, received_ns)
+            log_time_ns = self.run_clock.stamped(stamp_ns, received_ns, wall_ns)
             self._note_origin()
         if self._split_due(log_time_ns):
             self._rotate()
@@ -149,6 +150,10 @@ class ArchiveWriter:
         if key == self.keys.event:
             self._log_event(payload, log_time_ns)
         self.poll()
+
+    def write_message(self, key: str, codec: Codec, msg: Any) -> None:
+        """:meth:`write` of ``msg`` in ``codec``'s bytes, at its own bench times, if any."""
+        self.write(key, codec.encode(msg), None, *bench_times(msg))
 
     def _log_event(self, payload: bytes, log_time_ns: int) -> None:
         """The event again as a ROS 2 Log on :attr:`BenchKeys.event_log`, for log viewers."""

@@ -10,15 +10,18 @@ from __future__ import annotations
 import can
 
 from .. import frames
+from ..origin import BenchOrigin
 from ..wire.messages import BenchStatus, SimTruth
 from .api import Plant
 
 
 class BenchCycle:
-    """Plant + latched amplifier command + the bench's CAN frames, cycle by cycle."""
+    """Plant + latched amplifier command + the bench's CAN frames, cycle by cycle; ``origin``
+    stamps the truth (a new one is set by the first truth: cycle 0 is now)."""
 
-    def __init__(self, plant: Plant, period_s: float):
+    def __init__(self, plant: Plant, period_s: float, origin: BenchOrigin | None = None):
         self.plant, self.period_s = plant, period_s
+        self.origin = BenchOrigin() if origin is None else origin
         self.k = 0  # cycle number; the alive counter is k mod 256
         self._held = (0.0, False)  # (current A, enable) driving the plant this period
         self._latched = (0.0, False)  # newest command, applied from the next boundary
@@ -58,5 +61,6 @@ class BenchCycle:
 
     def truth(self) -> SimTruth:
         """Ground truth now, as the wire message (fields matched by name with :class:`Truth`)."""
-        t = self.plant.truth()
-        return SimTruth(self.stamp_ns, **{name: getattr(t, name) for name in SimTruth._fields[1:]})
+        t, stamp_ns = self.plant.truth(), self.stamp_ns
+        return SimTruth(stamp_ns, self.origin.stamp(stamp_ns),
+                        **{name: getattr(t, name) for name in SimTruth._fields[2:]})

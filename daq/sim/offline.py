@@ -10,6 +10,7 @@ from __future__ import annotations
 from .. import frames
 from ..actuation import CommandGate, Output
 from ..config import BenchConfig
+from ..origin import BenchOrigin
 from ..wire.messages import AmplifierCommand, BenchSample, RejectReason, SimTruth
 from .api import Plant
 from .cycle import BenchCycle
@@ -17,12 +18,14 @@ from .cycle import BenchCycle
 
 class OfflineBench:
     """A lock-step bench stepped by the caller: read :attr:`sample`, answer with
-    :meth:`command`, repeat. The gate is armed from the start."""
+    :meth:`command`, repeat. The gate is armed from the start. ``origin_ns``: the wall-clock
+    time of bench time 0 the messages are stamped with (default: when this is made)."""
 
-    def __init__(self, plant: Plant, cfg: BenchConfig):
-        self.cycle = BenchCycle(plant, cfg.period_s)
+    def __init__(self, plant: Plant, cfg: BenchConfig, origin_ns: int | None = None):
+        self.origin = BenchOrigin(origin_ns)
+        self.cycle = BenchCycle(plant, cfg.period_s, self.origin)
         self.gate = CommandGate(cfg.command, cfg.watchdog, cfg.period_s)
-        self._assembler = frames.SampleAssembler()
+        self._assembler = frames.SampleAssembler(self.origin)
         self._counter = 0
         self.gate.arm(0.0)  # as a lock-step daq: armed first, then the bench starts
         self.sample = self._read()

@@ -5,7 +5,7 @@ This package depends on nothing else of valvebench; every service imports it.
 
 from typing import Any
 
-from .cdr import MESSAGE_ENCODING, SCHEMA_ENCODING, ZENOH_JSON, Codec, CodecError
+from .cdr import MESSAGE_ENCODING, SCHEMA_ENCODING, ZENOH_JSON, Codec, CodecError, Time
 from .keys import DEFAULT_BENCH_ID, BenchKeys
 from .messages import (
     COMMAND,
@@ -24,14 +24,15 @@ from .messages import (
     EventKind,
     RejectReason,
     SimTruth,
+    decode_known,
 )
 
 __all__ = [
     "MESSAGE_ENCODING", "SCHEMA_ENCODING", "ZENOH_JSON", "Codec", "CodecError", "DEFAULT_BENCH_ID",
     "BenchKeys", "COMMAND", "EVENT", "LEGACY", "SAMPLE", "STATE", "TRUTH", "AmplifierCommand",
     "BadFrame", "ControlLaw", "ControllerState",
-    "BenchEvent", "BenchSample", "BenchStatus", "EventKind", "RejectReason", "SimTruth",
-    "codec_for_key",
+    "BenchEvent", "BenchSample", "BenchStatus", "EventKind", "RejectReason", "SimTruth", "Time",
+    "codec_for_key", "decode_known",
 ]
 
 

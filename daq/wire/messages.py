@@ -1,8 +1,12 @@
 """The messages valvebench puts on zenoh, one :class:`~valvebench.daq.wire.cdr.Codec` each.
 
 All quantities are SI (m, m/s, Pa, A, N, s); times are integer nanoseconds. ``stamp_ns`` of a
-sample is the *bench* clock (from the bench's own time signal); ``host_ns`` fields are the
-publishing host's ``time.time_ns()``, used for latency only.
+sample is the *bench* clock (from the bench's own time signal); ``stamp`` of the messages that
+have a time of their own (samples, truth, controller states) is the same instant on the wall
+clock, as ROS 2's ``builtin_interfaces/Time``: the run's origin (the wall-clock time of bench
+time 0, which the daq sets when its bench clock starts) + ``stamp_ns``, so that one clock
+serves the run (docs/recorder.md); ``host_ns`` fields are the publishing host's
+``time.time_ns()``, used for latency only.
 """
 
 from __future__ import annotations
@@ -10,7 +14,7 @@ from __future__ import annotations
 import enum
 from typing import NamedTuple
 
-from .cdr import F64, U8, U16, U64, Bool, Codec, Str
+from .cdr import F64, U8, U16, U64, Bool, Codec, CodecError, Stamp, Str
 
 SCHEMA_PACKAGE = "valvebench_msgs/msg"
 
@@ -28,6 +32,7 @@ class BenchSample(NamedTuple):
 
     seq: U64
     stamp_ns: U64
+    stamp: Stamp  # origin + stamp_ns (wall clock)
     host_ns: U64
     position_m: F64
     p_a_pa: F64
@@ -108,6 +113,7 @@ class SimTruth(NamedTuple):
     """Ground truth of the simulated bench at bench time ``stamp_ns`` (no controller reads it)."""
 
     stamp_ns: U64
+    stamp: Stamp  # origin + stamp_ns (wall clock)
     position_m: F64
     velocity_m_s: F64
     bristle_z_m: F64
@@ -139,6 +145,7 @@ class ControllerState(NamedTuple):
 
     sample_seq: U64
     stamp_ns: U64
+    stamp: Stamp  # the answered sample's
     x_ref_m: F64  # reference x_d
     v_ref_m_s: F64
     x_hat_m: F64  # Kalman estimates
@@ -158,16 +165,36 @@ class ControllerState(NamedTuple):
     law: U8  # ControlLaw
 
 
-SAMPLE = Codec(BenchSample, f"{SCHEMA_PACKAGE}/BenchSample", version=1,
-               doc={"status": "BenchStatus bits"}, enums={"status": BenchStatus})
+_STAMPED = {"stamp_ns": "bench time (ns from the bench clock's 0)",
+            "stamp": "stamp_ns on the wall clock: the run's origin + stamp_ns"}
+SAMPLE = Codec(BenchSample, f"{SCHEMA_PACKAGE}/BenchSample", version=2,
+               doc={**_STAMPED, "status": "BenchStatus bits"}, enums={"status": BenchStatus})
 COMMAND = Codec(AmplifierCommand, f"{SCHEMA_PACKAGE}/AmplifierCommand", version=1)
 EVENT = Codec(BenchEvent, f"{SCHEMA_PACKAGE}/BenchEvent", version=1,
               doc={"kind": "EventKind", "code": "RejectReason or BadFrame for those kinds"},
               enums={"kind": EventKind})  # code: its meaning depends on kind, so no constants
-TRUTH = Codec(SimTruth, f"{SCHEMA_PACKAGE}/SimTruth", version=1)
-STATE = Codec(ControllerState, f"{SCHEMA_PACKAGE}/ControllerState", version=2,
-              doc={"law": "ControlLaw"}, enums={"law": ControlLaw})
-#: Older wire versions the archive readers still read, newest first: fields they lack are NaN.
+TRUTH = Codec(SimTruth, f"{SCHEMA_PACKAGE}/SimTruth", version=2, doc=_STAMPED)
+STATE = Codec(ControllerState, f"{SCHEMA_PACKAGE}/ControllerState", version=3,
+              doc={**_STAMPED, "stamp": "the answered sample's stamp", "law": "ControlLaw"},
+              enums={"law": ControlLaw})
+#: Older wire versions the archive readers (and the recorder) still read, newest first; a
+#: table of one has the fields it lacks as NaN (``stamp``: its columns as float NaN).
 LEGACY: dict[str, tuple[Codec, ...]] = {
-    STATE.schema_name: (STATE.without(("friction_hat_n",), version=1),),
+    SAMPLE.schema_name: (SAMPLE.without(("stamp",), version=1),),
+    TRUTH.schema_name: (TRUTH.without(("stamp",), version=1),),
+    STATE.schema_name: (STATE.without(("stamp",), version=2),
+                        STATE.without(("stamp", "friction_hat_n"), version=1)),
 }
+
+
+def decode_known(codec: Codec, data: bytes | bytearray | memoryview) -> tuple:
+    """``data`` decoded by ``codec`` or, failing that, by the older version of :data:`LEGACY`
+    its version byte names; the :class:`~.cdr.CodecError` of ``codec`` if neither fits."""
+    try:
+        return codec.decode(data)
+    except CodecError:
+        version = data[4] if len(data) > 4 else None
+        for old in LEGACY.get(codec.schema_name, ()):
+            if old.version == version:
+                return old.decode(data)
+        raise

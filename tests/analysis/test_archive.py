@@ -20,12 +20,13 @@ from valvebench.analysis.archive import ArchiveError, peek_metadata, read_run, r
 from valvebench.analysis.recovery import recover
 from valvebench.daq.recorder import ArchiveWriter, WriterOptions
 from valvebench.daq.wire import (EVENT, LEGACY, SAMPLE, STATE, TRUTH, BenchEvent, BenchKeys,
-                                 BenchSample, ControllerState, SimTruth)
+                                 BenchSample, ControllerState, SimTruth, Time)
 from valvebench.daq.wire.archive import JSON_SCHEMA, RECORDER_METADATA, RUN_METADATA
 
 from ..daq.foreign_cdr import fastcdr_payloads
 
 KEYS = BenchKeys("rig-7")
+ORIGIN_NS = 1_798_000_000 * 10**9  # the wall-clock time of bench time 0
 CODECS = {KEYS.sample: SAMPLE, KEYS.state: STATE, KEYS.truth: TRUTH, KEYS.event: EVENT}
 NAMES = {KEYS.sample: "sample", KEYS.state: "state", KEYS.truth: "truth", KEYS.event: "event"}
 DESCRIPTOR = {"bench_id": "rig-7", "law": "adaptive", "seed": 3, "profile": "paper_sine",
@@ -38,12 +39,13 @@ def messages(n: int, t0_ns: int = 1_000_000_000) -> list[tuple[str, object]]:
     for i in range(n):
         stamp = t0_ns + i * 1_000_000
         x = 1e-3 * np.sin(i / 50.0)
-        out.append((KEYS.sample, BenchSample(i, stamp, stamp + 7, x + 1e-7, 2.5e6, 2.4e6,
+        wall = Time.of_ns(ORIGIN_NS + stamp)
+        out.append((KEYS.sample, BenchSample(i, stamp, wall, stamp + 7, x + 1e-7, 2.5e6, 2.4e6,
                                              0.1 * i, i % 256, 1)))
         out.append((KEYS.state, ControllerState(
-            i, stamp, x, 0.02 * np.cos(i / 50.0), x, 0.0, 1e-9, 1e-7, 0.0, float("nan"),
+            i, stamp, wall, x, 0.02 * np.cos(i / 50.0), x, 0.0, 1e-9, 1e-7, 0.0, float("nan"),
             0.0, 1e6 + i, 2e3, 1e3, 4.0, 3.0, 0.1, 12.5, 3)))
-        out.append((KEYS.truth, SimTruth(stamp, x, 0.0, 1e-6, 5.0, 6.0, *[float(i)] * 9)))
+        out.append((KEYS.truth, SimTruth(stamp, wall, x, 0.0, 1e-6, 5.0, 6.0, *[float(i)] * 9)))
         if i % 100 == 0:
             out.append((KEYS.event, BenchEvent(stamp, i, i // 100 + 1, 0.5, 11, 0,
                                                f"deadline miss {i}")))
@@ -85,7 +87,8 @@ def official(path: Path, without: tuple[int, int] | None = None) -> dict[str, pd
             if channel.topic in CODECS:
                 rows[NAMES[channel.topic]].append(CODECS[channel.topic].decode(message.data))
     by_name = {NAMES[k]: c for k, c in CODECS.items()}
-    return {n: pd.DataFrame.from_records(r, columns=list(by_name[n].cls._fields))
+    return {n: pd.DataFrame.from_records([by_name[n].flat(m) for m in r],
+                                         columns=list(by_name[n].columns))
             for n, r in rows.items()}
 
 
@@ -112,8 +115,8 @@ def test_dtype_matches_the_codec_layout():
         rec = np.frombuffer(data, record_dtype(codec))[0]
         assert record_dtype(codec).itemsize == len(data)
         assert rec["version"] == codec.version
-        assert tuple(rec[f] for f in codec.cls._fields) == pytest.approx(tuple(msg),
-                                                                         nan_ok=True)
+        assert tuple(rec[f] for f in codec.columns) == pytest.approx(codec.flat(msg),
+                                                                     nan_ok=True)
 
 
 @pytest.mark.parametrize("compression", [CompressionType.ZSTD, CompressionType.LZ4,
@@ -315,16 +318,17 @@ def test_wrong_version_messages_are_skipped_with_a_warning(tmp_path):
 def test_padded_payloads_fast_cdr_wrote_are_read(tmp_path):
     """Fast CDR's payloads (padding count in the options, zero-padded to 4 bytes), through
     the kernel (fixed-size) and the codecs (events); padding that is not zeros, or a byte
-    too many, is refused."""
-    foreign = {c.schema_name: p for c, p in fastcdr_payloads()}
+    too many, is refused. They are of the wire versions before the stamp, which their schemas
+    name: the stamp's columns are NaN."""
+    foreign = {c.schema_name: (c, p) for c, p in fastcdr_payloads()}
     path = tmp_path / "padded.mcap"
     with open(path, "wb") as f:
         w = Writer(f, chunk_size=4096)
         w.start(profile="ros2", library="test")
         for j, (key, codec) in enumerate(CODECS.items()):
+            recorded, payload = foreign[codec.schema_name]
             cid = w.register_channel(key, "cdr", w.register_schema(codec.schema_name,
-                                                                   "ros2msg", codec.schema))
-            payload = foreign[codec.schema_name]
+                                                                   "ros2msg", recorded.schema))
             for i in range(10):
                 w.add_message(cid, 100 * j + i, payload, 100 * j + i)
             bad = payload[:-1] + b"\x01" if payload[3] else payload + b"\x00"  # SimTruth: unpadded
@@ -333,16 +337,19 @@ def test_padded_payloads_fast_cdr_wrote_are_read(tmp_path):
     run = read_run(path)
     for name, codec in (("sample", SAMPLE), ("state", STATE), ("truth", TRUTH),
                         ("event", EVENT)):
-        decoded = codec.decode(foreign[codec.schema_name])
+        recorded, payload = foreign[codec.schema_name]
+        decoded = dict(zip(recorded.columns, recorded.flat(recorded.decode(payload))))
         table = run.tables[name]
-        assert len(table) == 10, name
-        assert list(table.iloc[0]) == pytest.approx(list(decoded)), name
+        assert len(table) == 10 and list(table.columns) == list(codec.columns), name
+        assert list(table.iloc[0]) == pytest.approx(
+            [decoded.get(c, np.nan) for c in codec.columns], nan_ok=True), name
     assert len(run.warnings) == 4 and all("1 message(s) skipped" in w for w in run.warnings)
 
 
 finite_or_not = st.floats(allow_nan=True, allow_infinity=True, width=64)
 u64 = st.integers(0, 2 ** 64 - 1)
-samples = st.lists(st.builds(BenchSample, u64, u64, u64, finite_or_not, finite_or_not,
+wall_times = st.builds(Time, st.integers(-(2**31), 2**31 - 1), st.integers(0, 2**32 - 1))
+samples = st.lists(st.builds(BenchSample, u64, u64, wall_times, u64, finite_or_not, finite_or_not,
                              finite_or_not, finite_or_not, st.integers(0, 255),
                              st.integers(0, 255)), min_size=1, max_size=40)
 
@@ -555,21 +562,55 @@ def test_any_one_flipped_byte_loses_at_most_the_chunk_that_holds_it(tmp_path, re
             assert run.damaged_chunks == 1, byte
 
 
-def test_states_of_an_older_wire_version_still_read(tmp_path, monkeypatch):
-    """An archive recorded before ControllerState version 2 (no ``friction_hat_n``, its schema
-    says so): its states read, the missing field NaN, everything else as recorded."""
-    (v1,) = LEGACY[STATE.schema_name]
-    monkeypatch.setitem(CODECS, KEYS.state, v1)
-    msgs = [(k, v1.cls(*(getattr(m, f) for f in v1.cls._fields)) if k == KEYS.state else m)
-            for k, m in messages(50)]
-    run = read_run(write_archive(tmp_path / "v1.mcap", msgs))
+def older(codec, msg):
+    """``msg`` as the older wire version ``codec`` had it (its fields only)."""
+    return codec.cls(*(getattr(msg, f) for f in codec.cls._fields))
+
+
+@pytest.mark.parametrize("version", [0, 1], ids=["before the stamp", "before friction_hat_n"])
+def test_messages_of_older_wire_versions_still_read(tmp_path, monkeypatch, version):
+    """An archive recorded before the ``stamp`` (BenchSample and SimTruth v1, ControllerState
+    v2), or before ControllerState v2 too (no ``friction_hat_n``), as its schemas say: every
+    message reads, the fields of the current version it lacks NaN (the stamp's integer members
+    as float NaN), everything else as recorded."""
+    old = {k: LEGACY[c.schema_name][min(version, len(LEGACY[c.schema_name]) - 1)]
+           for k, c in CODECS.items() if c.schema_name in LEGACY}
+    for key, codec in old.items():
+        monkeypatch.setitem(CODECS, key, codec)
+    msgs = [(k, older(old[k], m) if k in old else m) for k, m in messages(50)]
+    run = read_run(write_archive(tmp_path / "old.mcap", msgs))
+    assert run.warnings == []
+    for key, codec in old.items():
+        table, current = run.tables[NAMES[key]], archive.CODECS[NAMES[key]]
+        assert list(table.columns) == list(current.columns) and len(table) == 50
+        lacking = [c for c in current.columns if c.split(".")[0] not in codec.cls._fields]
+        assert {"stamp.sec", "stamp.nanosec"} <= set(lacking)
+        assert ("friction_hat_n" in lacking) == (version == 1 and key == KEYS.state)
+        assert all(table[c].dtype == np.float64 and table[c].isna().all() for c in lacking)
+        sent = [m for k, m in msgs if k == key]
+        assert table["stamp_ns"].tolist() == [m.stamp_ns for m in sent]
+        if key != KEYS.state:
+            assert table["position_m"].tolist() == [m.position_m for m in sent]
     states = run.tables["state"]
-    assert run.warnings == [] and len(states) == 50 and len(run.tables["sample"]) == 50
-    assert list(states.columns) == list(STATE.cls._fields)
-    assert states["friction_hat_n"].isna().all()
     sent = [m for k, m in msgs if k == KEYS.state]
     assert states["force_n"].tolist() == [m.force_n for m in sent]
     assert states["law"].tolist() == [m.law for m in sent]
+    only = read_run(tmp_path / "old.mcap", channels=("sample",), fields={"sample": ["stamp"]})
+    assert list(only.tables["sample"].columns) == ["stamp.sec", "stamp.nanosec"]
+
+
+def test_the_stamp_reads_as_two_integer_columns(good):
+    """The current version: ``stamp.sec`` (int32) and ``stamp.nanosec`` (uint32), the origin
+    + stamp_ns of each message; a table asks for them by the field's name."""
+    run = read_run(good, fields={"sample": ["stamp_ns", "stamp"], "state": ["stamp"]})
+    sample = run.tables["sample"]
+    assert list(sample.columns) == ["stamp_ns", "stamp.sec", "stamp.nanosec"]
+    assert (sample["stamp.sec"].dtype, sample["stamp.nanosec"].dtype) == (np.int32, np.uint32)
+    wall = sample["stamp.sec"].astype(np.int64) * 10**9 + sample["stamp.nanosec"]
+    assert (wall - sample["stamp_ns"] == ORIGIN_NS).all() and len(sample) == 600
+    assert list(run.tables["state"].columns) == ["stamp.sec", "stamp.nanosec"]
+    with pytest.raises(ValueError, match=r"unknown field\(s\) \['stamp.s'\]"):
+        read_run(good, fields={"sample": ["stamp.s"]})
 
 
 def test_a_schema_of_no_known_version_reads_as_the_current_one():

@@ -24,6 +24,7 @@ KEYS = BenchKeys("bench0")
 CODECS = {"sample": (KEYS.sample, SAMPLE), "state": (KEYS.state, STATE),
           "truth": (KEYS.truth, TRUTH), "event": (KEYS.event, EVENT)}
 LAW_CODES = {"pid": 1, "feedforward": 2, "adaptive": 3}
+ORIGIN_NS = 1_798_000_000 * 10**9  # the wall-clock time of bench time 0
 
 
 def synthetic_run(law: str = "adaptive", seed: int = 0, n: int = 4000,
@@ -41,18 +42,20 @@ def synthetic_run(law: str = "adaptive", seed: int = 0, n: int = 4000,
     v_true = np.gradient(x_true, t)
     x_meas = x_true + rng.normal(0, 5e-7, n)
     keep = ~np.isin(i, drop)
-    sample = pd.DataFrame({"seq": i, "stamp_ns": stamp, "host_ns": stamp + 10,
+    sec, nanosec = np.divmod(ORIGIN_NS + stamp, 10**9)  # stamp: the wall-clock time
+    wall = {"stamp.sec": sec.astype(np.int32), "stamp.nanosec": nanosec.astype(np.uint32)}
+    sample = pd.DataFrame({"seq": i, "stamp_ns": stamp, **wall, "host_ns": stamp + 10,
                            "position_m": x_meas, "p_a_pa": 2.5e6, "p_b_pa": 2.4e6,
                            "pilot_current_a": 0.1, "alive": i % 256, "status": 1})[keep]
     decay = np.exp(-t)
     state = pd.DataFrame({
-        "sample_seq": i, "stamp_ns": stamp, "x_ref_m": x_ref, "v_ref_m_s": v_ref,
+        "sample_seq": i, "stamp_ns": stamp, **wall, "x_ref_m": x_ref, "v_ref_m_s": v_ref,
         "x_hat_m": x_meas, "v_hat_m_s": v_true, "v_hat_var": 1e-10, "error_m": x_meas - x_ref,
         "eps_m_s": 0.0, "z0_hat_m": 0.0, "z1_hat_m": 0.0, "sigma0_hat_n_m": 1e6 * (1 - decay),
         "sigma1_hat_n_s_m": 2e3 * (1 - decay), "sigma_hat_n_s_m": 1e3 * (1 - decay),
         "friction_hat_n": 1.0 + 0.5 * decay, "force_n": 0.0, "current_a": 0.1, "compute_us": 20.0, "law": LAW_CODES[law]})[keep]
-    truth = pd.DataFrame({"stamp_ns": stamp, "position_m": x_true, "velocity_m_s": v_true,
-                          **{f: 1.0 for f in SimTruth._fields[3:]}})
+    truth = pd.DataFrame({"stamp_ns": stamp, **wall, "position_m": x_true, "velocity_m_s": v_true,
+                          **{f: 1.0 for f in SimTruth._fields[4:]}})
     event = pd.DataFrame([BenchEvent(int(stamp[k]), k, j + 1, 0.0, EventKind.DEADLINE_MISS,
                                      0, "late") for j, k in enumerate((100, 900, 1500))])
     return {"sample": sample.reset_index(drop=True), "state": state.reset_index(drop=True),
@@ -76,7 +79,7 @@ def write_run(path: Path, tables: dict[str, pd.DataFrame], descriptor: dict,
                                                                    "ros2msg", codec.schema))
             time_col = "host_ns" if name == "event" else "stamp_ns"
             for row in tables[name].itertuples(index=False):
-                msg = codec.cls._make(row)
+                msg = codec.from_flat(row)
                 records.append((getattr(msg, time_col), order, cid, codec.encode(msg)))
         for stamp, _, cid, payload in sorted(records):  # interleaved, as recorded
             w.add_message(cid, int(stamp), payload, int(stamp))

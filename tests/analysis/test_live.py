@@ -9,17 +9,18 @@ import pytest
 
 from valvebench.analysis.live import LiveAnalysis
 from valvebench.analysis.run import MetricOptions
-from valvebench.daq.wire import ControllerState, SimTruth
+from valvebench.daq.wire import ControllerState, SimTruth, Time
 
 
 def state(k: int, x_ref: float, v_ref: float, err: float) -> ControllerState:
     nan = math.nan
-    return ControllerState(k, k * 1_000_000, x_ref, v_ref, x_ref + err, v_ref, 0.0, err, nan,
+    return ControllerState(k, k * 1_000_000, Time.of_ns(k * 1_000_000), x_ref, v_ref,
+                           x_ref + err, v_ref, 0.0, err, nan,
                            nan, nan, nan, nan, nan, nan, 0.0, 0.0, 1.0, 3)
 
 
 def truth(k: int, x: float, v: float) -> SimTruth:
-    return SimTruth(k * 1_000_000, x, v, *([0.0] * 12))
+    return SimTruth(k * 1_000_000, Time.of_ns(k * 1_000_000), x, v, *([0.0] * 12))
 
 
 def test_windows_and_run_metrics_from_states_and_truth():

@@ -3,11 +3,13 @@ its watchdog waits for a live controller (issue 15): a stall limit, and the cont
 
 from __future__ import annotations
 
+import time
+
 import zenoh
 
 from valvebench.daq.config import load_bench_config
 from valvebench.daq.service import DaqService
-from valvebench.daq.wire import COMMAND, SAMPLE, AmplifierCommand, BenchKeys
+from valvebench.daq.wire import COMMAND, SAMPLE, TRUTH, AmplifierCommand, BenchKeys, Time
 
 from ..conftest import free_port, loopback_config
 from .benchsim import Collector, query_json, wait_for, wait_subscribed
@@ -84,3 +86,28 @@ def test_lockstep_trips_when_the_controllers_liveliness_token_goes(channel):
         assert wait_for(lambda: daq.gate.trips == 1, timeout=10)
         assert daq.gate.trip_reason == \
             f"the controller's liveliness token {KEYS.alive('controller')} is gone"
+
+
+def test_samples_and_truth_carry_the_daqs_clock(zenoh_pair, channel):
+    """The daq stamps every sample and the simulated bench's truth with one origin, the wall
+    time at which its bench clock started (the lock-step bench starts when armed):
+    ``stamp`` = origin + ``stamp_ns``, as ROS 2's builtin_interfaces/Time."""
+    service_session, client = zenoh_pair
+    responder = Responder(client, 30)
+    samples, truths = Collector(client, KEYS.sample, SAMPLE), Collector(client, KEYS.truth, TRUTH)
+    with DaqService(lockstep_config(channel), service_session) as daq:
+        wait_subscribed(service_session, KEYS.sample)
+        wait_subscribed(client, KEYS.command)
+        assert daq.origin.ns is None  # not armed: the bench clock has not started
+        before = time.time_ns()
+        query_json(client, KEYS.arm)
+        got = samples.until(lambda s: len(s) >= 30)
+        truth = truths.until(lambda t: len(t) >= 30)
+    origin = daq.origin.ns
+    assert origin is not None and before <= origin <= time.time_ns()
+    assert {type(m.stamp) for m in got + truth} == {Time}
+    assert {m.stamp.ns - m.stamp_ns for m in got + truth} == {origin}
+    assert [m.stamp_ns for m in truth[:30]] == [m.stamp_ns for m in got[:30]]  # one clock
+    responder.close()
+    samples.close()
+    truths.close()

@@ -13,9 +13,10 @@ from valvebench.daq import frames
 from mcap_ros2._dynamic import generate_dynamic
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from valvebench.daq.wire import (COMMAND, EVENT, SAMPLE, STATE, TRUTH, BenchKeys, BenchStatus,
-                                 CodecError, ControlLaw, EventKind, codec_for_key)
-from valvebench.daq.wire.cdr import CDR_LE_HEADER, field_types
+from valvebench.daq.wire import (COMMAND, EVENT, LEGACY, SAMPLE, STATE, TRUTH, BenchKeys,
+                                 BenchStatus, CodecError, ControlLaw, EventKind, Time,
+                                 codec_for_key, decode_known)
+from valvebench.daq.wire.cdr import CDR_LE_HEADER, NESTED, field_types
 from valvebench.daq.wire.dbc import bench_database
 
 from .foreign_cdr import fastcdr_payloads
@@ -23,20 +24,23 @@ from .foreign_cdr import fastcdr_payloads
 PRIMITIVE = {
     "uint8": st.integers(0, 2**8 - 1), "uint16": st.integers(0, 2**16 - 1),
     "uint32": st.integers(0, 2**32 - 1), "uint64": st.integers(0, 2**64 - 1),
-    "int64": st.integers(-(2**63), 2**63 - 1), "bool": st.booleans(),
-    "float64": st.floats(allow_nan=False), "string": st.text(),
+    "int32": st.integers(-(2**31), 2**31 - 1), "int64": st.integers(-(2**63), 2**63 - 1),
+    "bool": st.booleans(), "float64": st.floats(allow_nan=False), "string": st.text(),
 }
 
 
-def messages(codec):
-    return st.builds(codec.cls, *[PRIMITIVE[kind] for _, kind in field_types(codec.cls)])
+def messages(cls):
+    """Messages of class ``cls``, nested fields drawn member by member."""
+    return st.builds(cls, *[messages(NESTED[kind]) if kind in NESTED else PRIMITIVE[kind]
+                            for _, kind in field_types(cls)])
 
 
 @pytest.mark.parametrize("codec", [SAMPLE, COMMAND, EVENT, TRUTH, STATE], ids=lambda c: c.schema_name)
 @given(data=st.data())
 def test_every_wire_message_round_trips(codec, data):
-    msg = data.draw(messages(codec))
+    msg = data.draw(messages(codec.cls))
     assert codec.decode(codec.encode(msg)) == msg
+    assert codec.from_flat(codec.flat(msg)) == msg and len(codec.flat(msg)) == len(codec.columns)
 
 
 @given(current=st.floats(allow_nan=True, allow_infinity=True))
@@ -47,7 +51,7 @@ def test_non_finite_values_survive_the_wire_so_the_daq_can_reject_them(current):
 
 
 def test_bad_payloads_name_what_is_wrong():
-    good = SAMPLE.encode(SAMPLE.cls(1, 2, 3, 0.0, 0.0, 0.0, 0.0, 0, 0))
+    good = SAMPLE.encode(SAMPLE.cls(1, 2, Time(3, 4), 5, 0.0, 0.0, 0.0, 0.0, 0, 0))
     with pytest.raises(CodecError, match="too short"):
         SAMPLE.decode(good[:10])
     with pytest.raises(CodecError, match="expected"):
@@ -74,19 +78,21 @@ def test_payloads_fast_cdr_wrote_decode_with_their_padding(codec, payload):
 
 
 def test_padding_is_zeros_to_a_4_byte_boundary_and_nothing_else():
-    padded = dict((c.cls.__name__, p) for c, p in fastcdr_payloads())["BenchSample"]
-    assert len(padded) == 72 and SAMPLE.decode(padded).seq == 7  # 70 bytes of fields
+    sample, padded = next((c, p) for c, p in fastcdr_payloads()
+                          if c.schema_name == SAMPLE.schema_name)
+    assert sample.version == 1  # before the stamp
+    assert len(padded) == 72 and sample.decode(padded).seq == 7  # 70 bytes of fields
     with pytest.raises(CodecError, match="71 bytes, expected 70 or 72 padded"):
-        SAMPLE.decode(padded[:71])  # not to a 4-byte boundary
+        sample.decode(padded[:71])  # not to a 4-byte boundary
     with pytest.raises(CodecError, match="76 bytes, expected 70 or 72 padded"):
-        SAMPLE.decode(padded + b"\x00" * 4)  # oversize
+        sample.decode(padded + b"\x00" * 4)  # oversize
     with pytest.raises(CodecError, match="2 bytes after the last field are not zero padding"):
-        SAMPLE.decode(padded[:71] + b"\x01")
+        sample.decode(padded[:71] + b"\x01")
     with pytest.raises(CodecError, match="encapsulation options 0100"):
-        SAMPLE.decode(padded[:2] + b"\x01\x00" + padded[4:])
+        sample.decode(padded[:2] + b"\x01\x00" + padded[4:])
     with pytest.raises(CodecError, match="encapsulation options 0004"):
-        SAMPLE.decode(padded[:2] + b"\x00\x04" + padded[4:])
-    truth = TRUTH.encode(TRUTH.cls(*[0] * 15))  # fields end on a 4-byte boundary
+        sample.decode(padded[:2] + b"\x00\x04" + padded[4:])
+    truth = TRUTH.encode(TRUTH.from_flat([0] * len(TRUTH.columns)))  # ends on a 4-byte boundary
     with pytest.raises(CodecError, match=r"expected \d+$"):
         TRUTH.decode(truth + b"\x00")
     ev = EVENT.encode(EVENT.cls(1, 2, 3, 4.0, 5, 6, "xy"))  # the string ends at byte 55
@@ -161,3 +167,56 @@ def test_every_dbc_message_round_trips(message, data):
 def test_the_spool_frame_resolves_position_to_0_05_um(position, t):
     _, signals = frames.decode(frames.spool_frame(position, t))
     assert abs(signals["SpoolPosition"] - position) <= 0.5 * 5e-8 + 1e-15
+
+
+def test_time_is_ros_builtin_time_of_ns_since_the_epoch():
+    ns = 1_798_000_123_456_789_012
+    assert Time.of_ns(ns) == Time(1_798_000_123, 456_789_012) and Time.of_ns(ns).ns == ns
+    assert Time.of_ns(-1) == Time(-1, 999_999_999)  # nanosec stays in [0, 1e9), as ROS's
+    with pytest.raises(ValueError, match="does not fit builtin_interfaces/Time"):
+        Time.of_ns(2**31 * 10**9)  # 2038: past int32 seconds
+
+
+@pytest.mark.parametrize("codec", [SAMPLE, TRUTH, STATE], ids=lambda c: c.schema_name)
+def test_the_stamp_is_a_nested_builtin_time_for_ros_tools(codec):
+    """The schema names the field's type and appends its definition as rosbag2 does; rosbags
+    and mcap-ros2-support parse it and decode the stamp where the CDR layout puts it (inline,
+    int32 + uint32 after the uint64 stamp_ns)."""
+    text = codec.schema.decode()
+    assert "builtin_interfaces/Time stamp" in [line.split("#")[0].strip()
+                                               for line in text.splitlines()]
+    assert text.endswith("=" * 80 + "\nMSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n")
+    types = get_types_from_msg(text, codec.schema_name)
+    assert [f for f, _ in types["builtin_interfaces/msg/Time"][1]] == ["sec", "nanosec"]
+    stamp = Time(1_798_000_000, 123_456_789)
+    values = [stamp.ns - 1 if c == "stamp_ns" else 0 for c in codec.columns]
+    msg = codec.from_flat(values)._replace(stamp=stamp)
+    data = codec.encode(msg)
+    at = 4 + 8 + 8 * (codec is not TRUTH)  # header + version (8-aligned) + a uint64 before
+    assert struct.unpack_from("<QiI", data, at) == (stamp.ns - 1, stamp.sec, stamp.nanosec)
+    decoded = generate_dynamic(codec.schema_name, text)[codec.schema_name](data)
+    assert (decoded.stamp.sec, decoded.stamp.nanosec) == stamp
+
+
+def test_a_stamp_of_the_wrong_type_is_named():
+    msg = SAMPLE.cls(1, 2, 3, 4, 0.0, 0.0, 0.0, 0.0, 0, 0)
+    with pytest.raises(TypeError, match=r"BenchSample.stamp: a Time expected, got 3"):
+        SAMPLE.encode(msg)
+
+
+@pytest.mark.parametrize("codec", [SAMPLE, TRUTH, STATE], ids=lambda c: c.schema_name)
+def test_the_versions_before_the_stamp_still_decode(codec):
+    """Payloads of the older versions (bytes their codecs in LEGACY write) decode there and
+    through decode_known, which the recorder uses; the current codec names the version."""
+    for old in LEGACY[codec.schema_name]:
+        assert old.version < codec.version and "stamp" not in old.cls._fields
+        assert "builtin_interfaces" not in old.schema.decode()
+        msg = old.cls(*[0.5 if kind == "float64" else 7 for _, kind in field_types(old.cls)])
+        data = old.encode(msg)
+        assert data[4] == old.version and decode_known(codec, data) == msg
+        with pytest.raises(CodecError, match=f"wire version {old.version}, this software "
+                                             f"reads {codec.version}"):
+            codec.decode(data)
+    with pytest.raises(CodecError, match="wire version 99"):
+        decode_known(codec, codec.encode(codec.from_flat([0] * len(codec.columns)))[:4]
+                     + b"\x63" + b"\x00" * 200)

@@ -15,7 +15,7 @@ from valvebench.analysis.supervisor import RunRequestError, parse_start
 from valvebench.daq import acl
 from valvebench.daq.acl import load_inventory, render_router
 from valvebench.daq.errors import ConfigError
-from valvebench.daq.wire import BenchKeys
+from valvebench.daq.wire import BenchKeys, Time
 from valvebench.daq.wire.messages import ControllerState
 
 from .stack import ROOT, make_secrets
@@ -83,7 +83,8 @@ def test_supervisor_keys_live_under_the_bench_root():
 def test_the_screen_shows_link_loss_and_the_loop():
     st = MonitorState()
     st.on_link(True)
-    st.on_state(ControllerState(1, 1, 1e-3, 0.0, 1e-3, 0.0, 0.0, 2e-6, 0.0, *[0.0] * 8, 40.0, 3))
+    st.on_state(ControllerState(1, 1, Time(0, 1), 1e-3, 0.0, 1e-3, 0.0, 0.0, 2e-6, 0.0,
+                                *[0.0] * 8, 40.0, 3))
     st.on_metrics({"kind": "window", "dead_zone_lag_s": [0.012], "error_band_m": [-1e-6, 2e-6]})
     st.on_link(False)
     console = Console(record=True, width=120)

@@ -16,7 +16,7 @@ from valvebench.controller.compare import Scenario, run_one
 from valvebench.daq.wire import SAMPLE, BenchKeys, archive
 
 from ..recorder.archive_check import doctor, payloads, summary_and_metadata
-from ..recorder.test_ros2_tools import assert_same_as_the_codecs
+from ..recorder.test_ros2_tools import assert_same_as_the_codecs, assert_stamps_are_log_times
 
 DURATION_S = "4"
 
@@ -51,7 +51,9 @@ def test_run_records_analyses_and_matches_offline(tmp_path):
 
 def check_with_other_tools(path: Path, launched_ns: int) -> None:
     """A live lock-step archive: ROS 2's reader takes every message, an independent checker
-    finds nothing, and its timeline runs from the run's real start for its bench duration."""
+    finds nothing, its timeline runs from the run's real start for its bench duration, and
+    every sample, state and truth is logged at its own ``stamp``: the daq's origin + its
+    ``stamp_ns``, the origin the recorder took off them."""
     keys = BenchKeys()
     assert assert_same_as_the_codecs(path, keys) > 3 * 1000 * int(DURATION_S)
     report = doctor(path)
@@ -65,3 +67,4 @@ def check_with_other_tools(path: Path, launched_ns: int) -> None:
     # the last message is logged at the bench's last time: the timeline is bench time, not
     # the longer wall time the lock-step took
     assert end == origin + max(stamps)
+    assert assert_stamps_are_log_times(path, keys, origin) > 3 * 1000 * int(DURATION_S)

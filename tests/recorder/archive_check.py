@@ -31,6 +31,18 @@ def decoded(path: Path) -> dict[str, list]:
     return out
 
 
+def values(msg: object, columns) -> list:
+    """The fields ``columns`` (``stamp.sec`` for a nested one's member) of a message another
+    library decoded, in that order (for a codec's ``from_flat``)."""
+    out = []
+    for column in columns:
+        value = msg
+        for name in column.split("."):
+            value = getattr(value, name)
+        out.append(value)
+    return out
+
+
 def summary_and_metadata(path: Path):
     """(summary or None, {metadata name: [data maps]}, {attachment name: bytes})."""
     with open(path, "rb") as f:
@@ -76,6 +88,19 @@ def doctor(path: Path) -> dict:
     summary["findings"] = [line for line in lines if line["type"] == "finding"
                            and line["severity"] in ("error", "warning")]
     return summary
+
+
+def stamps(path: Path, topics) -> dict[str, list[tuple[int, int, int]]]:
+    """topic -> [(log time, ``stamp_ns``, ``stamp`` in ns since the epoch)] of the messages
+    of ``topics``, decoded by mcap-ros2-support with the file's schemas."""
+    out: dict[str, list[tuple[int, int, int]]] = defaultdict(list)
+    factory = DecoderFactory()
+    with open(path, "rb") as f:
+        for schema, channel, message in make_reader(f).iter_messages(topics=list(topics)):
+            msg = factory.decoder_for(channel.message_encoding, schema)(message.data)
+            wall = msg.stamp.sec * 1_000_000_000 + msg.stamp.nanosec
+            out[channel.topic].append((message.log_time, msg.stamp_ns, wall))
+    return out
 
 
 def payloads(path: Path, topic: str) -> list[bytes]:

@@ -6,7 +6,7 @@ import time
 
 import zenoh
 
-from valvebench.daq.wire import COMMAND, SAMPLE, STATE, TRUTH, BenchKeys
+from valvebench.daq.wire import COMMAND, SAMPLE, STATE, TRUTH, BenchKeys, Time
 from valvebench.daq.wire.messages import AmplifierCommand, BenchSample, ControllerState, SimTruth
 
 RATE_HZ = 1000
@@ -18,12 +18,13 @@ def publish(session: zenoh.Session, keys: BenchKeys, seconds: float, full: bool)
     block = zenoh.CongestionControl.BLOCK
     topics = (keys.sample, keys.truth, keys.state, keys.command) if full else (keys.sample,)
     pubs = [session.declare_publisher(k, congestion_control=block) for k in topics]
-    start, n = time.monotonic(), 0
+    start, n, origin_ns = time.monotonic(), 0, time.time_ns()  # bench time 0
     while (t := n / RATE_HZ) < seconds:
-        now = time.time_ns()
-        payloads = [SAMPLE.encode(BenchSample(n, n * 10**6, now, 1e-3, 2e6, 1e6, 0.1, n & 255, 1)),
-                    TRUTH.encode(SimTruth(n * 10**6, *[0.5] * 14)),
-                    STATE.encode(ControllerState(n, n * 10**6, *[0.25] * 16, 3)),
+        now, stamp = time.time_ns(), Time.of_ns(origin_ns + n * 10**6)
+        payloads = [SAMPLE.encode(BenchSample(n, n * 10**6, stamp, now, 1e-3, 2e6, 1e6, 0.1,
+                                              n & 255, 1)),
+                    TRUTH.encode(SimTruth(n * 10**6, stamp, *[0.5] * 14)),
+                    STATE.encode(ControllerState(n, n * 10**6, stamp, *[0.25] * 16, 3)),
                     COMMAND.encode(AmplifierCommand(n, n, now, 0.1, True))]
         for pub, payload in zip(pubs, payloads):
             pub.put(payload)

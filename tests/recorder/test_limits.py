@@ -10,18 +10,21 @@ import zenoh
 
 from valvebench.daq.recorder.service import (JSON_MAX_PAYLOAD, OTHER_KEYS, RecorderLimits,
                                              RecorderService, default_max_payload)
-from valvebench.daq.wire import EVENT, SAMPLE, BenchKeys, BenchSample
+from valvebench.daq.wire import EVENT, SAMPLE, BenchKeys, BenchSample, Time
 
 from ..daq.benchsim import wait_for, wait_subscribed
 from .archive_check import decoded
 
 
 def sample(i: int) -> bytes:
-    return SAMPLE.encode(BenchSample(i, 0, 0, 0, 0, 0, 0, 0, 0))
+    return SAMPLE.encode(BenchSample(i, 0, Time(0, 0), 0, 0, 0, 0, 0, 0, 0))
+
+
+SAMPLE_BYTES = len(sample(0))  # 78
 
 
 def test_default_limits_follow_the_message_types():
-    assert default_max_payload(SAMPLE) == 1024  # 70-byte samples, at least 1 KiB
+    assert default_max_payload(SAMPLE) == 1024  # 78-byte samples, at least 1 KiB
     assert default_max_payload(EVENT) == 1024 + 4096  # + room for the text
     assert default_max_payload(None) == JSON_MAX_PAYLOAD
     assert RecorderLimits(max_payload=10).payload_limit(SAMPLE) == 10
@@ -51,13 +54,14 @@ def test_oversize_messages_are_dropped_counted_and_logged_once_per_key(
     status = rec.status()
     assert status["dropped"] == {"oversize": {keys.sample: 3, other: 3}, "queue_full": {},
                                  "too_many_keys": {}}
-    assert status["messages"] == {keys.sample: 3} and status["max_backlog_bytes"] <= 3 * 70
+    assert status["messages"] == {keys.sample: 3}
+    assert status["max_backlog_bytes"] <= 3 * SAMPLE_BYTES
     warnings = [r for r in caplog.records if "dropped" in r.getMessage()]
     assert sorted(r.key for r in warnings) == sorted([keys.sample, other])
     assert [s.seq for s in decoded(rec.writer.path)[keys.sample]] == [0, 1, 2]
 
 
-@pytest.mark.parametrize("bound", [{"queue_messages": 10}, {"queue_bytes": 10 * 70}])
+@pytest.mark.parametrize("bound", [{"queue_messages": 10}, {"queue_bytes": 10 * SAMPLE_BYTES}])
 def test_the_writer_queue_never_exceeds_its_bound(zenoh_pair, tmp_path, bound):
     """The writer is held up while 200 samples arrive: at most the bound waits, the rest is
     dropped and counted; once it goes on, everything queued is written."""
@@ -89,7 +93,7 @@ def test_the_writer_queue_never_exceeds_its_bound(zenoh_pair, tmp_path, bound):
             # after it (9), as the threads happen to run
             assert wait_for(lambda: accounted() == 199, timeout=10), rec.status()
             status = rec.status()
-            assert status["max_backlog"] <= 10 and status["max_backlog_bytes"] <= 10 * 70
+            assert status["max_backlog"] <= 10 and status["max_backlog_bytes"] <= 10 * SAMPLE_BYTES
             assert status["backlog"] in (9, 10)
         finally:
             release.set()

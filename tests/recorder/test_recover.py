@@ -13,7 +13,7 @@ from valvebench.analysis.archive import ArchiveError, read_run
 from valvebench.analysis.recover import add_subparser
 from valvebench.analysis.recovery import RECOVERY_METADATA, recover
 from valvebench.daq.recorder import ArchiveWriter, WriterOptions
-from valvebench.daq.wire import SAMPLE, BenchKeys, BenchSample, archive
+from valvebench.daq.wire import SAMPLE, BenchKeys, BenchSample, Time, archive
 
 from ..daq.benchsim import wait_subscribed
 from .archive_check import decoded, summary_and_metadata
@@ -46,7 +46,7 @@ def cut_archive(path: Path, n: int = 2000, keep: float = 0.7) -> Path:
     with ArchiveWriter(path, KEYS.bench_id, WriterOptions(chunk_size=4096)) as w:
         w.set_run({"law": "pid"})
         for i in range(n):
-            w.write(KEYS.sample, SAMPLE.encode(BenchSample(i, 0, 0, 0, 0, 0, 0, 0, 0)),
+            w.write(KEYS.sample, SAMPLE.encode(BenchSample(i, 0, Time(0, 0), 0, 0, 0, 0, 0, 0, 0)),
                     10 + i)
     data = path.read_bytes()
     path.write_bytes(data[:int(keep * len(data))])
@@ -91,7 +91,7 @@ def test_recover_skips_a_damaged_chunk_and_keeps_the_rest(tmp_path):
     path = tmp_path / "whole.mcap"
     with ArchiveWriter(path, KEYS.bench_id, WriterOptions(chunk_size=4096)) as w:
         for i in range(3000):
-            w.write(KEYS.sample, SAMPLE.encode(BenchSample(i, 0, 0, 0, 0, 0, 0, 0, 0)),
+            w.write(KEYS.sample, SAMPLE.encode(BenchSample(i, 0, Time(0, 0), 0, 0, 0, 0, 0, 0, 0)),
                     10 + i)
     with open(path, "rb") as f:
         chunks = sorted(make_reader(f).get_summary().chunk_indexes,
@@ -143,8 +143,8 @@ def test_a_damaged_attachment_is_left_out_and_named(tmp_path):
     with ArchiveWriter(path, KEYS.bench_id) as w:
         w.attach("good.toml", b"a = 1\n")
         w.attach("bad.toml", b"damaged = 'soon'\n")
-        w.write(KEYS.sample, sample_payload := SAMPLE.encode(BenchSample(7, 0, 0, 0, 0, 0, 0,
-                                                                       0, 0)), 10)
+        w.write(KEYS.sample, sample_payload := SAMPLE.encode(BenchSample(7, 0, Time(0, 0), 0, 0,
+                                                                       0, 0, 0, 0, 0)), 10)
     raw = bytearray(path.read_bytes())
     raw[raw.find(b"damaged = 'soon'")] ^= 0x01
     path.write_bytes(bytes(raw))

@@ -21,7 +21,7 @@ from valvebench.daq.recorder import ArchiveWriter
 from valvebench.daq.recorder.summary import drop_empty_summary_offsets
 from valvebench.daq.wire import BenchKeys, archive, codec_for_key
 
-from .archive_check import doctor, summary_and_metadata
+from .archive_check import doctor, stamps, summary_and_metadata, values
 from .test_writer import KEYS, T0, one_of_each
 
 
@@ -61,10 +61,23 @@ def assert_same_as_the_codecs(path: Path, keys: BenchKeys) -> int:
                 assert msg == data and isinstance(json.loads(msg), dict)
                 continue
             assert msgtype == codec.schema_name and msg.version == codec.version
-            values = codec.cls(*(getattr(msg, f) for f in codec.cls._fields))
-            assert codec.encode(values) == data  # bytes: NaN fields compare too
+            if "stamp" in codec.cls._fields:  # ROS 2's own type, by its name
+                assert msg.stamp.__msgtype__ == "builtin_interfaces/msg/Time"
+            fields = codec.from_flat(values(msg, codec.columns))
+            assert codec.encode(fields) == data  # bytes: NaN fields compare too
             n += 1
     return n
+
+
+def assert_stamps_are_log_times(path: Path, keys: BenchKeys, origin_ns: int) -> int:
+    """Every sample, state and truth is logged at its own ``stamp``, which is ``origin_ns`` +
+    its ``stamp_ns``; returns how many there were."""
+    got = stamps(path, (keys.sample, keys.state, keys.truth))
+    assert set(got) == {keys.sample, keys.state, keys.truth}
+    for topic, rows in got.items():
+        wrong = [r for r in rows if not r[0] == r[2] == origin_ns + r[1]]
+        assert wrong == [], (topic, wrong[:3])
+    return sum(map(len, got.values()))
 
 
 def test_an_offline_archive_reads_in_rosbags_and_passes_the_checker(tmp_path):
@@ -82,6 +95,7 @@ def test_an_offline_archive_reads_in_rosbags_and_passes_the_checker(tmp_path):
     origin = int(clock["origin_ns"])
     assert before <= origin <= time.time_ns()
     assert meta[archive.RUN_METADATA][0]["started"] == clock["origin"]
+    assert assert_stamps_are_log_times(path, BenchKeys(), origin) > 3 * 150
     assert summary.statistics.message_start_time == origin
     assert summary.statistics.message_end_time - origin == pytest.approx(0.2e9, abs=2e6)
     assert "tuning.toml" in attachments  # the files the run read, as a live run's

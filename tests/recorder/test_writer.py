@@ -10,12 +10,12 @@ import pytest
 
 from valvebench.daq.events import event_text
 from valvebench.daq.recorder import ArchiveError, ArchiveWriter, WriterOptions
-from valvebench.daq.wire import (COMMAND, EVENT, SAMPLE, STATE, TRUTH, BenchKeys, archive,
-                                 codec_for_key)
+from valvebench.daq.wire import (COMMAND, EVENT, SAMPLE, STATE, TRUTH, BenchKeys, Time,
+                                 archive, codec_for_key)
 from valvebench.daq.wire.messages import (AmplifierCommand, BenchEvent, BenchSample,
                                           ControllerState, SimTruth)
 
-from .archive_check import decoded, salvage, summary_and_metadata
+from .archive_check import decoded, salvage, summary_and_metadata, values
 
 KEYS = BenchKeys("wtest")
 T0 = 1_765_000_000_000_000_000
@@ -23,12 +23,14 @@ T0 = 1_765_000_000_000_000_000
 
 def one_of_each(i: int) -> list[tuple[str, bytes, object]]:
     """(key, payload, message) for every codec key, plus a JSON key."""
-    sample = BenchSample(i, 1000 * i, T0 + i, 1e-4 * i, 2e6, 1e6, 0.1, i % 256, 1)
+    stamp = Time.of_ns(T0 + 1000 * i)  # bench time 0 at T0
+    sample = BenchSample(i, 1000 * i, stamp, T0 + i, 1e-4 * i, 2e6, 1e6, 0.1, i % 256, 1)
     msgs = [(KEYS.sample, SAMPLE, sample),
             (KEYS.command, COMMAND, AmplifierCommand(i, i, T0 + i, -0.25, True)),
             (KEYS.event, EVENT, BenchEvent(T0 + i, i, 1, 0.5, 7, 3, f"event {i} µ")),
-            (KEYS.truth, TRUTH, SimTruth(1000 * i, *[float(j) + 0.5 for j in range(14)])),
-            (KEYS.state, STATE, ControllerState(i, 1000 * i, *[math.pi * j for j in range(16)], 3))]
+            (KEYS.truth, TRUTH, SimTruth(1000 * i, stamp, *[float(j) + 0.5 for j in range(14)])),
+            (KEYS.state, STATE, ControllerState(i, 1000 * i, stamp,
+                                                *[math.pi * j for j in range(16)], 3))]
     out = [(key, codec.encode(m), m) for key, codec, m in msgs]
     metrics = {"period": i, "rms_m": 1e-5}
     return out + [(KEYS.metrics, json.dumps(metrics).encode(), metrics)]
@@ -50,7 +52,8 @@ def test_round_trip_decodes_every_channel_with_the_stored_schema(tmp_path):
                 assert g == m
             else:
                 assert g.version == codec_for_key(KEYS, key).version
-                assert {f: getattr(g, f) for f in m._fields} == m._asdict()
+                codec = codec_for_key(KEYS, key)
+                assert codec.from_flat(values(g, codec.columns)) == m
     # each event once more as ROS 2's Log, for log viewers (decoded by mcap_ros2's decoder)
     events = [m for k, m in written if k == KEYS.event]
     assert len(got[KEYS.event_log]) == len(events)
@@ -65,7 +68,7 @@ def test_metadata_and_attachments(tmp_path):
         w.set_run({"law": "adaptive", "law_params": {"k": 1.5}, "seed": 3, "host": "pc"})
         w.set_run({"law": "adaptive", "law_params": {"k": 1.5}, "seed": 3, "host": "pc"})
         w.attach("tuning.toml", b"[pid]\nkp = 1.0\n")
-        w.write(KEYS.sample, SAMPLE.encode(BenchSample(0, 0, 0, 0, 0, 0, 0, 0, 0)), T0)
+        w.write(KEYS.sample, SAMPLE.encode(BenchSample(0, 0, Time(0, 0), 0, 0, 0, 0, 0, 0, 0)), T0)
     (path,) = w.files
     assert path.name.startswith(f"{KEYS.bench_id}_") and path.name.endswith("_000.mcap")
     summary, meta, attachments = summary_and_metadata(path)
@@ -107,7 +110,8 @@ def test_open_chunk_reaches_the_disk_within_the_flush_interval(tmp_path):
     w.set_run({"law": "pid"})
     for i in range(300):  # 0.3 s at 1 kHz of fake wall time
         now[0] = i * 1e-3
-        w.write(KEYS.sample, SAMPLE.encode(BenchSample(i, 0, 0, 0, 0, 0, 0, 0, 0)), T0 + i)
+        w.write(KEYS.sample, SAMPLE.encode(BenchSample(i, 0, Time(0, 0), 0, 0, 0, 0, 0, 0, 0)),
+                T0 + i)
     messages, meta, clean = salvage(tmp_path / "open.mcap")
     assert not clean and meta[archive.RUN_METADATA] == [{"law": "pid"}]
     assert len(messages[KEYS.sample]) == 251  # flushed at the write of t = 0.25 s
