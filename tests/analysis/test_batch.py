@@ -16,8 +16,8 @@ from valvebench.analysis.batch import analyse, analyse_paths
 from valvebench.analysis.run_analysis import flatten
 from valvebench.analysis.run import MetricOptions, run_metrics, run_tables_to_signals
 from valvebench.daq.cli import main
-from valvebench.daq.wire import (EVENT, SAMPLE, STATE, TRUTH, BenchEvent, BenchKeys, EventKind,
-                                 SimTruth)
+from valvebench.daq.wire import (EVENT, LEGACY, SAMPLE, STATE, TRUTH, BenchEvent, BenchKeys,
+                                 EventKind, SimTruth)
 from valvebench.daq.wire.archive import RECORDER_METADATA, RUN_METADATA
 
 KEYS = BenchKeys("bench0")
@@ -63,9 +63,10 @@ def synthetic_run(law: str = "adaptive", seed: int = 0, n: int = 4000,
 
 
 def write_run(path: Path, tables: dict[str, pd.DataFrame], descriptor: dict,
-              recorder: dict | None = None) -> Path:
+              recorder: dict | None = None, codecs: dict | None = None) -> Path:
     """The tables as an archive of the daq.wire.archive layout (mcap's Writer, zstd),
-    messages in time order."""
+    messages in time order; ``codecs[name]`` writes table ``name`` instead of its codec (an
+    older wire version: the table has its columns)."""
     with open(path, "wb") as f:
         w = Writer(f, chunk_size=16384)
         w.start(profile="ros2", library="test")
@@ -75,6 +76,7 @@ def write_run(path: Path, tables: dict[str, pd.DataFrame], descriptor: dict,
                                       for k, v in descriptor.items()})
         records = []
         for order, (name, (key, codec)) in enumerate(CODECS.items()):
+            codec = (codecs or {}).get(name, codec)
             cid = w.register_channel(key, "cdr", w.register_schema(codec.schema_name,
                                                                    "ros2msg", codec.schema))
             time_col = "host_ns" if name == "event" else "stamp_ns"
@@ -149,6 +151,26 @@ def test_metrics_of_an_archive_equal_run_metrics_on_its_tables(tmp_path, monkeyp
     assert row["seq_missing"] == 3 and row["deadline_misses"] == 3
     assert row["watchdog_trips"] == 0
     assert row["duration_s"] == pytest.approx(3.999)
+
+
+def test_an_archive_of_the_versions_before_the_stamp_analyses_the_same(tmp_path):
+    """Samples, states and truth recorded before their ``stamp`` (their LEGACY codecs and
+    schemas): the analysis reads them and every figure is the current archive's."""
+    tables = synthetic_run("adaptive", 2, drop=(1500,))
+    now = write_run(tmp_path / "run.mcap", tables, descriptor("adaptive", 2))
+    older = {name: LEGACY[codec.schema_name][0] for name, (_, codec) in CODECS.items()
+             if codec.schema_name in LEGACY}
+    assert {name: c.version for name, c in older.items()} == {"sample": 1, "state": 2,
+                                                              "truth": 1}
+    old_tables = {n: t[list(older[n].columns)] if n in older else t for n, t in tables.items()}
+    (tmp_path / "old").mkdir()
+    before = write_run(tmp_path / "old" / "run.mcap", old_tables, descriptor("adaptive", 2),
+                       codecs=older)
+    (new,), (old,) = analyse([now]).results, analyse([before]).results
+    assert new.ok and old.ok and old.warnings == new.warnings == []
+    assert old.row.keys() == new.row.keys() and new.row["seq_missing"] == 1
+    assert new.row["file"] != old.row["file"]  # the two files
+    assert [k for k in new.row if k != "file" and not same(old.row[k], new.row[k])] == []
 
 
 def test_a_bad_file_gives_an_error_row_and_the_batch_goes_on(tmp_path):

@@ -11,7 +11,7 @@ from mcap.reader import make_reader
 from valvebench.daq.config import load_bench_config
 from valvebench.daq.recorder.service import RecorderService
 from valvebench.daq.service import DaqService
-from valvebench.daq.wire import SAMPLE, TRUTH, BenchKeys, archive
+from valvebench.daq.wire import LEGACY, SAMPLE, TRUTH, BenchKeys, archive
 
 from ..daq.benchsim import Collector, wait_for, wait_subscribed
 from .archive_check import decoded, summary_and_metadata
@@ -79,7 +79,7 @@ def test_records_the_real_daq_sample_flow(zenoh_pair, channel, tmp_path):
     keys = BenchKeys(cfg.bench_id)
     with RecorderService(client, keys.bench_id, tmp_path) as rec:
         probe = Collector(client, keys.sample, SAMPLE)
-        with DaqService(cfg, service):
+        with DaqService(cfg, service) as daq:
             wait_subscribed(service, keys.sample)
             probe.get(timeout=10)
             # readiness, not a guessed duration: a busy machine delivers 1 kHz more slowly
@@ -96,8 +96,34 @@ def test_records_the_real_daq_sample_flow(zenoh_pair, channel, tmp_path):
         reader = make_reader(f)
         (clock,) = [m.metadata for m in reader.iter_metadata() if m.name == archive.CLOCK_METADATA]
         origin = int(clock["origin_ns"])
-        assert started_ns - 1e9 < origin < time.time_ns()  # about when the daq's clock started
+        assert started_ns < origin == daq.origin.ns < time.time_ns()  # the daq's clock
         for _, channel, message in reader.iter_messages(topics=[keys.sample, keys.truth]):
-            codec = SAMPLE if channel.topic == keys.sample else TRUTH
-            assert message.log_time == origin + codec.decode(message.data).stamp_ns
+            msg = (SAMPLE if channel.topic == keys.sample else TRUTH).decode(message.data)
+            assert message.log_time == origin + msg.stamp_ns == msg.stamp.ns
             assert message.publish_time == message.log_time
+
+
+def test_messages_of_an_older_wire_version_are_recorded_on_their_arrival_clock(
+        zenoh_pair, tmp_path):
+    """An older daq's samples (no ``stamp``): stored as they came, not counted undecodable,
+    the clock anchored at the first one's arrival minus its bench time."""
+    service, client = zenoh_pair
+    keys = BenchKeys("oldsamples")
+    (v1,) = LEGACY[SAMPLE.schema_name]
+    payloads = [v1.encode(v1.cls(i, 5 * 10**9 + i * 10**6, 0, 1e-3, 2e6, 1e6, 0.1, i, 1))
+                for i in range(20)]
+    with RecorderService(service, keys.bench_id, tmp_path) as rec:
+        wait_subscribed(client, keys.sample)
+        before = time.time_ns()
+        for payload in payloads:
+            client.put(keys.sample, payload)
+        assert wait_for(lambda: rec.messages[keys.sample] == 20)
+        after = time.time_ns()
+    assert rec.status()["undecodable"] == {}
+    with open(rec.writer.path, "rb") as f:
+        logged = [(m.log_time, m.data) for _, c, m in make_reader(f).iter_messages()
+                  if c.topic == keys.sample]
+    assert [data for _, data in logged] == payloads
+    origins = {t - v1.decode(data).stamp_ns for t, data in logged}
+    (origin,) = origins
+    assert before - 5 * 10**9 <= origin <= after - 5 * 10**9
