@@ -8,8 +8,9 @@ is stored as metadata :data:`~valvebench.daq.wire.archive.CLOCK_METADATA` in eve
 Crash safety: chunks are small and the open chunk is completed and handed to the OS at least
 every ``flush_interval_s`` of wall time (on a write, or on :meth:`ArchiveWriter.poll` when the
 stream is idle), so a SIGKILL loses at most that much data; :meth:`ArchiveWriter.close` writes
-the indexed summary. Files split by duration (log time) and size; each file gets the recorder
-metadata, the run metadata and the attachments again.
+the indexed summary (:func:`.summary.finish`: without the empty groups mcap's writer indexes).
+Files split by duration (log time) and size; each file gets the recorder metadata, the run
+metadata and the attachments again.
 
 Not thread-safe: one thread writes (the recorder's writer thread, or an offline run).
 """
@@ -29,10 +30,11 @@ from typing import IO, Any, Callable
 from mcap.writer import CompressionType, Writer
 
 from .. import __version__
-from .clock import RunClock
+from . import summary
+from .clock import RunClock, bench_times
 from ..events import event_level, event_text
 from ..wire import (DEFAULT_BENCH_ID, EVENT, MESSAGE_ENCODING, SCHEMA_ENCODING, BenchKeys,
-                    CodecError, codec_for_key)
+                    Codec, CodecError, codec_for_key)
 from ..wire import archive, ros_log
 from .errors import ArchiveError
 
@@ -125,15 +127,16 @@ class ArchiveWriter:
 
     # -- the public API -----------------------------------------------------------------------
     def write(self, key: str, payload: bytes, received_ns: int | None = None,
-              stamp_ns: int | None = None) -> None:
+              stamp_ns: int | None = None, wall_ns: int | None = None) -> None:
         """Store ``payload`` as it is on the channel of ``key`` (registered on first use),
-        logged at bench time ``stamp_ns`` when the message has one, else at the bench's now
+        logged at bench time ``stamp_ns`` when the message has one (``wall_ns``: its
+        ``stamp``, ns since the epoch, if it carries one), else at the bench's now
         (:class:`RunClock`); ``received_ns`` is its arrival (default: now)."""
         received_ns = time.time_ns() if received_ns is None else received_ns
         if stamp_ns is None:
             log_time_ns = self.run_clock.unstamped(received_ns)
         else:
-            log_time_ns = self.run_clock.stamped(stamp_ns, received_ns)
+            log_time_ns = self.run_clock.stamped(stamp_ns, received_ns, wall_ns)
             self._note_origin()
         if self._split_due(log_time_ns):
             self._rotate()
@@ -147,6 +150,10 @@ class ArchiveWriter:
         if key == self.keys.event:
             self._log_event(payload, log_time_ns)
         self.poll()
+
+    def write_message(self, key: str, codec: Codec, msg: Any) -> None:
+        """:meth:`write` of ``msg`` in ``codec``'s bytes, at its own bench times, if any."""
+        self.write(key, codec.encode(msg), None, *bench_times(msg))
 
     def _log_event(self, payload: bytes, log_time_ns: int) -> None:
         """The event again as a ROS 2 Log on :attr:`BenchKeys.event_log`, for log viewers."""
@@ -215,7 +222,7 @@ class ArchiveWriter:
         """Write the indexed summary and close the file; idempotent."""
         if self._writer is None or self._file is None:
             return
-        self._writer.finish()
+        summary.finish(self._writer, self._file)  # without mcap's empty summary groups
         self._file.close()
         self._writer = self._file = None
 
@@ -255,7 +262,7 @@ class ArchiveWriter:
         path = self._file_path(len(self.files))
         try:
             self.folder.mkdir(parents=True, exist_ok=True)
-            self._file = open(path, "xb")
+            self._file = open(path, "x+b")  # read too: summary.finish rewrites the tail
         except OSError as err:
             raise ArchiveError(f"cannot write archive {path}: {err.strerror or err}") from err
         self.files.append(path)

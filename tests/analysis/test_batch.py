@@ -16,14 +16,15 @@ from valvebench.analysis.batch import analyse, analyse_paths
 from valvebench.analysis.run_analysis import flatten
 from valvebench.analysis.run import MetricOptions, run_metrics, run_tables_to_signals
 from valvebench.daq.cli import main
-from valvebench.daq.wire import (EVENT, SAMPLE, STATE, TRUTH, BenchEvent, BenchKeys, EventKind,
-                                 SimTruth)
+from valvebench.daq.wire import (EVENT, LEGACY, SAMPLE, STATE, TRUTH, BenchEvent, BenchKeys,
+                                 EventKind, SimTruth)
 from valvebench.daq.wire.archive import RECORDER_METADATA, RUN_METADATA
 
 KEYS = BenchKeys("bench0")
 CODECS = {"sample": (KEYS.sample, SAMPLE), "state": (KEYS.state, STATE),
           "truth": (KEYS.truth, TRUTH), "event": (KEYS.event, EVENT)}
 LAW_CODES = {"pid": 1, "feedforward": 2, "adaptive": 3}
+ORIGIN_NS = 1_798_000_000 * 10**9  # the wall-clock time of bench time 0
 
 
 def synthetic_run(law: str = "adaptive", seed: int = 0, n: int = 4000,
@@ -41,18 +42,20 @@ def synthetic_run(law: str = "adaptive", seed: int = 0, n: int = 4000,
     v_true = np.gradient(x_true, t)
     x_meas = x_true + rng.normal(0, 5e-7, n)
     keep = ~np.isin(i, drop)
-    sample = pd.DataFrame({"seq": i, "stamp_ns": stamp, "host_ns": stamp + 10,
+    sec, nanosec = np.divmod(ORIGIN_NS + stamp, 10**9)  # stamp: the wall-clock time
+    wall = {"stamp.sec": sec.astype(np.int32), "stamp.nanosec": nanosec.astype(np.uint32)}
+    sample = pd.DataFrame({"seq": i, "stamp_ns": stamp, **wall, "host_ns": stamp + 10,
                            "position_m": x_meas, "p_a_pa": 2.5e6, "p_b_pa": 2.4e6,
                            "pilot_current_a": 0.1, "alive": i % 256, "status": 1})[keep]
     decay = np.exp(-t)
     state = pd.DataFrame({
-        "sample_seq": i, "stamp_ns": stamp, "x_ref_m": x_ref, "v_ref_m_s": v_ref,
+        "sample_seq": i, "stamp_ns": stamp, **wall, "x_ref_m": x_ref, "v_ref_m_s": v_ref,
         "x_hat_m": x_meas, "v_hat_m_s": v_true, "v_hat_var": 1e-10, "error_m": x_meas - x_ref,
         "eps_m_s": 0.0, "z0_hat_m": 0.0, "z1_hat_m": 0.0, "sigma0_hat_n_m": 1e6 * (1 - decay),
         "sigma1_hat_n_s_m": 2e3 * (1 - decay), "sigma_hat_n_s_m": 1e3 * (1 - decay),
         "friction_hat_n": 1.0 + 0.5 * decay, "force_n": 0.0, "current_a": 0.1, "compute_us": 20.0, "law": LAW_CODES[law]})[keep]
-    truth = pd.DataFrame({"stamp_ns": stamp, "position_m": x_true, "velocity_m_s": v_true,
-                          **{f: 1.0 for f in SimTruth._fields[3:]}})
+    truth = pd.DataFrame({"stamp_ns": stamp, **wall, "position_m": x_true, "velocity_m_s": v_true,
+                          **{f: 1.0 for f in SimTruth._fields[4:]}})
     event = pd.DataFrame([BenchEvent(int(stamp[k]), k, j + 1, 0.0, EventKind.DEADLINE_MISS,
                                      0, "late") for j, k in enumerate((100, 900, 1500))])
     return {"sample": sample.reset_index(drop=True), "state": state.reset_index(drop=True),
@@ -60,9 +63,10 @@ def synthetic_run(law: str = "adaptive", seed: int = 0, n: int = 4000,
 
 
 def write_run(path: Path, tables: dict[str, pd.DataFrame], descriptor: dict,
-              recorder: dict | None = None) -> Path:
+              recorder: dict | None = None, codecs: dict | None = None) -> Path:
     """The tables as an archive of the daq.wire.archive layout (mcap's Writer, zstd),
-    messages in time order."""
+    messages in time order; ``codecs[name]`` writes table ``name`` instead of its codec (an
+    older wire version: the table has its columns)."""
     with open(path, "wb") as f:
         w = Writer(f, chunk_size=16384)
         w.start(profile="ros2", library="test")
@@ -72,11 +76,12 @@ def write_run(path: Path, tables: dict[str, pd.DataFrame], descriptor: dict,
                                       for k, v in descriptor.items()})
         records = []
         for order, (name, (key, codec)) in enumerate(CODECS.items()):
+            codec = (codecs or {}).get(name, codec)
             cid = w.register_channel(key, "cdr", w.register_schema(codec.schema_name,
                                                                    "ros2msg", codec.schema))
             time_col = "host_ns" if name == "event" else "stamp_ns"
             for row in tables[name].itertuples(index=False):
-                msg = codec.cls._make(row)
+                msg = codec.from_flat(row)
                 records.append((getattr(msg, time_col), order, cid, codec.encode(msg)))
         for stamp, _, cid, payload in sorted(records):  # interleaved, as recorded
             w.add_message(cid, int(stamp), payload, int(stamp))
@@ -146,6 +151,26 @@ def test_metrics_of_an_archive_equal_run_metrics_on_its_tables(tmp_path, monkeyp
     assert row["seq_missing"] == 3 and row["deadline_misses"] == 3
     assert row["watchdog_trips"] == 0
     assert row["duration_s"] == pytest.approx(3.999)
+
+
+def test_an_archive_of_the_versions_before_the_stamp_analyses_the_same(tmp_path):
+    """Samples, states and truth recorded before their ``stamp`` (their LEGACY codecs and
+    schemas): the analysis reads them and every figure is the current archive's."""
+    tables = synthetic_run("adaptive", 2, drop=(1500,))
+    now = write_run(tmp_path / "run.mcap", tables, descriptor("adaptive", 2))
+    older = {name: LEGACY[codec.schema_name][0] for name, (_, codec) in CODECS.items()
+             if codec.schema_name in LEGACY}
+    assert {name: c.version for name, c in older.items()} == {"sample": 1, "state": 2,
+                                                              "truth": 1}
+    old_tables = {n: t[list(older[n].columns)] if n in older else t for n, t in tables.items()}
+    (tmp_path / "old").mkdir()
+    before = write_run(tmp_path / "old" / "run.mcap", old_tables, descriptor("adaptive", 2),
+                       codecs=older)
+    (new,), (old,) = analyse([now]).results, analyse([before]).results
+    assert new.ok and old.ok and old.warnings == new.warnings == []
+    assert old.row.keys() == new.row.keys() and new.row["seq_missing"] == 1
+    assert new.row["file"] != old.row["file"]  # the two files
+    assert [k for k in new.row if k != "file" and not same(old.row[k], new.row[k])] == []
 
 
 def test_a_bad_file_gives_an_error_row_and_the_batch_goes_on(tmp_path):

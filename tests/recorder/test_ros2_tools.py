@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pytest
 from mcap.reader import make_reader
+from mcap.records import SummaryOffset
+from mcap.stream_reader import StreamReader
 from mcap.writer import Writer
 from rosbags.highlevel import AnyReader
 
@@ -16,9 +18,10 @@ from valvebench.analysis.archive import read_run
 from valvebench.analysis.recovery import recover
 from valvebench.controller.compare import Scenario, run_tables
 from valvebench.daq.recorder import ArchiveWriter
+from valvebench.daq.recorder.summary import drop_empty_summary_offsets
 from valvebench.daq.wire import BenchKeys, archive, codec_for_key
 
-from .archive_check import doctor, summary_and_metadata
+from .archive_check import doctor, stamps, summary_and_metadata, values
 from .test_writer import KEYS, T0, one_of_each
 
 
@@ -58,10 +61,23 @@ def assert_same_as_the_codecs(path: Path, keys: BenchKeys) -> int:
                 assert msg == data and isinstance(json.loads(msg), dict)
                 continue
             assert msgtype == codec.schema_name and msg.version == codec.version
-            values = codec.cls(*(getattr(msg, f) for f in codec.cls._fields))
-            assert codec.encode(values) == data  # bytes: NaN fields compare too
+            if "stamp" in codec.cls._fields:  # ROS 2's own type, by its name
+                assert msg.stamp.__msgtype__ == "builtin_interfaces/msg/Time"
+            fields = codec.from_flat(values(msg, codec.columns))
+            assert codec.encode(fields) == data  # bytes: NaN fields compare too
             n += 1
     return n
+
+
+def assert_stamps_are_log_times(path: Path, keys: BenchKeys, origin_ns: int) -> int:
+    """Every sample, state and truth is logged at its own ``stamp``, which is ``origin_ns`` +
+    its ``stamp_ns``; returns how many there were."""
+    got = stamps(path, (keys.sample, keys.state, keys.truth))
+    assert set(got) == {keys.sample, keys.state, keys.truth}
+    for topic, rows in got.items():
+        wrong = [r for r in rows if not r[0] == r[2] == origin_ns + r[1]]
+        assert wrong == [], (topic, wrong[:3])
+    return sum(map(len, got.values()))
 
 
 def test_an_offline_archive_reads_in_rosbags_and_passes_the_checker(tmp_path):
@@ -79,6 +95,7 @@ def test_an_offline_archive_reads_in_rosbags_and_passes_the_checker(tmp_path):
     origin = int(clock["origin_ns"])
     assert before <= origin <= time.time_ns()
     assert meta[archive.RUN_METADATA][0]["started"] == clock["origin"]
+    assert assert_stamps_are_log_times(path, BenchKeys(), origin) > 3 * 150
     assert summary.statistics.message_start_time == origin
     assert summary.statistics.message_end_time - origin == pytest.approx(0.2e9, abs=2e6)
     assert "tuning.toml" in attachments  # the files the run read, as a live run's
@@ -118,3 +135,43 @@ def test_recover_keeps_the_profile_of_its_source(tmp_path, profile):
     recover(src, tmp_path / "out.mcap")
     with open(tmp_path / "out.mcap", "rb") as f:
         assert make_reader(f).get_header().profile == profile
+
+
+@pytest.mark.parametrize("attached", [{}, {"tuning.toml": b"[pid]\nkp = 1.0\n"}])
+def test_the_checker_finds_nothing_with_or_without_attachments(tmp_path, attached):
+    """mcap's writer indexes an empty attachment group (a Summary Offset the checker calls an
+    error) unless ArchiveWriter drops it; the file and its recovered copy still read fully."""
+    path = tmp_path / "run.mcap"
+    with ArchiveWriter(path, KEYS.bench_id) as w:
+        for name, data in attached.items():
+            w.attach(name, data)
+        for i in range(20):
+            for key, payload, msg in one_of_each(i):
+                w.write(key, payload, T0 + i * 1_000_000,
+                        stamp_ns=getattr(msg, "stamp_ns", None))
+    recover(path, tmp_path / "recovered.mcap")
+    for copy in (path, tmp_path / "recovered.mcap"):
+        report = doctor(copy)
+        assert (report["errors"], report["warnings"]) == (0, 0), (copy, report["findings"])
+        summary, meta, attachments = summary_and_metadata(copy)  # through the summary's index
+        assert attachments == attached and summary.statistics.message_count == 20 * 7
+        offsets = summary_offsets(copy)
+        assert len(offsets) >= 4 and all(o.group_length > 0 for o in offsets), offsets
+        assert assert_same_as_the_codecs(copy, KEYS) == 20 * 5
+        run = read_run(copy, channels=("sample", "state"))
+        assert run.warnings == [] and len(run.tables["sample"]) == len(run.tables["state"]) == 20
+
+
+def summary_offsets(path: Path) -> list[SummaryOffset]:
+    """The file's Summary Offset records, as mcap's stream reader finds them."""
+    with open(path, "rb") as f:
+        return [r for r in StreamReader(f).records if isinstance(r, SummaryOffset)]
+
+
+def test_a_file_that_is_not_complete_mcap_is_refused_by_the_summary_rewrite(tmp_path):
+    path = tmp_path / "cut.mcap"
+    with ArchiveWriter(path, KEYS.bench_id) as w:
+        w.write(KEYS.metrics, b"{}", T0)
+    path.write_bytes(path.read_bytes()[:-3])
+    with open(path, "r+b") as f, pytest.raises(ValueError, match="no footer"):
+        drop_empty_summary_offsets(f)
