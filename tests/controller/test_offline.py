@@ -76,11 +76,12 @@ def test_no_divergence_over_20_seeds_and_four_benches(seeds: range):
 # Targets of issue #14, missed today (docs/controller-tuning.md section 11). At 1 kHz with ~2 ms
 # of loop delay every default loop is linearly unstable about sliding (bench/loop_linear.py:
 # spectral radius 1.4-1.9) and sits in a ~140 Hz limit cycle that re-sticks every period;
-# softer, linearly stable loops (``--tuning smooth``, section 13) slide smoothly but slip
-# 230-365 um at the preloaded centre crossing. strict: when a change meets them, these fail and must be unmarked.
+# softer, linearly stable loops (``--tuning smooth``, sections 13-14) slide without reversals and
+# cross the preloaded centre without a slip, at 0.38 mm/s of velocity error (target 0.3).
+# strict: when a change meets them, these fail and must be unmarked.
 def target_missed(test):
     """Strict xfail, in the slow tier (~90 s of simulation for targets known to be missed)."""
-    xfail = pytest.mark.xfail(strict=True, reason="#14: chatter / crossing slips at 1 kHz")
+    xfail = pytest.mark.xfail(strict=True, reason="#14: chatter at 1 kHz; the smooth law 0.38 mm/s")
     return pytest.mark.slow(xfail(test))
 
 
@@ -90,7 +91,7 @@ def target_missed(test):
 def test_every_law_slides_smoothly(law: str, tuning: str | None):
     """Sliding (|v_ref| > 1 mm/s, outside the centre band), on the bench's true velocity: at
     most 1 % of the samples against the reference, velocity error RMS at most 0.3 mm/s (the
-    smooth tuning meets the first, not the second: its centre-crossing slips)."""
+    smooth tuning meets the first, not the second: 0.38 mm/s at 1 kHz)."""
     m = run_one(Scenario(duration_s=12.0, tuning=tuning), law, 3)
     assert m["reverse_motion_share"] <= 0.01
     assert m["sliding_velocity_error_rms_m_s"] <= 0.3e-3
