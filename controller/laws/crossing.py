@@ -13,7 +13,9 @@ The governor makes that the plan. The law tracks a *governed* reference x_g(t) =
 1. the reference comes to rest ``past_m`` beyond the centre (the spring stops the spool at
    x = 0, and the position feedback keeps it pressed there);
 2. ``flip_s`` into the rest, once the spool estimate is at the centre, the law's preload term
-   flips (the spool is held by the spring);
+   flips (the spool is held by the spring); until then the law's friction model takes the
+   bristle the spool arrived with (:func:`rest_bristle`), and at the flip the rest moves
+   to the centre itself;
 3. ``dwell_s`` after the flip the reference's speed ramps back from 0 over ``restart_s``: the spool
    leaves the centre with the friction its model expects, its bristles relaxing as in sliding;
 4. the lag Δ it has built up then decays with time constant ``catch_up_s``, at a speed within
