@@ -92,22 +92,25 @@ def _adaptive(tab: dict, src: str, common: dict, fr: Friction) -> adaptive.Adapt
         common["margin"], preload_lag_s=n("preload_lag_s", lo=0, default=0.0),
         inject_v_ref=n("inject_v_ref_m_s", lo=0, default=0.0),
         pid=_feedback(tab, src, common["freeze"]), ramp_s=n("ramp_s", lo=0, default=0.0),
-        crossing=_crossing(tab, src))
+        crossing=_crossing(tab, src, "adaptive"))
 
 
-def _crossing(tab: dict, src: str) -> crossing.CrossingParams | None:
-    """The law's ``crossing`` table (docs/controller-tuning.md section 14), or None: not governed."""
+def _crossing(tab: dict, src: str, law: str) -> crossing.CrossingParams | None:
+    """The ``[law.crossing]`` table (docs/controller-tuning.md section 14), or None: not governed."""
     if "crossing" not in tab:
         return None
     t = table(tab, "crossing", src)
     d = crossing.CrossingParams._field_defaults
     n = lambda k, lo: number(t, k, src, lo=lo, default=d[k])  # noqa: E731
     limits = {"restart_s": 1e-6, "catch_up_s": 1e-6}
-    p = crossing.CrossingParams(**{k: n(k, limits.get(k, 0.0)) for k in d})
+    try:
+        p = crossing.CrossingParams(**{k: n(k, limits.get(k, 0.0)) for k in d})
+    except ConfigError as err:  # name the table: [adaptive] and [feedforward] both have one
+        raise TuningError(str(err).replace("key '", f"key '{law}.crossing.")) from err
     if not p.flip_s <= p.wait_s:
-        raise TuningError(f"{src}: key 'crossing.wait_s' = {p.wait_s!r} must be at least "
-                          f"'crossing.flip_s' = {p.flip_s!r}: the flip waits for the spool "
-                          "after its earliest time, not before")
+        raise TuningError(f"{src}: key '{law}.crossing.wait_s' = {p.wait_s!r} must be at least "
+                          f"'{law}.crossing.flip_s' = {p.flip_s!r}: the flip waits for the "
+                          "spool after its earliest time, not before")
     return p
 
 
@@ -261,7 +264,7 @@ def load_tuning(path: str | Path | None = None, friction: Friction | None = None
         fr_ff = _friction(ff, "friction_file", base, src, friction)
         p_ff = feedforward.FFParams(_pid(table(ff, "pid", src), src, c["freeze"]), c["model"],
                                     fr_ff, c["lead"], c["delay"], number(ff, "v_eps", src, lo=0),
-                                    c["margin"], crossing=_crossing(ff, src))
+                                    c["margin"], crossing=_crossing(ff, src, "feedforward"))
         ad = table(doc, "adaptive", src)
         fr_ad = _friction(ad, "friction_file", base, src, friction)
         p_ad = _adaptive(ad, src, c, fr_ad)

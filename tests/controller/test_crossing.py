@@ -93,7 +93,10 @@ def test_slow_crossings_and_references_at_rest_are_not_governed() -> None:
 def test_a_crossing_table_that_waits_less_than_its_earliest_flip_is_refused(tmp_path) -> None:
     f = tmp_path / "t.toml"
     f.write_text('base = "default"\n[adaptive.crossing]\nflip_s = 5e-3\nwait_s = 4e-3\n')
-    with pytest.raises(TuningError, match=r"crossing.wait_s.*flip_s"):
+    with pytest.raises(TuningError, match=r"'adaptive.crossing.wait_s'.*'adaptive.crossing.flip_s'"):
+        load_tuning(str(f))
+    f.write_text('base = "default"\n[feedforward.crossing]\npast_m = -1e-6\n')
+    with pytest.raises(TuningError, match=r"key 'feedforward.crossing.past_m' = -1e-06 outside"):
         load_tuning(str(f))
     f.write_text('base = "default"\n[adaptive.crossing]\ndwel_s = 4e-3\n')
     with pytest.raises(TuningError, match="adaptive.crossing.dwel_s"):
