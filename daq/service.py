@@ -86,6 +86,9 @@ class DaqService:
         self.latencies_ns: deque[int] = deque(maxlen=200_000)
         self._declared: list = []
         self._event_pub: zenoh.Publisher | None = None
+        # events come from any thread (zenoh callbacks, the timer): a put must not overlap the
+        # publisher's undeclare ("RuntimeError: Already borrowed" from zenoh, seen under load)
+        self._event_lock = threading.Lock()
         self.events = EventSink(self._publish_event)
         self.sim: SimBenchNode | None = None
         self.can_log: CanLog | None = None
@@ -141,8 +144,9 @@ class DaqService:
         self._declared.append(s.liveliness().declare_token(k.alive("daq")))  # ready
 
     def _publish_event(self, event) -> None:
-        if self._event_pub is not None:
-            self._event_pub.put(EVENT.encode(event))
+        with self._event_lock:
+            if self._event_pub is not None:
+                self._event_pub.put(EVENT.encode(event))
 
     @property
     def _lockstep(self) -> bool:
@@ -179,11 +183,12 @@ class DaqService:
             self.sim.stop()
             self.sim.bus.shutdown()
         self.events.emit(EventKind.SERVICE_STOP, sample_seq=self.gate.latest_sample)
+        with self._event_lock:  # later events (a callback still running) are logged only
+            self._event_pub = None
         for entity in reversed(self._declared):
             entity.undeclare()  # the command ring's closes it: its thread returns
         if self._reader.is_alive():
             self._reader.join(2.0)
-        self._event_pub = None
         self.bus.shutdown()
         if self.can_log is not None:
             self.can_log.stop()

@@ -111,3 +111,32 @@ def test_samples_and_truth_carry_the_daqs_clock(zenoh_pair, channel):
     responder.close()
     samples.close()
     truths.close()
+
+
+def test_closing_while_events_are_published_from_other_threads(channel):
+    """Events come from zenoh's callback threads (a trip when a token goes) while the service
+    closes: close() never meets a publisher in use (zenoh's "Already borrowed"), and events
+    after it are only logged (20 closes, each with 4 threads emitting)."""
+    import threading
+
+    from valvebench.daq.wire import EventKind
+
+    for _ in range(20):
+        with zenoh.open(loopback_config()) as session:
+            daq = DaqService(lockstep_config(channel), session).start()
+            stop = threading.Event()
+
+            def emit() -> None:
+                while not stop.is_set():
+                    daq.events.emit(EventKind.WATCHDOG_TRIP, detail="test")  # never rate-limited
+
+            threads = [threading.Thread(target=emit) for _ in range(4)]
+            for t in threads:
+                t.start()
+            try:
+                daq.close()
+            finally:
+                stop.set()
+                for t in threads:
+                    t.join(10)
+            assert not any(t.is_alive() for t in threads)
