@@ -8,6 +8,8 @@ import pytest
 
 from valvebench.daq.cli import main
 
+from .archive_files import messages, write_archive
+
 #: the laws of :func:`archives`
 SIMULATED_LAWS = ("pid", "adaptive")
 
@@ -20,3 +22,9 @@ def archives(tmp_path_factory) -> Path:
     assert main(["simulate", "--laws", ",".join(SIMULATED_LAWS), "--duration", "5",
                  "--workers", "1", "--out", str(out)]) == 0
     return out
+
+
+@pytest.fixture(scope="module")
+def good(tmp_path_factory) -> Path:
+    """An intact archive of 600 bench periods written with mcap's Writer (archive_files)."""
+    return write_archive(tmp_path_factory.mktemp("a") / "run.mcap", messages(600))
