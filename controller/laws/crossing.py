@@ -33,6 +33,7 @@ from typing import NamedTuple
 
 from valvebench.controller.laws.common import Meas, observer_step, sign
 from valvebench.controller.laws.friction import Friction, g
+from valvebench.controller.profiles import smoothstep
 
 
 PLAN_PERIODS = 4  # a crossing is planned this many periods past the lead before the rest
@@ -63,28 +64,32 @@ class CrossingState(NamedTuple):
     z_m: float = 0.0  # bristle state driven by the spool's estimated velocity v̂ (m)
 
 
-def _smoothstep(s: float) -> tuple[float, float]:
-    """The quintic smoothstep 10s³ − 15s⁴ + 6s⁵ on [0, 1] and its integral from 0 to s."""
-    return s**3 * (10.0 - 15.0 * s + 6.0 * s * s), s**4 * (2.5 - 3.0 * s + s * s)
+def _smoothstep_integral(s: float) -> float:
+    """∫₀ˢ of the quintic smoothstep 10u³ − 15u⁴ + 6u⁵ (:func:`~.profiles.smoothstep`)."""
+    return s**4 * (2.5 - 3.0 * s + s * s)
+
+
+def _catching_up(d0: float, dt: float, p: CrossingParams) -> tuple[float, float, float]:
+    """(Δ, r, dr/dt) ``dt`` after a lag ``d0`` began to decay with time constant catch_up_s."""
+    d = d0 * math.exp(-dt / p.catch_up_s)
+    return d, 1.0 + d / p.catch_up_s, -d / p.catch_up_s**2
 
 
 def lag(t: float, st: CrossingState, p: CrossingParams) -> tuple[float, float, float]:
     """(Δ (s), rate r = dτ/dt, dr/dt (1/s)) of the governed time τ = t − Δ at time t."""
     if math.isnan(st.t_stop) or t < st.t_stop:
-        d = st.lag_s * math.exp(-(t - st.t_s) / p.catch_up_s)
-        return d, 1.0 + d / p.catch_up_s, -d / p.catch_up_s**2
+        return _catching_up(st.lag_s, t - st.t_s, p)
     t_restart = st.t_flip + p.dwell_s
     if t < t_restart:
         return st.lag_stop + (t - st.t_stop), 0.0, 0.0
     rested = t_restart - st.t_stop
     s = (t - t_restart) / p.restart_s
     if s < 1.0:
-        r, integral = _smoothstep(s)
-        d = st.lag_stop + rested + p.restart_s * (s - integral)
-        return d, r, 30.0 * s * s * (1.0 - s) ** 2 / p.restart_s
-    d_end = st.lag_stop + rested + 0.5 * p.restart_s
-    d = d_end * math.exp(-(t - t_restart - p.restart_s) / p.catch_up_s)
-    return d, 1.0 + d / p.catch_up_s, -d / p.catch_up_s**2
+        r, dr_ds, _ = smoothstep(s)
+        d = st.lag_stop + rested + p.restart_s * (s - _smoothstep_integral(s))
+        return d, r, dr_ds / p.restart_s
+    return _catching_up(st.lag_stop + rested + 0.5 * p.restart_s,
+                        t - t_restart - p.restart_s, p)
 
 
 def resting(t: float, st: CrossingState, p: CrossingParams) -> bool:
