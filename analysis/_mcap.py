@@ -28,6 +28,7 @@ OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE = 0x01, 0x02, 0x03, 0x04
 OP_CHUNK, OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_ATTACHMENT = 0x06, 0x07, 0x08, 0x09
 OP_STATISTICS, OP_METADATA, OP_METADATA_INDEX = 0x0B, 0x0C, 0x0D
 OP_DATA_END = 0x0F
+MESSAGE_INDEXES = 0x107  # not an opcode: the Message Index records after a chunk, read as one
 KNOWN = frozenset(range(0x01, 0x10))  # the record types of MCAP version 0
 MESSAGE_HEAD = 2 + 4 + 8 + 8  # channel id, sequence, log time, publish time
 CHUNK_HEAD = 8 + 8 + 8 + 4 + 4 + 8  # times, records size and CRC, compression, records length
@@ -49,8 +50,9 @@ def records(f, size: int, keep: Iterable[int],
             skip: Mapping[int, int] | None = None) -> Iterable[tuple[int, int, Any]]:
     """Top-level records from ``f``'s position: (opcode, offset, body bytes if opcode in
     ``keep`` else body length). Raises :class:`Damage` at a truncated or invalid record.
-    ``skip[offset]`` bytes after the record at ``offset`` are passed over unread (a
-    chunk's message indexes, which the summary sizes)."""
+    ``skip[offset]`` bytes after the record at ``offset`` (a chunk's message indexes, which
+    the summary sizes) are passed over unread, or if :data:`MESSAGE_INDEXES` is in ``keep``
+    read as one item (MESSAGE_INDEXES, their offset, their records)."""
     keep = frozenset(keep)
     skip = skip or {}
     offset = f.tell()
@@ -69,7 +71,9 @@ def records(f, size: int, keep: Iterable[int],
         passed = skip.get(offset, 0)
         if op in keep:
             yield op, offset, f.read(length)
-            if passed:
+            if passed and MESSAGE_INDEXES in keep:
+                yield MESSAGE_INDEXES, offset + 9 + length, f.read(passed)
+            elif passed:
                 f.seek(offset + 9 + length + passed)
         else:
             yield op, offset, length
@@ -160,12 +164,16 @@ def data_section(f, size: int, summary: Summary,
     sound). Where the framing is lost otherwise (a truncated or invalid record, a record
     boundary inside an indexed chunk, a record that runs over one), reading resumes at the
     next indexed chunk
-    (``resume``; None: the rest of the file is lost)."""
+    (``resume``; None: the rest of the file is lost). The message indexes that ``summary``
+    sizes are passed over unread unless :data:`MESSAGE_INDEXES` is in ``keep``."""
     pos: int | None = f.tell()
     while pos is not None:
         f.seek(pos)
         try:
             for op, offset, body in records(f, size, keep, summary.indexes):
+                if op == MESSAGE_INDEXES:  # (the span the summary gives them)
+                    yield op, offset, body
+                    continue
                 indexed = summary.chunk_at(offset)
                 n = 9 + (body if isinstance(body, int) else len(body))
                 if indexed is not None and (op != OP_CHUNK or n != indexed[1]):
@@ -205,6 +213,14 @@ def chunk_records(buf) -> Iterator[tuple[int, memoryview]]:
             raise Damage(pos, f"malformed record at byte {pos} of the chunk")
         yield view[pos], view[pos + 9:pos + 9 + length]
         pos += 9 + length
+
+
+def split_records(buf) -> list[tuple[int, memoryview]] | None:
+    """(opcode, body) of each record in ``buf``; None if they do not fill it exactly."""
+    try:
+        return [(int(op), body) for op, body in chunk_records(buf)]
+    except Damage:
+        return None
 
 
 def chunk_times(body) -> tuple[int, int] | None:
@@ -301,18 +317,31 @@ def decompress(body: bytes, validate_crc: bool) -> np.ndarray:
     return np.frombuffer(raw, np.uint8)
 
 
-Decompressed = list[tuple[int, np.ndarray | ValueError]]  # (chunk offset, records or error)
+@dataclass
+class Batch:
+    """Chunks decompressed together: (chunk offset, its records or the error) of each, and
+    when none is damaged ``records``, all of them end to end (the chunks' arrays are views
+    of it; joined on the pool's thread, so that the reader's thread does not copy)."""
+
+    chunks: list[tuple[int, np.ndarray | ValueError]]
+    records: np.ndarray | None = None
 
 
-def decompress_all(chunks: list[tuple[int, bytes]], validate_crc: bool) -> Decompressed:
+def decompress_all(chunks: list[tuple[int, bytes]], validate_crc: bool) -> Batch:
     """:func:`decompress` of each (offset, Chunk body); a damaged one gives its error."""
-    out: Decompressed = []
+    out: list[tuple[int, np.ndarray | ValueError]] = []
     for offset, body in chunks:
         try:
             out.append((offset, decompress(body, validate_crc)))
         except ValueError as err:
             out.append((offset, err))
-    return out
+    parts = [buf for _, buf in out if isinstance(buf, np.ndarray)]
+    if len(parts) < len(out) or not parts:
+        return Batch(out)
+    records = np.concatenate(parts) if len(parts) > 1 else parts[0]
+    ends = np.cumsum([p.size for p in parts]).tolist()
+    return Batch([(offset, records[end - part.size:end])
+                  for (offset, _), part, end in zip(out, parts, ends)], records)
 
 
 def descriptor(meta: Mapping[str, str]) -> dict[str, Any]:

@@ -7,12 +7,16 @@ than analysing them. So the file is read one top-level record at a time (:mod:`.
   ~1 MiB (a task per chunk cost more in thread hand-offs than it gained) a few batches
   ahead of the reader, so that only a few MiB of chunks are held at once. Their CRCs are
   checked unless the caller opts out for compressed ones (:func:`._mcap.decompress`);
-* a numba kernel walks the chunk's records and copies the requested fields of every
-  fixed-size payload straight into one column block per channel and field width, at the
-  offsets of :func:`record_dtype` (the CDR layout of :mod:`valvebench.daq.wire.cdr`), checking each
-  payload's size (zero padding to 4 bytes allowed), CDR header and version byte as the
-  codecs' ``decode`` does. Blocks are sized from the summary's message
-  counts when there is a summary, else grown by doubling;
+* the requested fields of every fixed-size payload are copied straight into one column
+  block per channel and field width (:mod:`._slots`), at the offsets of
+  :func:`record_dtype` (the CDR layout of :mod:`valvebench.daq.wire.cdr`), checking each
+  payload's size, CDR header and version byte as the codecs' ``decode`` does. Two ways do
+  it: in files of up to :data:`KERNEL_ABOVE_MESSAGES`, numpy gathers the messages a
+  batch of chunks' Message Indexes point at (:mod:`._gather`); a numba kernel
+  (:mod:`._kernel`) walks the records of larger files, of chunks without indexes or that
+  they do not describe (zero-padded payloads, damage), and of un-chunked messages. Blocks
+  are sized from the summary's message counts when there is a summary, else grown by
+  doubling;
 * everything else (schemas, channels, metadata, the JSON run descriptor, events, which
   carry a string) goes through Python and the codecs' own ``decode``: those are few.
 
@@ -27,7 +31,7 @@ import os
 from collections import Counter, deque
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
-from typing import Any, Iterator
+from typing import Any, Iterator, Sequence
 
 import numpy as np
 import pandas as pd
@@ -36,8 +40,9 @@ from valvebench.daq.wire import Codec
 from valvebench.daq.wire.archive import RECORDER_METADATA, RUN_METADATA
 from valvebench.daq.wire.cdr import CDR_LE, MESSAGE_ENCODING
 
-from . import _kernel as k
+from . import _gather as g
 from . import _mcap as m
+from ._slots import IN_PYTHON, SKIP, Slots
 from .archive import (CODECS, Gap, RunArchive, keys_of, open_archive, record_dtype,
                       recorded_codec, summary_of)
 
@@ -46,6 +51,11 @@ _HEADER = int.from_bytes(CDR_LE, "little")  # the representation identifier
 _BATCH = 1 << 20  # bytes of decompressed records per pool task
 _AHEAD = 4  # batches being decompressed ahead of the reader
 _THREADS = 2  # decompressing; the calling thread walks the chunks meanwhile
+#: files of more messages (the summary's count) are walked by the numba kernel, which copies
+#: a message in about a third of the time of the index-driven copy but takes ~0.8 s to load
+#: (its import and cached code): the break-even measured by ``bench/archive_read.py --paths``
+KERNEL_ABOVE_MESSAGES = 3_000_000
+_INDEXES = (m.OP_MESSAGE_INDEX, m.MESSAGE_INDEXES)
 
 
 @dataclass
@@ -66,22 +76,22 @@ class _Chunks:
         self.pool, self.validate_crcs = pool, validate_crcs
         self.batch: list[tuple[int, bytes]] = []
         self.size = 0  # decompressed bytes of the batch
-        self.ahead: deque[Future[m.Decompressed]] = deque()
+        self.ahead: deque[Future[m.Batch]] = deque()
 
-    def add(self, offset: int, body: bytes) -> m.Decompressed:
+    def add(self, offset: int, body: bytes) -> list[m.Batch]:
         """Queue the chunk at ``offset``; returns the oldest batch if too many are ahead."""
         self.batch.append((offset, body))
         self.size += m.uncompressed_size(body)
         if self.size >= _BATCH:
             self._submit()
-        return self.ahead.popleft().result() if len(self.ahead) > _AHEAD else []
+        return [self.ahead.popleft().result()] if len(self.ahead) > _AHEAD else []
 
-    def drain(self) -> m.Decompressed:
+    def drain(self) -> list[m.Batch]:
         """Every queued chunk."""
         self._submit()
-        out: m.Decompressed = []
+        out = []
         while self.ahead:
-            out += self.ahead.popleft().result()
+            out.append(self.ahead.popleft().result())
         return out
 
     def _submit(self) -> None:
@@ -98,8 +108,8 @@ class Reader:
         self.validate_crcs, self.window_rows = validate_crcs, window_rows
         self.schemas: dict[int, tuple[str, str, bytes]] = {}
         self.channels: dict[int, _Channel | None] = {}
-        self.slots = k.Slots(len(_FIXED))
-        self.slot_of = np.full(1 << 16, k.SKIP, np.int64)
+        self.slots = Slots(len(_FIXED))
+        self.slot_of = np.full(1 << 16, SKIP, np.int64)
         self.counts: dict[int, int] = {}  # messages per channel id, from the summary
         self.descriptor: dict[str, Any] = {}
         self.run_json: dict[str, Any] | None = None
@@ -110,6 +120,10 @@ class Reader:
         self.unknown: Counter[int] = Counter()  # opcode -> records skipped
         self.summary = m.Summary()
         self.chunk_times: dict[int, tuple[int, int] | None] = {}  # chunk offset -> log times
+        self.indexes: dict[int, list[tuple[int, np.ndarray]] | None] = {}  # chunk offset ->
+        # (channel id, message offsets) of its Message Indexes; None: one did not parse
+        self.last_chunk: int | None = None
+        self.by_index = True  # copy chunks by their Message Indexes (else the kernel)
         self.loose = bytearray()  # un-chunked message records, walked like a chunk
 
     def read(self) -> RunArchive:
@@ -139,23 +153,33 @@ class Reader:
         size = os.fstat(f.fileno()).st_size
         self.summary = summary_of(self.path)  # (the batch has read it: cached)
         self.counts = self.summary.counts
+        self.by_index = sum(self.counts.values()) <= KERNEL_ABOVE_MESSAGES
         for op, body in self.summary.definitions:
             self._record(op, body)
-        keep = (m.OP_SCHEMA, m.OP_CHANNEL, m.OP_MESSAGE, m.OP_CHUNK, m.OP_METADATA)
+        keep: tuple[int, ...] = (m.OP_SCHEMA, m.OP_CHANNEL, m.OP_MESSAGE, m.OP_CHUNK,
+                                 m.OP_METADATA, *(_INDEXES if self.by_index else ()))
         for item in m.data_section(f, size, self.summary, keep):
+            if not isinstance(item, m.Damage) and item[0] in _INDEXES:
+                if self.by_index:  # one record, or all of a chunk's as the summary sizes them
+                    self._index(m.split_records(item[2]) if item[0] == m.MESSAGE_INDEXES
+                                else [(item[0], item[2])])
+                continue
             if self.window_rows and int(self.slots.rows.max()) >= self.window_rows:
                 yield {name: self._table(name, final=False) for name in self.wanted}
                 self.slots.rows[:] = 0
             if isinstance(item, m.Damage):
+                self.last_chunk = None
                 self._chunks(chunks.drain())  # the chunks read before it are whole
                 self._flush_loose(item.offset)
                 self._gap(Gap.of(item))
                 continue
             op, offset, body = item
+            self.last_chunk = None
             if op != m.OP_MESSAGE:
                 self._flush_loose(offset)
             if op == m.OP_CHUNK:
                 self.chunk_times[offset] = m.chunk_times(body)
+                self.indexes[offset], self.last_chunk = [], offset
                 self._chunks(chunks.add(offset, body))
                 continue
             if op in keep or op == m.OP_DATA_END:  # in file order with the chunks
@@ -181,22 +205,49 @@ class Reader:
             except m.Damage as damage:  # un-chunked messages: the rest of this run is lost
                 self._gap(Gap(damage.offset, damage.reason, "record"))
 
-    def _chunks(self, decompressed: m.Decompressed) -> None:
-        """Walk each decompressed chunk; a damaged one is skipped (what of it was walked
+    def _chunks(self, batches: list[m.Batch]) -> None:
+        """Copy the decompressed chunks by their Message Indexes (:mod:`._gather`), and walk
+        with the kernel what that leaves; a damaged chunk is skipped (what of it was walked
         before a malformed record stays)."""
-        for offset, buf in decompressed:
+        for batch in batches:
+            self._batch(batch)
+
+    def _batch(self, batch: m.Batch) -> None:
+        indexes = [self.indexes.pop(offset, None) for offset, _ in batch.chunks]
+        resume = (0, 0) if batch.records is None or not self.by_index else g.copy_batch(
+            batch.records, [buf.size for _, buf in batch.chunks],  # type: ignore[union-attr]
+            indexes, _HEADER, self.slot_of, self.slots, self._record, self._message)
+        for i, (offset, buf) in enumerate(batch.chunks):
             times = self.chunk_times.pop(offset, None) or (None, None)
+            if resume is None or i < resume[0]:
+                continue
             try:
                 if isinstance(buf, ValueError):
                     raise m.Damage(offset, str(buf))
-                self._walk(buf, offset)
+                self._walk(buf, offset, resume[1] if i == resume[0] else 0)
             except m.Damage as damage:
                 self._gap(Gap(offset, damage.reason, "chunk", *times))
 
-    def _walk(self, buf: np.ndarray, offset: int) -> None:
-        """All records of a chunk: the kernel copies fixed-size messages, stopping for what
-        Python handles (schemas, channels, string payloads) and for blocks to grow."""
-        pos, args = 0, self.slots.args()
+    def _index(self, records: Sequence[tuple[int, bytes | memoryview]] | None) -> None:
+        """Message Index records (opcode, body): of the chunk just read, if any. One that
+        does not parse leaves its chunk to the kernel."""
+        if self.last_chunk is None:
+            return
+        ix = self.indexes.get(self.last_chunk)
+        for op, body in records or [(0, b"")]:
+            parsed = g.index_offsets(body) if op == m.OP_MESSAGE_INDEX else None
+            if parsed is None or ix is None:
+                self.indexes[self.last_chunk] = None
+                return
+            ix.append(parsed)
+
+    def _walk(self, buf: np.ndarray, offset: int, pos: int = 0) -> None:
+        """The records of a chunk from byte ``pos``: the kernel copies fixed-size messages,
+        stopping for what Python handles (schemas, channels, string payloads) and for blocks
+        to grow."""
+        from . import _kernel as k  # numba: loaded only for what needs it
+
+        args = self.slots.args()
         while True:
             stop, pos, slot = k.walk(buf, pos, _HEADER, self.slot_of, *args)
             if stop == k.STOP_END:
@@ -206,7 +257,7 @@ class Reader:
             if stop == k.STOP_FULL:
                 self.slots.grow()
             else:
-                length = int(k.le(buf, pos + 1, 8))
+                length = int.from_bytes(buf[pos + 1:pos + 9].tobytes(), "little")
                 body = buf[pos + 9:pos + 9 + length].tobytes()
                 if buf[pos] == m.OP_MESSAGE:
                     if length < m.MESSAGE_HEAD:
@@ -259,7 +310,7 @@ class Reader:
         if keys is None:
             return None
         if topic == keys.run:
-            self.slot_of[cid] = k.IN_PYTHON
+            self.slot_of[cid] = IN_PYTHON
             return _Channel("run", topic, None, [])
         name = next((n for n in self.wanted if getattr(keys, n) == topic), None)
         if name is None:
@@ -278,7 +329,7 @@ class Reader:
         codec = recorded_codec(codec, schema[2])
         fields = [f for f in self._fields_of(name) if f in codec.columns]
         if codec.has_string:
-            self.slot_of[cid] = k.IN_PYTHON
+            self.slot_of[cid] = IN_PYTHON
         else:
             slot = _FIXED.index(name)
             capacity = self.counts.get(cid, 1 << 16)

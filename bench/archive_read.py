@@ -22,8 +22,14 @@ one ``valvebench analyse DIR`` command with one worker and with two, and N comma
 each, beside the in-process analysis of one file (targets: the cost per archive ≤ 2× the
 in-process time, issue #20; two workers ≥ 1.7× one, issue #17).
 
+``--paths`` times the reader's two ways of copying messages in process on the same archive
+(by the chunks' Message Indexes with numpy, and the numba kernel) and numba's start-up in a
+fresh process, and prints the file size above which the kernel pays for its start-up: what
+``valvebench.analysis._reader.KERNEL_ABOVE_MESSAGES`` is set near.
+
     python bench/archive_read.py [--minutes 60] [--repeat 3] [--regenerate]
     python bench/archive_read.py --minutes 5 --many 40
+    python bench/archive_read.py --minutes 60 --paths
 """
 
 from __future__ import annotations
@@ -158,6 +164,31 @@ def batch(path: str) -> dict:
     return {"total_s": total, "error_rms_m": result.results[0].metrics["error_rms_m"]}
 
 
+def by_path(kernel_above: int):
+    """:func:`batch` with the reader's choice of copy forced (``kernel_above`` messages)."""
+    def run(path: str) -> dict:
+        from valvebench.analysis import _reader
+
+        _reader.KERNEL_ABOVE_MESSAGES = kernel_above
+        c0 = time.process_time()
+        return {**batch(path), "cpu_s": time.process_time() - c0}
+    return run
+
+
+def numba_start(_: str) -> dict:
+    """What the kernel costs before its first message in a fresh process: numba's import
+    and loading the cached machine code."""
+    t0 = time.perf_counter()
+    import numpy as np
+
+    from valvebench.analysis import _kernel, _slots
+
+    slots = _slots.Slots(1)
+    _kernel.walk(np.zeros(0, np.uint8), 0, 0, np.full(1 << 16, _slots.SKIP, np.int64),
+                 *slots.args())
+    return {"total_s": time.perf_counter() - t0}
+
+
 def parquet(prefix: str) -> dict:
     """The tables from Parquet, then the same signals and metrics as the CLI."""
     t0 = time.perf_counter()
@@ -167,7 +198,9 @@ def parquet(prefix: str) -> dict:
     return {"total_s": time.perf_counter() - t0, "error_rms_m": metrics["error_rms_m"]}
 
 
-KINDS = {"floor": floor, "batch": batch, "parquet": parquet}
+KINDS = {"floor": floor, "batch": batch, "parquet": parquet, "by_index": by_path(1 << 62),
+         "by_kernel": by_path(-1), "numba_start": numba_start}
+COLD = {"numba_start"}  # measured once per process, without a warm-up
 
 
 def child(kind: str, source: str) -> dict:
@@ -204,7 +237,8 @@ def cli(paths: list[str], workers: int = 1) -> dict:
 
 
 def run_child(kind: str, source: str) -> None:
-    KINDS[kind](source)  # warm-up
+    if kind not in COLD:
+        KINDS[kind](source)  # warm-up
     out = KINDS[kind](source)
     out["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(json.dumps(out))
@@ -236,6 +270,42 @@ def single(path: str, prefix: str, repeat: int) -> None:
           f" (CLI − in-process, medians)")
     print(f"targets: CLI ≤ 1.5x the floor: {'met' if c['median_s'] <= 1.5 * base else 'MISSED'};"
           f" CLI peak ≤ 1 GiB: {'met' if c['peak_rss_mib'] <= 1024 else 'MISSED'}")
+
+
+def paths(path: str, repeat: int) -> None:
+    """The reader's two ways of copying messages on ``path``, and the break-even file size
+    that ``analysis._reader.KERNEL_ABOVE_MESSAGES`` should be near."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        stats = make_reader(f).get_summary().statistics
+    n = stats.message_count
+    kinds = ("by_index", "by_kernel", "numba_start")
+    res = {k: [] for k in kinds}
+    for _ in range(repeat):
+        for kind in kinds:
+            res[kind].append(child(kind, path))
+    med = {k: statistics.median(r["total_s"] for r in v) for k, v in res.items()}
+    cpu = {k: statistics.median(r["cpu_s"] for r in res[k]) for k in kinds[:2]}
+    for k in kinds[:2]:
+        print(f"{k:<10} in-process median {med[k]:6.2f} s wall, {cpu[k]:6.2f} s CPU "
+              f"({1e9 * med[k] / n:.0f} ns a message, {n} messages)")
+    print(f"numba start-up in a fresh process (import, cached code): median "
+          f"{med['numba_start']:.2f} s")
+    saving = (med["by_index"] - med["by_kernel"]) / n
+    if saving > 0:
+        print(f"the kernel saves {1e9 * saving:.0f} ns a message: it pays for its start-up "
+              f"above {med['numba_start'] / saving / 1e6:.1f} M messages (the reader's "
+              f"threshold: {_reader_threshold() / 1e6:.1f} M)")
+    else:
+        print("the index-driven copy was as fast as the kernel here: no break-even")
+    print(f"load average (1, 5, 15 min) after the runs: {os.getloadavg()}")
+
+
+def _reader_threshold() -> int:
+    from valvebench.analysis._reader import KERNEL_ABOVE_MESSAGES
+
+    return KERNEL_ABOVE_MESSAGES
 
 
 def archive_hours(path: str) -> float:
@@ -293,6 +363,8 @@ def main() -> None:
     p.add_argument("--regenerate", action="store_true")
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--many", type=int, metavar="N", help="N copies from the shell")
+    p.add_argument("--paths", action="store_true",
+                   help="the reader's copy by index against its numba kernel, in process")
     p.add_argument("--child", nargs=2, help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.child:
@@ -306,6 +378,8 @@ def main() -> None:
           f"{os.getloadavg()}", flush=True)
     if args.many:
         many(path, args.many, args.repeat)
+    elif args.paths:
+        paths(path, args.repeat)
     else:
         single(path, prefix, args.repeat)
 

@@ -24,6 +24,8 @@ from ..daq.foreign_cdr import fastcdr_payloads
 from .archive_files import (CODECS, KEYS, NAMES, ORIGIN_NS, assert_same, messages, official,
                             write_archive)
 
+pytestmark = pytest.mark.usefixtures("copy_path")  # each test by index and by the kernel
+
 
 def test_dtype_matches_the_codec_layout():
     for codec, msg in ((SAMPLE, messages(1)[0][1]), (STATE, messages(1)[1][1]),

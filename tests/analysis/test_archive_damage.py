@@ -18,6 +18,8 @@ from valvebench.daq.wire import SAMPLE
 
 from .archive_files import CODECS, DESCRIPTOR, KEYS, assert_same, messages, official, write_archive
 
+pytestmark = pytest.mark.usefixtures("copy_path")  # each test by index and by the kernel
+
 
 def chunk_indexes(path: Path) -> list:
     """The Chunk Index records of the file's summary, in file order."""
