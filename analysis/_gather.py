@@ -31,7 +31,7 @@ import numpy as np
 from valvebench.daq.wire.cdr import MAX_PADDING
 
 from ._mcap import MESSAGE_HEAD, OP_MESSAGE
-from ._slots import IN_PYTHON, Slots
+from ._slots import IN_PYTHON, SKIP, Slots
 
 RECORD_HEAD = 9  # opcode, body length
 PAYLOAD_AT = RECORD_HEAD + MESSAGE_HEAD  # a message's payload, from its record's start
@@ -77,36 +77,47 @@ def copy_batch(buf: np.ndarray, sizes: Sequence[int],
     runs = _runs(buf, starts, starts + RECORD_HEAD + lengths, bases)
     if runs is None:
         return 0, 0
+    whole = sum(first < last for first, last, _ in runs) == 1
     for first, last, records in runs:
         for op, body in records:
-            on_record(op, body)
-        if first < last and not _copy_run(buf, starts[first:last], cids[first:last],
-                                          lengths[first:last], header, slot_of, slots,
-                                          on_message):
+            on_record(op, body)  # (a Channel record may give a channel its slot)
+        if first == last:
+            continue
+        span = None if whole else (int(starts[first]), int(starts[last - 1]))
+        if not _copy_run(buf, _by_slot(found, slot_of, span), header, slots, on_message):
             chunk = int(np.searchsorted(bases, starts[first], "right")) - 1
             return chunk, int(starts[first] - bases[chunk])
     return None
 
 
-def _copy_run(buf: np.ndarray, starts: np.ndarray, cids: np.ndarray, lengths: np.ndarray,
-              header: int, slot_of: np.ndarray, slots: Slots,
+def _by_slot(found: list[tuple[int, np.ndarray]], slot_of: np.ndarray,
+             span: tuple[int, int] | None) -> dict[int, np.ndarray]:
+    """Slot (or IN_PYTHON) -> the sorted starts of its messages (within ``span``, first and
+    last start, if given), from each index's (channel id, starts)."""
+    parts: dict[int, list[np.ndarray]] = {}
+    for cid, at in found:
+        s = int(slot_of[cid])
+        if s != SKIP:
+            parts.setdefault(s, []).append(
+                at if span is None else at[(at >= span[0]) & (at <= span[1])])
+    out = {}
+    for s, p in parts.items():
+        at = np.concatenate(p) if len(p) > 1 else p[0]
+        out[s] = at if at.size < 2 or bool(np.all(at[1:] > at[:-1])) else np.sort(at)
+    return out
+
+
+def _copy_run(buf: np.ndarray, groups: dict[int, np.ndarray], header: int, slots: Slots,
               on_message: Callable[[int, bytes], None]) -> bool:
-    """Copy a run of messages (:func:`copy_batch`); False, with nothing done, if a slot's
-    payloads are not all of its layout."""
-    slot = slot_of[cids]
-    by_slot = np.argsort(slot, kind="stable")
-    counts = np.bincount(slot - IN_PYTHON, minlength=slots.sizes.size - IN_PYTHON)
-    ends = np.cumsum(counts)
-    group = {s: by_slot[e - c:e] for s, (c, e) in enumerate(zip(counts, ends), IN_PYTHON)
-             if c}
-    mine = {s: starts[i] for s, i in group.items() if s >= 0}
-    if not all(_payloads_fit(buf, at, lengths[group[s]], header, slots, s)
-               for s, at in mine.items()):
+    """Copy a run of messages (:func:`copy_batch`; ``groups``: :func:`_by_slot`); False,
+    with nothing done, if a slot's payloads are not all of its layout."""
+    mine = {s: at for s, at in groups.items() if s >= 0 and at.size}
+    if not all(_payloads_fit(buf, at, header, slots, s) for s, at in mine.items()):
         return False
     for s, at in mine.items():
         _store(buf, at, slots, s)
-    for i in group.get(IN_PYTHON, ()):
-        a, n = int(starts[i]), int(lengths[i])
+    for a in groups.get(IN_PYTHON, np.empty(0, np.int64)).tolist():
+        n = int.from_bytes(buf[a + 1:a + RECORD_HEAD].tobytes(), "little")
         body = buf[a + RECORD_HEAD:a + RECORD_HEAD + n].tobytes()
         on_message(int.from_bytes(body[:2], "little"), body[MESSAGE_HEAD:])
     return True
@@ -171,11 +182,12 @@ def _records(buf: np.ndarray, begin: int, end: int,
     return out if pos == end else None
 
 
-def _payloads_fit(buf: np.ndarray, starts: np.ndarray, lengths: np.ndarray, header: int,
-                  slots: Slots, slot: int) -> bool:
+def _payloads_fit(buf: np.ndarray, starts: np.ndarray, header: int, slots: Slots,
+                  slot: int) -> bool:
     """Whether the messages at ``starts`` all have ``slot``'s payload size (unpadded), the
     CDR ``header``, encapsulation options of a padding count only, and its version byte."""
     head = _field(buf, starts, PAYLOAD_AT, "<u4")  # representation, options
+    lengths = _field(buf, starts, 1, "<u8")
     return bool(np.all(lengths == MESSAGE_HEAD + slots.sizes[slot])
                 and np.all(head & 0xFFFFFF == header)
                 and np.all(head >> 24 <= MAX_PADDING)

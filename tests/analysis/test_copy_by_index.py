@@ -8,9 +8,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from valvebench.analysis import _reader
+from valvebench.analysis import _mcap, _reader
 from valvebench.analysis.archive import read_run
 
 from .archive_files import assert_same
@@ -70,3 +71,23 @@ def test_the_kernel_takes_files_of_many_messages(good, monkeypatch, above, kerne
     assert sum(_reader.summary_of(str(good)).counts.values()) > 1000
     assert len(read_run(good).tables["sample"]) == 600
     assert bool(walked) is kernel
+
+
+def test_message_indexes_in_another_order_are_sorted_by_offset(good, tmp_path, monkeypatch):
+    """The spec orders a Message Index by log time, not by offset: entries reversed (another
+    writer's, or messages logged out of order) give the same tables, still without the
+    kernel."""
+    data = bytearray(good.read_bytes())
+    with open(good, "rb") as f:
+        f.seek(8)
+        for op, offset, body in _mcap.records(f, len(data), (_mcap.OP_MESSAGE_INDEX,)):
+            if op == _mcap.OP_MESSAGE_INDEX:
+                at = offset + 9 + 6
+                entries = np.frombuffer(body, np.uint8, offset=6).reshape(-1, 16)
+                data[at:at + entries.size] = entries[::-1].tobytes()
+    reordered = tmp_path / "reordered.mcap"
+    reordered.write_bytes(bytes(data))
+    by_index, by_kernel = _read_both(reordered, monkeypatch)
+    for name, table in read_run(good).tables.items():
+        assert_same(by_index.tables[name], table)
+        assert_same(by_kernel.tables[name], table)
