@@ -327,8 +327,10 @@ class Batch:
     records: np.ndarray | None = None
 
 
-def decompress_all(chunks: list[tuple[int, bytes]], validate_crc: bool) -> Batch:
-    """:func:`decompress` of each (offset, Chunk body); a damaged one gives its error."""
+def decompress_all(chunks: list[tuple[int, bytes]], validate_crc: bool,
+                   join: bool = True) -> Batch:
+    """:func:`decompress` of each (offset, Chunk body); a damaged one gives its error. With
+    ``join``, the batch's records end to end too."""
     out: list[tuple[int, np.ndarray | ValueError]] = []
     for offset, body in chunks:
         try:
@@ -336,7 +338,7 @@ def decompress_all(chunks: list[tuple[int, bytes]], validate_crc: bool) -> Batch
         except ValueError as err:
             out.append((offset, err))
     parts = [buf for _, buf in out if isinstance(buf, np.ndarray)]
-    if len(parts) < len(out) or not parts:
+    if len(parts) < len(out) or not parts or not join:
         return Batch(out)
     records = np.concatenate(parts) if len(parts) > 1 else parts[0]
     ends = np.cumsum([p.size for p in parts]).tolist()

@@ -74,6 +74,7 @@ class _Chunks:
 
     def __init__(self, pool: ThreadPoolExecutor, validate_crcs: bool):
         self.pool, self.validate_crcs = pool, validate_crcs
+        self.join = True  # the batches' records end to end too (for the copy by index)
         self.batch: list[tuple[int, bytes]] = []
         self.size = 0  # decompressed bytes of the batch
         self.ahead: deque[Future[m.Batch]] = deque()
@@ -97,7 +98,7 @@ class _Chunks:
     def _submit(self) -> None:
         if self.batch:
             self.ahead.append(self.pool.submit(m.decompress_all, self.batch,
-                                               self.validate_crcs))
+                                               self.validate_crcs, self.join))
             self.batch, self.size = [], 0
 
 
@@ -153,7 +154,7 @@ class Reader:
         size = os.fstat(f.fileno()).st_size
         self.summary = summary_of(self.path)  # (the batch has read it: cached)
         self.counts = self.summary.counts
-        self.by_index = sum(self.counts.values()) <= KERNEL_ABOVE_MESSAGES
+        self.by_index = chunks.join = sum(self.counts.values()) <= KERNEL_ABOVE_MESSAGES
         for op, body in self.summary.definitions:
             self._record(op, body)
         keep: tuple[int, ...] = (m.OP_SCHEMA, m.OP_CHANNEL, m.OP_MESSAGE, m.OP_CHUNK,
