@@ -3,10 +3,14 @@ some speeds stick-slip"): per reference speed and direction, the open-loop growt
 sliding equilibrium and the closed loop's spectral radius (> 1: the loop cannot hold the speed).
 
     python bench/identification_loop_linear.py [--tuning FILE.toml] [--random N] [--rate-hz 1000]
+                                               [--set identification.pid.k_p=1e5 ...]
 
 Model: :mod:`valvebench.controller.linear`. Controller: the tuning's identify law (the [identification]
 Kalman filter in steady state, PID with T_d and the lead faded in with the speed; the integrator
-included). ``--rate-hz`` runs the same law at another loop rate. bench/loop_linear.py does the
+included). ``--rate-hz`` runs the same law at another loop rate; ``--set`` changes the tuning as
+``valvebench simulate --set`` does. The two-pass sweep's feed-forward
+(``[identification] friction_file``) is driven by the reference, so it does not enter the
+linearised loop: with or without it the radii are the same. bench/loop_linear.py does the
 same for the three laws the comparison runs.
 """
 
@@ -34,8 +38,10 @@ def main() -> None:
     ap.add_argument("--tuning")
     ap.add_argument("--random", type=int, help="random bench N (daq.sim.params.random_friction)")
     ap.add_argument("--rate-hz", type=float, default=None, help="loop rate (default: the tuning's)")
+    ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                    help="tuning override, e.g. identification.pid.k_p=1e5 (repeatable)")
     args = ap.parse_args()
-    tuning, params = load_tuning(args.tuning), load_params()
+    tuning, params = load_tuning(args.tuning, overrides=args.set), load_params()
     if args.random is not None:
         params = random_friction(params, args.random)
     t = 1.0 / args.rate_hz if args.rate_hz else tuning.period_s

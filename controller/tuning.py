@@ -273,7 +273,8 @@ def load_tuning(path: str | Path | None = None, friction: Friction | None = None
         p_id = IdentifyTuning(identify.IdentifyParams(
             _pid(table(ident, "pid", src), src, 0.0), number(ident, "hold_after_s", src, lo=0),
             number(ident, "k_step_n_m", src, lo=0), number(ident, "open_band_m", src, lo=0),
-            number(ident, "lead_s", src, lo=0, default=0.0)),
+            number(ident, "lead_s", src, lo=0, default=0.0),
+            _friction(ident, "friction_file", base, src) if "friction_file" in ident else None),
             EstimatorParams(number(ident, "q", src, lo=0), est.r_m2))
     except (TuningError, FrictionFileError):
         raise

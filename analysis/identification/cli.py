@@ -3,7 +3,9 @@ controller's friction file.
 
 Without ``--from`` it runs the experiments first — the ``identify`` law on the profiles
 ``identify_sweep`` (constant-velocity runs at 17 speeds, each direction) and
-``identify_steps`` (sharp kicks, then slow presliding steps) — through the whole pipeline (simulated bench on the
+``identify_steps`` (sharp kicks, then slow presliding steps), then the sweep's second pass
+where the first left gaps between steady speeds (pass 1's provisional friction fed forward;
+``--passes 1``: none) — through the whole pipeline (simulated bench on the
 embedded default; ``--offline``: in this process, no zenoh), recording each as MCAP. It then
 fits, writes ``friction.toml`` (the controller's ``--friction``), ``identification.json`` and
 ``identification.md`` with the Stribeck curves into the run folder, and prints Tables 1 and 2
@@ -50,6 +52,9 @@ def add_subparser(subparsers) -> None:
     p.add_argument("--tuning", metavar="FILE.toml",
                    help="controller tuning: the identify law's gains, and m_m, k_mk, F_mk0, "
                         "A_m of eq. (30)/(36)")
+    p.add_argument("--passes", type=int, choices=(1, 2), default=2,
+                   help="sweep passes: 2 sweeps again where pass 1 left a gap between steady "
+                        "speeds, with pass 1's provisional friction fed forward (1: pass 1 only)")
     p.add_argument("--out", default="runs", help="parent folder of the identification folder")
     p.add_argument("--json", action="store_true", help="print the fitted values as JSON")
     p.add_argument("--compare", action="store_true",
@@ -66,6 +71,7 @@ def run(args: argparse.Namespace) -> int:
     from .fit import identify
     from .report import step_response_note, tables, write_report
     from .result import as_json, write_friction_file
+    from .two_pass import pass_note
     from .valve import valve_from
 
     check_count(args.seed, "--seed", lo=0)
@@ -94,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(tables(ident))
         print(f"\n{step_response_note(ident)}")
+        print(f"\n{pass_note(ident.sliding)}")
         print(f"\n{len(ident.sliding)} steady segments, {len(ident.skipped)} left out (see the "
               f"report), {len(ident.presliding.steps)} presliding steps")
         print(f"friction file: {friction}\nreport: {report}  "
@@ -115,8 +122,8 @@ def _experiments(folder: Path, args: argparse.Namespace) -> list[Path]:
 
     if args.offline:
         return run_offline(folder, args.seed, args.bench_params, args.bench_config,
-                           args.tuning, args.random_friction)
-    return run_pipeline(folder, args)
+                           args.tuning, args.random_friction, passes=args.passes)
+    return run_pipeline(folder, args, passes=args.passes)
 
 
 def _compare(args: argparse.Namespace, folder: Path, friction: Path) -> int:

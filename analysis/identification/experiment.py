@@ -5,18 +5,26 @@ rest; ``controller/laws/identify.py``) on two packaged profiles: ``identify_swee
 (constant-velocity runs) and ``identify_steps`` (presliding steps). Each is recorded as an
 MCAP run like any other, either through the whole pipeline (:func:`run_pipeline`: daq,
 recorder, analysis and controller processes over zenoh) or in-process (:func:`run_offline`).
+With ``passes=2`` (the default) both then run the sweep's second pass (:mod:`.two_pass`): the
+same law with pass 1's provisional friction fed forward, at speeds inside pass 1's gaps.
 """
 
 from __future__ import annotations
 
 import argparse
+import logging
 from pathlib import Path
 from typing import Iterable
 
 from valvebench.analysis.archive import ArchiveError
 from valvebench.analysis.batch import find_archives, group_runs, read_parts
 
+from .errors import IdentificationError
 from .fit import RunData
+from .two_pass import PASS2, PROFILE, Pass2, plan
+from .valve import valve_from
+
+log = logging.getLogger(__name__)
 
 LAW = "identify"
 PROFILES = ("identify_sweep", "identify_steps")
@@ -26,29 +34,64 @@ FIELDS = {"sample": ["seq", "stamp_ns", "position_m", "p_a_pa", "p_b_pa", "pilot
 
 def run_offline(folder: Path, seed: int = 0, bench_params: str | None = None,
                 bench_config: str | None = None, tuning: str | None = None,
-                random_friction: int | None = None, rate_hz: float | None = None) -> list[Path]:
+                random_friction: int | None = None, rate_hz: float | None = None,
+                passes: int = 2, feedforward: bool = True) -> list[Path]:
     """Both experiments on the simulated bench in this process (``rate_hz``: integrated at
-    another rate than its file's); the MCAP files written."""
+    another rate than its file's), then the sweep's second pass if ``passes`` is 2 and pass 1
+    leaves a gap (:mod:`.two_pass`; ``feedforward`` False: pass 2 without the provisional
+    model, a study's control); the MCAP files written."""
     from valvebench.controller.compare import Scenario, run_tables
 
-    folder.mkdir(parents=True, exist_ok=True)
-    for profile in PROFILES:
+    def one(profile: str, name: str, tuning_set: tuple[str, ...] = ()) -> Path:
         run_tables(Scenario(laws=(LAW,), seeds=(seed,), profile=profile,
                             bench_params=bench_params, bench_config=bench_config,
-                            tuning=tuning, random_friction=random_friction, out=str(folder),
-                            run_name=profile, rate_hz=rate_hz), LAW, seed)
-    return [folder / f"{p}_seed{seed}.mcap" for p in PROFILES]
+                            tuning=tuning, tuning_set=tuning_set,
+                            random_friction=random_friction, out=str(folder), run_name=name,
+                            rate_hz=rate_hz), LAW, seed)
+        return folder / f"{name}_seed{seed}.mcap"
+
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = [one(p, p) for p in PROFILES]
+    second = _plan(paths, folder, tuning, bench_config) if passes == 2 else None
+    if second is not None:
+        paths.append(one(str(second.profile_file), PASS2,
+                         second.tuning_set if feedforward else ()))
+    return paths
 
 
-def run_pipeline(folder: Path, args: argparse.Namespace) -> list[Path]:
-    """Both experiments through the pipeline (``args`` as ``valvebench run`` takes them);
-    the folders the recorder wrote into."""
+def run_pipeline(folder: Path, args: argparse.Namespace, passes: int = 2) -> list[Path]:
+    """Both experiments through the pipeline (``args`` as ``valvebench run`` takes them), then
+    the sweep's second pass as :func:`run_offline`; the folders the recorder wrote into."""
     from valvebench.analysis.pipeline import run_law
 
     for profile in PROFILES:
         run_law(LAW, argparse.Namespace(**{**vars(args), "profile": profile, "duration": None}),
                 folder, name=profile)
-    return [folder / p for p in PROFILES]
+    paths = [folder / p for p in PROFILES]
+    second = _plan(paths, folder, args.tuning, args.bench_config) if passes == 2 else None
+    if second is not None:
+        run_law(LAW, argparse.Namespace(**{
+            **vars(args), "profile": str(second.profile_file), "duration": None,
+            "set": [*(getattr(args, "set", None) or ()), *second.tuning_set]}), folder, name=PASS2)
+        paths.append(folder / PASS2)
+    return paths
+
+
+def _plan(paths: list[Path], folder: Path, tuning: str | None,
+          bench_config: str | None) -> Pass2 | None:
+    """Pass 2 for pass 1's recorded ``paths`` (:func:`.two_pass.plan`), or None (logged) when
+    pass 1 leaves no gap or gives no provisional model."""
+    from valvebench.controller.setup import profile_path
+    from valvebench.controller.tuning import load_tuning
+    from valvebench.daq.config import load_bench_config
+
+    valve = valve_from(load_tuning(tuning), load_bench_config(bench_config).command.current_limit_a)
+    runs, _ = read_runs(paths)
+    try:
+        return plan(runs, valve, folder, profile_path(PROFILE))
+    except IdentificationError as err:
+        log.warning("no second pass of the sweep: %s", err)
+        return None
 
 
 def read_runs(paths: Iterable[str | Path]) -> tuple[list[RunData], list[str]]:

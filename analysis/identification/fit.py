@@ -7,12 +7,14 @@ from typing import Iterable, NamedTuple
 
 import pandas as pd
 
+from valvebench.controller.laws.friction import Direction, Friction
+
 from .errors import IdentificationError
 from .presliding import Presliding, XI, fit_sigma0, sigma1_ci, sigma1_eq36
 from .segments import (Hold, SegmentOptions, Sliding, Unsteady, friction_signals, holds,
                        sliding_segments)
-from .step_response import StepResponse, find_kicks, fit_sigma1, join
-from .stribeck import StribeckFit, fit_both, speed_of
+from .step_response import Kicks, StepResponse, find_kicks, fit_sigma1, join
+from .stribeck import StribeckFit, fit_both, provisional_fit, speed_of
 from .valve import Valve
 
 
@@ -45,13 +47,26 @@ class Identification:
         return self.stribeck[direction].F_c / self.presliding.sigma0
 
 
-def identify(runs: Iterable[RunData], valve: Valve,
-             opts: SegmentOptions = SegmentOptions()) -> Identification:
-    """Fit F_s, F_c, v_s, σ2 (each direction), σ0 and σ1 from the runs' steady segments and
-    presliding steps; IdentificationError names what is missing."""
+class Gathered(NamedTuple):
+    """What the runs give before any fit: steady and unsteady segments, holds, kick sets, the
+    run names and what was left out."""
+
+    sliding: list[Sliding]
+    unsteady: list[Unsteady]
+    holds: list[Hold]
+    kicks: list[Kicks]
+    names: list[str]
+    skipped: list[str]
+
+
+def gather(runs: Iterable[RunData], valve: Valve,
+           opts: SegmentOptions = SegmentOptions()) -> Gathered:
+    """The steady segments, holds and kicks of every run (eq. 30 per sample), the runs taken
+    in the order of their names: the fits then do not depend on the order the runs were given
+    in (the two passes' runs, read back from a folder, come sorted)."""
     sliding, rests, skipped, names, kicks = [], [], [], [], []
     unsteady: list[Unsteady] = []
-    for run in runs:
+    for run in sorted(runs, key=lambda r: r.name):
         names.append(run.name)
         if run.state.empty or run.sample.empty:
             skipped.append(f"{run.name}: no controller state or no bench samples")
@@ -63,6 +78,14 @@ def identify(runs: Iterable[RunData], valve: Valve,
         skipped += map(str, left)
         rests += holds(sig, run.name, valve, opts)
         kicks.append(find_kicks(sig, opts))
+    return Gathered(sliding, unsteady, rests, kicks, names, skipped)
+
+
+def identify(runs: Iterable[RunData], valve: Valve,
+             opts: SegmentOptions = SegmentOptions()) -> Identification:
+    """Fit F_s, F_c, v_s, σ2 (each direction), σ0 and σ1 from the runs' steady segments and
+    presliding steps; IdentificationError names what is missing."""
+    sliding, unsteady, rests, kicks, names, skipped = gather(runs, valve, opts)
     if not sliding:
         raise IdentificationError(
             "no steady constant-velocity segment in " + (", ".join(names) or "no runs")
@@ -88,6 +111,23 @@ def identify(runs: Iterable[RunData], valve: Valve,
                 "m_m in the tuning's [model]")
     step = fit_sigma1(join(kicks), fits, pre.sigma0, valve, sum(s1.values()) / len(s1))
     return Identification(fits, pre, s1, s1_ci, valve, names, sliding, rests, skipped, step)
+
+
+def provisional(runs: Iterable[RunData], valve: Valve,
+                opts: SegmentOptions = SegmentOptions()) -> tuple[Friction, Gathered]:
+    """A PROVISIONAL LuGre model from the runs, and what they gave: the least-squares Stribeck
+    fit of each direction WITHOUT the checks of :func:`identify`
+    (:func:`.stribeck.provisional_fit`), σ0 from the presliding steps and σ1 from eq. (36).
+    The two-pass sweep's second pass feeds it forward (docs/identification.md); it is never a
+    result. IdentificationError when even that cannot be fitted."""
+    got = gather(runs, valve, opts)
+    fits = {d: provisional_fit([p for p in got.sliding if (p.v > 0) == (d == "positive")], d)
+            for d in ("positive", "negative")}
+    sigma0 = fit_sigma0(got.holds, fits, opts).sigma0
+    rows = {d: Direction(f.F_s, f.F_c, f.v_s, sigma0,
+                         max(sigma1_eq36(sigma0, f.sigma2, valve), 0.0), f.sigma2)
+            for d, f in fits.items()}
+    return Friction(rows["positive"], rows["negative"]), got
 
 
 def _no_steady(error: str, sliding: list[Sliding], unsteady: list[Unsteady]) -> str:

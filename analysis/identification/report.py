@@ -17,6 +17,7 @@ from .fit import Identification  # noqa: E402
 from .presliding import critical_damping  # noqa: E402
 from .result import ci95, row  # noqa: E402
 from .stribeck import stribeck  # noqa: E402
+from .two_pass import pass_note  # noqa: E402
 
 FIGURES = {"positive": "stribeck_positive.png", "negative": "stribeck_negative.png"}
 
@@ -98,6 +99,8 @@ def write_report(ident: Identification, out_dir: str | os.PathLike,
             step_response_note(ident), "",
             f"Steady segments used: {len(ident.sliding)}; presliding steps used: "
             f"{len(ident.presliding.steps)}.", "",
+            "Steady speeds by sweep pass (pass 2: pass 1's provisional friction fed forward):",
+            "", *(f"- {line}" for line in pass_note(ident.sliding).splitlines()), "",
             "![positive](stribeck_positive.png)", "", "![negative](stribeck_negative.png)", "",
             "![presliding](presliding.png)", ""]
     if ident.skipped:

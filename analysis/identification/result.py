@@ -16,6 +16,7 @@ from typing import Any
 from valvebench.daq import __version__
 
 from .fit import Identification
+from .two_pass import speeds_by_pass
 
 KEYS = ("F_s", "F_c", "v_s", "sigma0", "sigma1", "sigma2")
 UNITS = {"F_s": "N", "F_c": "N", "v_s": "m/s", "sigma0": "N/m", "sigma1": "N*s/m",
@@ -106,6 +107,7 @@ def as_json(ident: Identification) -> dict[str, Any]:
     out["presliding_steps"] = [s._asdict() for s in ident.presliding.steps]
     out["runs"] = ident.runs
     out["left_out"] = ident.skipped
+    out["steady_speeds_by_pass"] = speeds_by_pass(ident.sliding)  # m/s, per direction and pass
     out["xi"] = ident.xi
     step = ident.step_response
     out["step_response"] = {"reason": step} if isinstance(step, str) else step._asdict()

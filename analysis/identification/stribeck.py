@@ -70,24 +70,42 @@ def fit_direction(points: Sequence[Sliding], direction: str) -> StribeckFit:
             f"{direction} direction: steady segments at {len(speeds)} speed(s) "
             f"({', '.join(f'{s * 1e3:.3g}' for s in speeds) or 'none'} mm/s){note}; the fit of "
             f"F_s, F_c, v_s, sigma2 needs at least {MIN_SPEEDS}")
+    fit = _fit(points, dropped, why)
+    if not (min(fit.v) * SPREAD <= fit.v_s <= max(fit.v) / SPREAD):
+        raise IdentificationError(
+            f"{direction} direction: the fitted v_s = {fit.v_s * 1e3:.3g} mm/s is not inside the "
+            f"steady speeds ({', '.join(f'{s * 1e3:.3g}' for s in speeds)} mm/s){note} with a "
+            f"factor {SPREAD:g} to spare: steady segments are needed well below and well above "
+            "v_s")
+    _check_determined(fit, speeds, direction, note)
+    return fit
+
+
+def provisional_fit(points: Sequence[Sliding], direction: str) -> StribeckFit:
+    """The least-squares fit of :func:`fit_direction` (dithered speeds left out first) WITHOUT
+    its checks: PROVISIONAL, possibly undetermined or biased. The two-pass sweep's first pass
+    uses it as a preliminary friction model (docs/identification.md), never as a result.
+    IdentificationError only when there are fewer points than parameters."""
+    points, dropped, why = _without_dithered(list(points), direction)
+    if len(points) < len(PARAMS):
+        raise IdentificationError(
+            f"{direction} direction: {len(points)} steady segment(s); even a provisional "
+            f"least-squares fit of {', '.join(PARAMS)} needs {len(PARAMS)}")
+    return _fit(points, dropped, why)
+
+
+def _fit(points: list[Sliding], dropped: list[float], why: list[str]) -> StribeckFit:
+    """Least squares on the points with 95 % half-widths (Student's t on n − 4), no checks."""
     v = np.abs([p.v for p in points])
     f = np.abs([p.F for p in points])
     res = _least_squares(v, f)
     F_s, F_c, v_s, s2 = (float(x) for x in res.x)
-    if not (v.min() * SPREAD <= v_s <= v.max() / SPREAD):
-        raise IdentificationError(
-            f"{direction} direction: the fitted v_s = {v_s * 1e3:.3g} mm/s is not inside the "
-            f"steady speeds ({', '.join(f'{s * 1e3:.3g}' for s in speeds)} mm/s){note} with a "
-            f"factor {SPREAD:g} to spare: steady segments are needed well below and well above "
-            "v_s")
     dof = len(v) - len(PARAMS)
     s2_res = float(res.fun @ res.fun) / max(dof, 1)
     cov = np.linalg.pinv(res.jac.T @ res.jac) * s2_res
     half = stats.t.ppf(0.975, max(dof, 1)) * np.sqrt(np.clip(np.diag(cov), 0, None))
-    fit = StribeckFit(F_s, F_c, v_s, s2, dict(zip(PARAMS, (float(h) for h in half))),
-                      v.tolist(), f.tolist(), float(np.sqrt(s2_res)), tuple(dropped), tuple(why))
-    _check_determined(fit, speeds, direction, note)
-    return fit
+    return StribeckFit(F_s, F_c, v_s, s2, dict(zip(PARAMS, (float(h) for h in half))),
+                       v.tolist(), f.tolist(), float(np.sqrt(s2_res)), tuple(dropped), tuple(why))
 
 
 def _without_dithered(points: list[Sliding], direction: str

@@ -12,6 +12,7 @@ from valvebench.controller.tuning import load_tuning, make_law
 
 T = 1e-3
 TUNING = load_tuning()
+FRICTION_PAPER = TUNING.source.replace("tuning.toml", "friction_paper.toml")
 
 
 def _meas(rnd: random.Random) -> common.Meas:
@@ -211,6 +212,31 @@ def test_identify_lead_acts_on_the_pid_output_only_while_sliding() -> None:
             assert s.u_pid == pytest.approx(u_pid)  # the lead does not feed back into the PID
             assert u - u_pid == pytest.approx(gain * (u_pid - prev))
             prev = u_pid
+
+
+def test_identify_feedforward_adds_the_reference_driven_lugre_model_and_nothing_else() -> None:
+    """The two-pass sweep's second pass: with ``friction`` set the command is the plain law's
+    plus feedforward.lugre_ff driven by the reference ahead, whatever the feedback; at rest
+    the frozen command keeps it (its running mean includes it)."""
+    plain = TUNING.identify.law
+    with_ff = plain._replace(friction=PAPER)
+    rnd = random.Random(5)
+    s, r, z = identify.IdentifyState(), identify.IdentifyState(), 0.0
+    for k in range(400):  # accelerate to 8 mm/s (the unstable band), noisy feedback
+        v = min(k * T * 0.05, 8e-3)
+        x = 1e-3 + 0.5 * v * k * T
+        m = common.Meas(x, x + rnd.gauss(0, 1e-6), v + rnd.gauss(0, 1e-4), x, v, 0.0,
+                        x + 1.5 * T * v, v, 0.0)
+        u, s = identify.step(k * T, T, m, s, with_ff)
+        u0, r = identify.step(k * T, T, m, r, plain)
+        f_ff, z = feedforward.lugre_ff(z, m.v_ahead, PAPER, 0.0, T)
+        assert u == pytest.approx(u0 + f_ff, abs=1e-9) and s.f_ff == pytest.approx(f_ff)
+    assert s.f_ff == pytest.approx(feedforward.lugre_ff(s.z, 8e-3, PAPER, 0.0, 1.0)[0], rel=1e-3)
+    # the same feedback history with or without it: the PID's own state does not see it
+    assert s.pid == r.pid and s.u_pid == r.u_pid
+    assert load_tuning().identify.law.friction is None  # pass 1 (the packaged tuning): none
+    fed = load_tuning(overrides=[f"identification.friction_file={FRICTION_PAPER}"])
+    assert fed.identify.law.friction == load_friction(FRICTION_PAPER)
 
 
 def test_tuning_overrides_replace_values_and_are_checked_like_the_file() -> None:

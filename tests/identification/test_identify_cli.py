@@ -12,6 +12,7 @@ import sys
 import pytest
 
 from valvebench.controller.laws.friction import load_friction
+from valvebench.controller.profiles import load_profile
 
 from .conftest import identify
 
@@ -25,7 +26,8 @@ def test_offline_run_writes_friction_file_json_and_report(offline) -> None:
     assert {"friction.toml", "identification.json", "identification.md", "presliding.png",
             "stribeck_positive.png", "stribeck_negative.png", "experiments"} <= names
     assert sorted(p.name for p in (folder / "experiments").iterdir()) == [
-        "identify_steps_seed0.mcap", "identify_sweep_seed0.mcap"]
+        "identify_steps_seed0.mcap", "identify_sweep_pass2.toml",
+        "identify_sweep_pass2_seed0.mcap", "identify_sweep_seed0.mcap", "pass2_friction.toml"]
     friction = load_friction(folder / "friction.toml")  # the controller's loader
     for direction in ("positive", "negative"):
         row = getattr(friction, direction)
@@ -35,6 +37,26 @@ def test_offline_run_writes_friction_file_json_and_report(offline) -> None:
         result["positive"]["F_s"]
     report = (folder / "identification.md").read_text()
     assert "Table 1" in report and "F_s (N)" in report and "σ0 (N/mm)" in report
+
+
+def test_the_second_pass_sweeps_pass_ones_gaps_with_the_provisional_model(offline) -> None:
+    """The paper bench's pass 1 leaves a gap in the unstable band (docs/identification.md):
+    pass 2 runs inside it with pass 1's provisional model fed forward, and the fit uses the
+    steady segments of both passes, saying which speeds came from which."""
+    folder, result = offline
+    experiments = folder / "experiments"
+    plan = load_profile(experiments / "identify_sweep_pass2.toml")
+    assert plan.name == "identify_sweep_pass2"
+    provisional = load_friction(experiments / "pass2_friction.toml")
+    for direction in ("positive", "negative"):  # near the result, not it
+        assert getattr(provisional, direction).F_s == pytest.approx(result[direction]["F_s"],
+                                                                    rel=0.02)
+    by_pass = result["steady_speeds_by_pass"]
+    assert any(by_pass[d]["2"] for d in by_pass) and all(by_pass[d]["1"] for d in by_pass)
+    assert any("identify_sweep_pass2" in p["run"] for d in ("positive", "negative")
+               for p in result[d]["points"])
+    report = (folder / "identification.md").read_text()
+    assert "pass 1: " in report and "pass 2: " in report
 
 
 def test_refit_from_the_archives_gives_the_same_values(offline, tmp_path) -> None:

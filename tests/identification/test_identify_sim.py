@@ -37,12 +37,13 @@ CASES = cases(None, *RANDOM)
 STEP_CASES = cases(None, 2)  # σ1 from the step response checked against the bench's
 # random bench 4 is refused, not fitted out of tolerance (issue #5): its slow segments (0.5-0.8
 # mm/s) read the friction 1.7-3.1 % low and no speed between 0.8 and 20 mm/s (positive; 12.5 and
-# 16 oscillate at the sample rate) or 1 and 32 mm/s (negative) slides steadily. Before the
-# second-difference test and the tolerance-wide interval limits it was fitted: F_s -2.6 %,
-# v_s +12.9 % (positive), F_c +3.2 %, sigma2 -20 % (negative)
+# 16 oscillate at the sample rate) or 1 and 32 mm/s (negative) slides steadily, nor any of the
+# second pass's speeds between 0.9 and 17 mm/s (positive). Before the second-difference test
+# and the tolerance-wide interval limits it was fitted: F_s -2.6 %, v_s +12.9 % (positive),
+# F_c +3.2 %, sigma2 -20 % (negative)
 REFUSED = {4: r"positive direction: v_s not determined .* where at most 10% is needed.*widest "
-              r"gap between steady speeds is 0.8..20 mm/s \(left out as dithered: 0.5, 0.65 "
-              r"mm/s\).*no segment at \+1, .*\+16 mm/s is steady"}
+              r"gap between steady speeds is 0.893..19 mm/s \(left out as dithered: 0.5, 0.65, "
+              r"0.8 mm/s\).*no segment at \+1, .*\+17 mm/s is steady"}
 VALVE = valve_from(load_tuning(), load_bench_config().command.current_limit_a)
 SIM = Path(__file__).parents[2] / "daq" / "sim"
 

@@ -1,0 +1,136 @@
+"""The two-pass sweep (docs/identification.md, "The two-pass sweep").
+
+Pass 1 is the packaged ``identify_sweep`` (and ``identify_steps``) with the plain ``identify``
+law. Its steady segments give a PROVISIONAL friction model (:func:`.fit.provisional`: the
+least-squares Stribeck fit without the refusal checks, σ0 from the steps, σ1 from eq. 36).
+
+Pass 2 sweeps again, with the same PID gains plus that model's LuGre feed-forward driven by the
+reference (``[identification] friction_file``, ``controller/laws/identify.py``), at the speeds of
+a fine geometric grid (ratio :data:`STEP_RATIO`) inside every gap wider than
+:data:`GAP_RATIO` between pass 1's steady speeds of either direction. Which of them slide
+steadily is for the segment tests to say, as in pass 1; the final fit uses the steady segments
+of both passes. The feed-forward is an input from the reference: the friction the fit reads
+comes from the pressures (eq. 30), so it only changes which speeds are steady, not what a
+steady segment measures.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+from typing import Iterable, NamedTuple, Sequence
+
+from valvebench.controller.laws.friction import Friction
+
+from .errors import IdentificationError
+from .fit import RunData, provisional
+from .segments import SegmentOptions, Sliding
+from .stribeck import speed_of
+from .valve import Valve
+
+PROFILE = "identify_sweep"
+PASS2 = "identify_sweep_pass2"  # the second pass's run name
+GAP_RATIO = 1.65  # a gap between steady speeds wider than this factor is swept again; the
+#                   packaged sweep's own spacing is at most 8/5
+STEP_RATIO = 1.12  # spacing of pass 2's speeds inside a gap (factor)
+MARGIN = 1.02  # pass 2's speeds stay this factor inside a gap's steady edges
+
+
+class Pass2(NamedTuple):
+    """What the second pass runs: its speeds (m/s) and the files written for it."""
+
+    speeds: list[float]  # m/s
+    friction_file: Path  # the provisional model, fed forward
+    profile_file: Path  # the sweep profile with pass 2's speeds
+
+    @property
+    def tuning_set(self) -> tuple[str, ...]:
+        """The ``--set`` override that gives the identify law the feed-forward."""
+        return (f"identification.friction_file={self.friction_file}",)
+
+
+def pass_of(run: str) -> int:
+    """1 or 2: the pass a run (its name: file paths joined by ";") belongs to; the second
+    pass's files (offline) or recorder folder (pipeline) are named after :data:`PASS2`."""
+    return 2 if PASS2 in run else 1
+
+
+def pass2_speeds(sliding: Sequence[Sliding], top_m_s: float) -> list[float]:
+    """Pass 2's speeds (m/s, increasing): the grid 10⁻³·STEP_RATIOᵏ m/s inside each gap wider
+    than GAP_RATIO between one direction's steady speeds (by MARGIN), at most ``top_m_s``."""
+    spans = []
+    for sign in (1.0, -1.0):
+        steady = sorted({speed_of(p) for p in sliding if p.v * sign > 0})
+        spans += [(a * MARGIN, b / MARGIN) for a, b in zip(steady, steady[1:])
+                  if b / a > GAP_RATIO]
+    if not spans:
+        return []
+    lo, hi = min(a for a, _ in spans), min(max(b for _, b in spans), top_m_s)
+    k0, k1 = (math.floor(math.log(x / 1e-3) / math.log(STEP_RATIO)) for x in (lo, hi))
+    grid = (1e-3 * STEP_RATIO**k for k in range(k0, k1 + 2))
+    return [round(v, 9) for v in grid if any(a <= v <= b for a, b in spans) and v <= top_m_s]
+
+
+def plan(runs: Iterable[RunData], valve: Valve, folder: Path, profile_path: Path,
+         opts: SegmentOptions = SegmentOptions()) -> Pass2:
+    """Pass 2 for pass 1's ``runs``: the provisional model and the profile (sweep ``profile_path``
+    with pass 2's speeds) written into ``folder``. IdentificationError when there is no gap to
+    sweep again or no provisional model."""
+    friction, got = provisional(runs, valve, opts)
+    top = max(tomllib.loads(profile_path.read_text())["profile"]["speeds_m_s"])
+    speeds = pass2_speeds(got.sliding, top)
+    if not speeds:
+        raise IdentificationError("pass 2: no gap wider than a factor "
+                                  f"{GAP_RATIO:g} between pass 1's steady speeds")
+    return write_pass2(folder, friction, speeds, profile_path)
+
+
+def write_pass2(folder: Path, friction: Friction, speeds: Sequence[float],
+                profile_path: Path) -> Pass2:
+    """The files pass 2 runs with, in ``folder``: the provisional ``friction`` (the controller's
+    friction file format, labelled provisional) and the sweep ``profile_path`` with ``speeds``
+    (m/s)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    fr_file = folder / "pass2_friction.toml"
+    rows = ["# PROVISIONAL LuGre model from pass 1's steady segments (least squares without the",
+            "# identification's checks; valvebench.analysis.identification.fit.provisional). Fed",
+            "# forward by pass 2's identify law; NOT an identification result. SI units."]
+    for name in ("positive", "negative"):
+        d = getattr(friction, name)
+        rows += [f"[{name}]"] + [f"{k} = {getattr(d, k)!r}" for k in d._fields]
+    fr_file.write_text("\n".join(rows) + "\n")
+    sweep = {**tomllib.loads(profile_path.read_text())["profile"], "name": PASS2,
+             "speeds_m_s": [float(v) for v in speeds]}
+    pf = folder / f"{PASS2}.toml"
+    pf.write_text("# identify_sweep's second pass (analysis/identification/two_pass.py)\n"
+                  "[profile]\n" + "".join(f"{k} = {_toml(v)}\n" for k, v in sweep.items()))
+    return Pass2(list(sweep["speeds_m_s"]), fr_file, pf)
+
+
+def _toml(v: object) -> str:
+    """A profile value (string, number or list of numbers) as TOML."""
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, list):
+        return "[" + ", ".join(map(repr, v)) + "]"
+    return repr(v)
+
+
+def speeds_by_pass(sliding: Sequence[Sliding]) -> dict[str, dict[int, list[float]]]:
+    """Per direction and pass, the reference speeds (m/s, increasing) with steady segments."""
+    out: dict[str, dict[int, list[float]]] = {}
+    for d, sign in (("positive", 1.0), ("negative", -1.0)):
+        out[d] = {n: sorted({speed_of(p) for p in sliding
+                             if p.v * sign > 0 and pass_of(p.run) == n}) for n in (1, 2)}
+    return out
+
+
+def pass_note(sliding: Sequence[Sliding]) -> str:
+    """Which steady speeds (mm/s) came from which pass, per direction, as text."""
+    lines = []
+    for d, by in speeds_by_pass(sliding).items():
+        cells = [f"pass {n}: " + (", ".join(f"{s * 1e3:.3g}" for s in v) or "none")
+                 for n, v in by.items()]
+        lines.append(f"{d} steady speeds (mm/s) — " + "; ".join(cells))
+    return "\n".join(lines)
