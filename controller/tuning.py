@@ -55,6 +55,7 @@ class IdentifyTuning(NamedTuple):
 
     law: identify.IdentifyParams
     estimator: EstimatorParams
+    pass2_k_p: float = 0.0  # the two-pass sweep's second pass: k_p of its PID (N/m); 0: the law's
 
 
 def _pid(tab: dict, src: str, freeze: float) -> pid.PIDParams:
@@ -275,7 +276,8 @@ def load_tuning(path: str | Path | None = None, friction: Friction | None = None
             number(ident, "k_step_n_m", src, lo=0), number(ident, "open_band_m", src, lo=0),
             number(ident, "lead_s", src, lo=0, default=0.0),
             _friction(ident, "friction_file", base, src) if "friction_file" in ident else None),
-            EstimatorParams(number(ident, "q", src, lo=0), est.r_m2))
+            EstimatorParams(number(ident, "q", src, lo=0), est.r_m2),
+            number(ident, "pass2_k_p", src, lo=0, default=0.0))
     except (TuningError, FrictionFileError):
         raise
     except ConfigError as err:

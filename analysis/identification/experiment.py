@@ -6,7 +6,8 @@ rest; ``controller/laws/identify.py``) on two packaged profiles: ``identify_swee
 MCAP run like any other, either through the whole pipeline (:func:`run_pipeline`: daq,
 recorder, analysis and controller processes over zenoh) or in-process (:func:`run_offline`).
 With ``passes=2`` (the default) both then run the sweep's second pass (:mod:`.two_pass`): the
-same law with pass 1's provisional friction fed forward, at speeds inside pass 1's gaps.
+same law at ``[identification] pass2_k_p`` with pass 1's provisional friction fed forward, at
+speeds inside pass 1's gaps.
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ def run_offline(folder: Path, seed: int = 0, bench_params: str | None = None,
     """Both experiments on the simulated bench in this process (``rate_hz``: integrated at
     another rate than its file's), then the sweep's second pass if ``passes`` is 2 and pass 1
     leaves a gap (:mod:`.two_pass`; ``feedforward`` False: pass 2 without the provisional
-    model, a study's control); the MCAP files written."""
+    model, at its own k_p still, a study's control); the MCAP files written."""
     from valvebench.controller.compare import Scenario, run_tables
 
     def one(profile: str, name: str, tuning_set: tuple[str, ...] = ()) -> Path:
@@ -54,8 +55,7 @@ def run_offline(folder: Path, seed: int = 0, bench_params: str | None = None,
     paths = [one(p, p) for p in PROFILES]
     second = _plan(paths, folder, tuning, bench_config) if passes == 2 else None
     if second is not None:
-        paths.append(one(str(second.profile_file), PASS2,
-                         second.tuning_set if feedforward else ()))
+        paths.append(one(str(second.profile_file), PASS2, second.overrides(feedforward)))
     return paths
 
 
@@ -72,7 +72,7 @@ def run_pipeline(folder: Path, args: argparse.Namespace, passes: int = 2) -> lis
     if second is not None:
         run_law(LAW, argparse.Namespace(**{
             **vars(args), "profile": str(second.profile_file), "duration": None,
-            "set": [*(getattr(args, "set", None) or ()), *second.tuning_set]}), folder, name=PASS2)
+            "set": [*(getattr(args, "set", None) or ()), *second.overrides()]}), folder, name=PASS2)
         paths.append(folder / PASS2)
     return paths
 
@@ -85,10 +85,11 @@ def _plan(paths: list[Path], folder: Path, tuning: str | None,
     from valvebench.controller.tuning import load_tuning
     from valvebench.daq.config import load_bench_config
 
-    valve = valve_from(load_tuning(tuning), load_bench_config(bench_config).command.current_limit_a)
+    tun = load_tuning(tuning)
+    valve = valve_from(tun, load_bench_config(bench_config).command.current_limit_a)
     runs, _ = read_runs(paths)
     try:
-        return plan(runs, valve, folder, profile_path(PROFILE))
+        return plan(runs, valve, folder, profile_path(PROFILE), tun.identify.pass2_k_p)
     except IdentificationError as err:
         log.warning("no second pass of the sweep: %s", err)
         return None

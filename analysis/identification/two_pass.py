@@ -4,8 +4,9 @@ Pass 1 is the packaged ``identify_sweep`` (and ``identify_steps``) with the plai
 law. Its steady segments give a PROVISIONAL friction model (:func:`.fit.provisional`: the
 least-squares Stribeck fit without the refusal checks, σ0 from the steps, σ1 from eq. 36).
 
-Pass 2 sweeps again, with the same PID gains plus that model's LuGre feed-forward driven by the
-reference (``[identification] friction_file``, ``controller/laws/identify.py``), at the speeds of
+Pass 2 sweeps again, with the PID's k_p set to ``[identification] pass2_k_p`` (softer) and
+that model's LuGre feed-forward driven by the reference (``[identification] friction_file``,
+``controller/laws/identify.py``), at the speeds of
 a fine geometric grid (ratio :data:`STEP_RATIO`) inside every gap wider than
 :data:`GAP_RATIO` between pass 1's steady speeds of either direction. Which of them slide
 steadily is for the segment tests to say, as in pass 1; the final fit uses the steady segments
@@ -43,11 +44,14 @@ class Pass2(NamedTuple):
     speeds: list[float]  # m/s
     friction_file: Path  # the provisional model, fed forward
     profile_file: Path  # the sweep profile with pass 2's speeds
+    k_p: float = 0.0  # pass 2's PID gain (N/m); 0: the tuning's [identification.pid] k_p
 
-    @property
-    def tuning_set(self) -> tuple[str, ...]:
-        """The ``--set`` override that gives the identify law the feed-forward."""
-        return (f"identification.friction_file={self.friction_file}",)
+    def overrides(self, feedforward: bool = True) -> tuple[str, ...]:
+        """The ``--set`` overrides of pass 2's identify law: pass 2's k_p and the feed-forward
+        (``feedforward`` False: the k_p only, a study's control)."""
+        gain = (f"identification.pid.k_p={self.k_p!r}",) if self.k_p > 0.0 else ()
+        ff = (f"identification.friction_file={self.friction_file}",) if feedforward else ()
+        return (*ff, *gain)
 
 
 def pass_of(run: str) -> int:
@@ -73,17 +77,17 @@ def pass2_speeds(sliding: Sequence[Sliding], top_m_s: float) -> list[float]:
 
 
 def plan(runs: Iterable[RunData], valve: Valve, folder: Path, profile_path: Path,
-         opts: SegmentOptions = SegmentOptions()) -> Pass2:
+         k_p: float = 0.0, opts: SegmentOptions = SegmentOptions()) -> Pass2:
     """Pass 2 for pass 1's ``runs``: the provisional model and the profile (sweep ``profile_path``
-    with pass 2's speeds) written into ``folder``. IdentificationError when there is no gap to
-    sweep again or no provisional model."""
+    with pass 2's speeds) written into ``folder``, its PID run at ``k_p`` (N/m; 0: the tuning's).
+    IdentificationError when there is no gap to sweep again or no provisional model."""
     friction, got = provisional(runs, valve, opts)
     top = max(tomllib.loads(profile_path.read_text())["profile"]["speeds_m_s"])
     speeds = pass2_speeds(got.sliding, top)
     if not speeds:
         raise IdentificationError("pass 2: no gap wider than a factor "
                                   f"{GAP_RATIO:g} between pass 1's steady speeds")
-    return write_pass2(folder, friction, speeds, profile_path)
+    return write_pass2(folder, friction, speeds, profile_path)._replace(k_p=k_p)
 
 
 def write_pass2(folder: Path, friction: Friction, speeds: Sequence[float],

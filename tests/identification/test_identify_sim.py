@@ -35,15 +35,13 @@ def cases(*numbers: int | None) -> list:
 
 CASES = cases(None, *RANDOM)
 STEP_CASES = cases(None, 2)  # σ1 from the step response checked against the bench's
-# random bench 4 is refused, not fitted out of tolerance (issue #5): its slow segments (0.5-0.8
-# mm/s) read the friction 1.7-3.1 % low and no speed between 0.8 and 20 mm/s (positive; 12.5 and
-# 16 oscillate at the sample rate) or 1 and 32 mm/s (negative) slides steadily, nor any of the
-# second pass's speeds between 0.9 and 17 mm/s (positive). Before the second-difference test
-# and the tolerance-wide interval limits it was fitted: F_s -2.6 %, v_s +12.9 % (positive),
-# F_c +3.2 %, sigma2 -20 % (negative)
-REFUSED = {4: r"positive direction: v_s not determined .* where at most 10% is needed.*widest "
-              r"gap between steady speeds is 0.893..19 mm/s \(left out as dithered: 0.5, 0.65, "
-              r"0.8 mm/s\).*no segment at \+1, .*\+17 mm/s is steady"}
+# random bench 4 was refused by the single pass (issue #5): no speed between 0.8 and 20 mm/s
+# (positive) slid steadily, v_s +- 29 %. The two-pass sweep's second pass (softer k_p, a speed
+# grid inside that gap) finds steady speeds at 0.89-1.97 and 12.1-30 mm/s, and it is fitted
+# within tolerance (docs/identification.md). Before the second-difference test and the
+# tolerance-wide interval limits it was fitted silently out of tolerance: F_s -2.6 %, v_s
+# +12.9 % (positive), F_c +3.2 %, sigma2 -20 % (negative)
+REFUSED: dict[int, str] = {}
 VALVE = valve_from(load_tuning(), load_bench_config().command.current_limit_a)
 SIM = Path(__file__).parents[2] / "daq" / "sim"
 

@@ -54,9 +54,15 @@ def test_pass_two_files_load_as_the_controller_reads_them(tmp_path) -> None:
     assert "PROVISIONAL" in plan.friction_file.read_text()
     sweep, again = load_profile(profile_path("identify_sweep")), load_profile(plan.profile_file)
     assert again.name == PASS2 and 0 < again.duration_s < sweep.duration_s
-    law = load_tuning(overrides=plan.tuning_set).identify.law
+    law = load_tuning(overrides=plan.overrides()).identify.law
     assert law.friction == load_friction(plan.friction_file)
     assert law._replace(friction=None) == load_tuning().identify.law  # only the feed-forward
+    soft = plan._replace(k_p=1e5)
+    law = load_tuning(overrides=soft.overrides()).identify.law
+    assert law.pid.k_p == 1e5 and law.friction == PAPER
+    plain = load_tuning().identify.law
+    assert law._replace(friction=None, pid=law.pid._replace(k_p=plain.pid.k_p)) == plain
+    assert load_tuning(overrides=soft.overrides(feedforward=False)).identify.law.friction is None
 
 
 def test_steady_speeds_are_told_apart_by_pass() -> None:
