@@ -4,9 +4,11 @@ A 1-hour 1 kHz run is ~11 M messages; decoding them one by one in Python would t
 than analysing them. So the file is read one top-level record at a time (:mod:`._mcap`):
 
 * the Chunks are decompressed (zstd, lz4 or none) on a two-thread pool, in batches of
-  ~1 MiB (a task per chunk cost more in thread hand-offs than it gained) a few batches
-  ahead of the reader, so that only a few MiB of chunks are held at once. Their CRCs are
-  checked unless the caller opts out for compressed ones (:func:`._mcap.decompress`);
+  ~1 MiB (a task per chunk cost more in thread hand-offs than it gained) up to 16 batches
+  ahead of the reader: enough to go on decompressing while the calling thread computes a
+  window's metrics (4 ahead made a 1-hour run 15–20 % slower), and only ~16 MiB held.
+  Their CRCs are checked unless the caller opts out for compressed ones
+  (:func:`._mcap.decompress`);
 * the requested fields of every fixed-size payload are copied straight into one column
   block per channel and field width (:mod:`._slots`), at the offsets of
   :func:`record_dtype` (the CDR layout of :mod:`valvebench.daq.wire.cdr`), checking each
@@ -49,7 +51,7 @@ from .archive import (CODECS, Gap, RunArchive, keys_of, open_archive, record_dty
 _FIXED = tuple(n for n, c in CODECS.items() if not c.has_string)  # kernel slots, in order
 _HEADER = int.from_bytes(CDR_LE, "little")  # the representation identifier
 _BATCH = 1 << 20  # bytes of decompressed records per pool task
-_AHEAD = 4  # batches being decompressed ahead of the reader
+_AHEAD = 16  # batches being decompressed ahead of the reader
 _THREADS = 2  # decompressing; the calling thread walks the chunks meanwhile
 #: files of more messages (the summary's count) are walked by the numba kernel, which copies
 #: a message in about a third of the time of the index-driven copy but takes ~0.8 s to load
