@@ -3,6 +3,7 @@ the top-level folders by pyproject's package-dir; nothing called daq, controller
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -16,9 +17,14 @@ PACKAGES = ("daq", "controller", "analysis")
 
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory) -> zipfile.ZipFile:
+    """The project's wheel, built from a copy of the tree: setuptools builds in the source's
+    own build/ folder, and two test workers building there at once broke one of the builds."""
     out = tmp_path_factory.mktemp("wheel")
+    src = out / "src"
+    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(
+        ".git", ".venv", "build", "*.egg-info", "__pycache__", "runs"))
     subprocess.run([sys.executable, "-m", "pip", "wheel", "--quiet", "--no-deps", "-w", str(out),
-                    str(ROOT)], check=True, capture_output=True, timeout=300)
+                    str(src)], check=True, capture_output=True, timeout=300)
     (path,) = out.glob("valvebench-*.whl")
     return zipfile.ZipFile(path)
 
