@@ -17,6 +17,8 @@ from .step_response import Kicks, StepResponse, find_kicks, fit_sigma1, join
 from .stribeck import StribeckFit, fit_both, provisional_fit, speed_of
 from .valve import Valve
 
+PASS2 = "identify_sweep_pass2"  # the second pass's run name (analysis/identification/two_pass.py)
+
 
 class RunData(NamedTuple):
     """One recorded run: a name (its file) and its ``sample`` and ``state`` tables."""
@@ -59,14 +61,28 @@ class Gathered(NamedTuple):
     skipped: list[str]
 
 
+def pass_of(run: str) -> int:
+    """1 or 2: the pass a run (its name: file paths joined by ";") belongs to; the second
+    pass's files (offline) or recorder folder (pipeline) are named after :data:`PASS2`."""
+    return 2 if PASS2 in run else 1
+
+
+def _run_order(run: RunData) -> tuple[int, str]:
+    """Pass, then name. By name alone the offline run's files and the pipeline's recorder
+    folders would put the passes in different orders ("…_pass2_seed0.mcap" before
+    "…_sweep_seed0.mcap", "…/identify_sweep/" before "…/identify_sweep_pass2/"), and the fits'
+    sums would differ in their last digits (1e-9 relative)."""
+    return pass_of(run.name), run.name
+
+
 def gather(runs: Iterable[RunData], valve: Valve,
            opts: SegmentOptions = SegmentOptions()) -> Gathered:
     """The steady segments, holds and kicks of every run (eq. 30 per sample), the runs taken
-    in the order of their names: the fits then do not depend on the order the runs were given
-    in (the two passes' runs, read back from a folder, come sorted)."""
+    in the order of :func:`_run_order`: the fits then do not depend on the order the runs were
+    given in, nor on whether they were read from files or from recorder folders."""
     sliding, rests, skipped, names, kicks = [], [], [], [], []
     unsteady: list[Unsteady] = []
-    for run in sorted(runs, key=lambda r: r.name):
+    for run in sorted(runs, key=_run_order):
         names.append(run.name)
         if run.state.empty or run.sample.empty:
             skipped.append(f"{run.name}: no controller state or no bench samples")

@@ -25,13 +25,12 @@ from typing import Iterable, NamedTuple, Sequence
 from valvebench.controller.laws.friction import Friction
 
 from .errors import IdentificationError
-from .fit import RunData, provisional
+from .fit import PASS2, RunData, pass_of, provisional
 from .segments import SegmentOptions, Sliding
 from .stribeck import speed_of
 from .valve import Valve
 
 PROFILE = "identify_sweep"
-PASS2 = "identify_sweep_pass2"  # the second pass's run name
 GAP_RATIO = 1.65  # a gap between steady speeds wider than this factor is swept again; the
 #                   packaged sweep's own spacing is at most 8/5
 STEP_RATIO = 1.12  # spacing of pass 2's speeds inside a gap (factor)
@@ -52,12 +51,6 @@ class Pass2(NamedTuple):
         gain = (f"identification.pid.k_p={self.k_p!r}",) if self.k_p > 0.0 else ()
         ff = (f"identification.friction_file={self.friction_file}",) if feedforward else ()
         return (*ff, *gain)
-
-
-def pass_of(run: str) -> int:
-    """1 or 2: the pass a run (its name: file paths joined by ";") belongs to; the second
-    pass's files (offline) or recorder folder (pipeline) are named after :data:`PASS2`."""
-    return 2 if PASS2 in run else 1
 
 
 def pass2_speeds(sliding: Sequence[Sliding], top_m_s: float) -> list[float]:

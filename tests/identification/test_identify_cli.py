@@ -106,10 +106,10 @@ def test_pipeline_run_equals_offline(offline, tmp_path) -> None:
     proc = identify("--json", "--out", str(tmp_path), timeout=2400)
     assert proc.returncode == 0, proc.stderr[-2000:]
     piped = json.loads(proc.stdout)
-    # rel 1e-6, not 1e-9: with the two-pass sweep CI saw F_s differ by 1.3e-9 relative
-    # (121.459124063 against 121.459124227 N). Not traced yet; suspected: pass 2's provisional
-    # friction reaches the pipeline's controller through its TOML file. A different
-    # experiment (another step, speed or segment) would differ by far more than 1e-6.
+    # The recorded samples, states and pass 2's files are the same bit for bit (the recorder
+    # keeps one more sample after the release, which no fit uses). The fits take the runs in
+    # pass order (fit._run_order): by name alone the files and the recorder folders sorted the
+    # passes differently and F_c came out 1.3e-9 relative apart.
     for direction in ("positive", "negative"):
         for key in ("F_s", "F_c", "v_s", "sigma0", "sigma1", "sigma2"):
-            assert piped[direction][key] == pytest.approx(result[direction][key], rel=1e-6)
+            assert piped[direction][key] == pytest.approx(result[direction][key], rel=1e-12)

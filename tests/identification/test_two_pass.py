@@ -73,3 +73,26 @@ def test_steady_speeds_are_told_apart_by_pass() -> None:
     assert speeds_by_pass(one + two) == {"positive": {1: [1e-3, 20e-3], 2: []},
                                          "negative": {1: [], 2: [5e-3]}}
 
+
+
+def test_the_fit_takes_the_runs_in_the_same_order_from_files_and_from_recorder_folders() -> None:
+    """Offline files and the pipeline's recorder folders name the passes so that they sort
+    differently by name; the fit takes pass 1's runs first either way (the same sums, so the
+    pipeline's identification equals the offline one to the last digit)."""
+    import pandas as pd
+
+    from valvebench.analysis.identification.fit import RunData, gather
+    from valvebench.analysis.identification.valve import valve_from
+    from valvebench.daq.config import load_bench_config
+
+    valve = valve_from(load_tuning(), load_bench_config().command.current_limit_a)
+    experiments = (PASS2, "identify_steps", "identify_sweep")
+    files = [f"exp/{n}_seed0.mcap" for n in experiments]
+    folders = [f"exp/{n}/bench0_20261224T081908Z_000.mcap" for n in experiments]
+    assert sorted(files)[1] == files[0] and sorted(folders)[-1] == folders[0]  # by name: apart
+
+    def order(names: list[str]) -> list[str]:
+        runs = [RunData(n, pd.DataFrame(), pd.DataFrame()) for n in reversed(names)]
+        return [n.split("/")[1].removesuffix("_seed0.mcap") for n in gather(runs, valve).names]
+
+    assert order(files) == order(folders) == ["identify_steps", "identify_sweep", PASS2]
