@@ -16,6 +16,7 @@ from typing import Any
 from valvebench.daq import __version__
 
 from .fit import Identification
+from .toml_text import toml_value
 from .two_pass import speeds_by_pass
 
 KEYS = ("F_s", "F_c", "v_s", "sigma0", "sigma1", "sigma2")
@@ -63,7 +64,7 @@ def friction_toml(ident: Identification, created: datetime.datetime | None = Non
     lines += ["[identification]",
               f'created_utc = "{created.strftime("%Y-%m-%dT%H:%M:%SZ")}"',
               f'software = "valvebench {__version__}"', f'host = "{platform.node()}"',
-              "runs = [" + ", ".join(f'"{_escape(r)}"' for r in ident.runs) + "]",
+              f"runs = {toml_value(list(ident.runs))}",
               f"segments_used = {len(ident.sliding)}", f"segments_left_out = {len(ident.skipped)}",
               f"presliding_steps = {len(ident.presliding.steps)}",
               f"x_s_m = {_num(ident.x_s('positive'))}          # F_c/sigma0 (eq. 32), positive row",
@@ -77,15 +78,11 @@ def _step_lines(ident: Identification) -> list[str]:
     """The σ1 cross-check from the step response (or why there is none), as TOML lines."""
     step = ident.step_response
     if isinstance(step, str):
-        return [f'sigma1_step_response_missing = "{_escape(step)}"']
+        return [f"sigma1_step_response_missing = {toml_value(step)}"]
     return [f"sigma1_step_response = {_num(step.sigma1)}   # N*s/m, cross-check of eq. (36) "
             f"from {step.kicks} kicks",
             f"sigma1_step_response_ci95 = {_num(step.sigma1_ci)}",
             f"amplifier_lag_s = {_num(step.tau_s)}   # fitted with it"]
-
-
-def _escape(s: str) -> str:
-    return s.replace("\\", "\\\\").replace('"', '\\"')
 
 
 def write_friction_file(ident: Identification, path: str | Path) -> Path:

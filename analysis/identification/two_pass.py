@@ -28,6 +28,7 @@ from .errors import IdentificationError
 from .fit import PASS2, RunData, pass_of, provisional
 from .segments import SegmentOptions, Sliding
 from .stribeck import speed_of
+from .toml_text import toml_value
 from .valve import Valve
 
 PROFILE = "identify_sweep"
@@ -95,23 +96,14 @@ def write_pass2(folder: Path, friction: Friction, speeds: Sequence[float],
             "# forward by pass 2's identify law; NOT an identification result. SI units."]
     for name in ("positive", "negative"):
         d = getattr(friction, name)
-        rows += [f"[{name}]"] + [f"{k} = {getattr(d, k)!r}" for k in d._fields]
+        rows += [f"[{name}]"] + [f"{k} = {toml_value(getattr(d, k))}" for k in d._fields]
     fr_file.write_text("\n".join(rows) + "\n")
     sweep = {**tomllib.loads(profile_path.read_text())["profile"], "name": PASS2,
              "speeds_m_s": [float(v) for v in speeds]}
     pf = folder / f"{PASS2}.toml"
     pf.write_text("# identify_sweep's second pass (analysis/identification/two_pass.py)\n"
-                  "[profile]\n" + "".join(f"{k} = {_toml(v)}\n" for k, v in sweep.items()))
+                  "[profile]\n" + "".join(f"{k} = {toml_value(v)}\n" for k, v in sweep.items()))
     return Pass2(list(sweep["speeds_m_s"]), fr_file, pf)
-
-
-def _toml(v: object) -> str:
-    """A profile value (string, number or list of numbers) as TOML."""
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(v, list):
-        return "[" + ", ".join(map(repr, v)) + "]"
-    return repr(v)
 
 
 def speeds_by_pass(sliding: Sequence[Sliding]) -> dict[str, dict[int, list[float]]]:
