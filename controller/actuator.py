@@ -67,6 +67,14 @@ def main_stage_current(force_n: float, p_l_pa: float, period_s: float, s: MapSta
     return i, MapState(0.0, i)
 
 
+def applied_force(current_a: float, p: MainStageMap | TwoStageMap) -> float:
+    """The main-stage force (N) a held current (A) settles to: k_f·deadzone(i), the bench's
+    model of the main-stage fidelity; nan for the two-stage map (its force is the pressures')."""
+    if not isinstance(p, MainStageMap):
+        return math.nan
+    return sign(current_a) * p.k_f * max(abs(current_a) - p.dead_zone_a, 0.0)
+
+
 def two_stage_current(force_n: float, p_l_pa: float, period_s: float, s: MapState,
                       p: TwoStageMap) -> tuple[float, MapState]:
     """PI on p_L* − p_L (Pa) plus overlap compensation, clamped (A); anti-windup by clamping."""

@@ -17,10 +17,13 @@ gives one predict over 2 periods; a repeated sample (same or older timestamp) is
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from filterpy.kalman import KalmanFilter
+
+if TYPE_CHECKING:
+    from valvebench.controller.spool_ekf import SpoolModel
 
 
 class KFState(NamedTuple):
@@ -35,10 +38,13 @@ class KFState(NamedTuple):
 
 
 class EstimatorParams(NamedTuple):
-    """Kalman tuning: acceleration spectral density q (m²/s³), measurement variance R (m²)."""
+    """Kalman tuning: acceleration spectral density q (m²/s³), measurement variance R (m²);
+    ``spool`` set: the spool's extended filter (``controller.spool_ekf``), which keeps q for
+    the centre band."""
 
     q: float
     r_m2: float
+    spool: "SpoolModel | None" = None
 
 
 def measurement_variance(noise_rms_m: float, lsb_m: float) -> float:
@@ -83,7 +89,7 @@ def step(s: KFState, t_s: float, z_m: float, q: float, r_m2: float) -> KFState:
 
 
 class VelocityKF:
-    """Thin stateful wrapper over the scalar functions (what a service would hold)."""
+    """Thin stateful wrapper over the scalar functions (what the loop holds)."""
 
     def __init__(self, q: float, r_m2: float, v_var_m2_s2: float = 1e-4) -> None:
         self.q, self.r, self.v_var = q, r_m2, v_var_m2_s2
@@ -96,6 +102,9 @@ class VelocityKF:
         else:
             self.state = step(self.state, t_s, z_m, self.q, self.r)
         return self.state
+
+    def commanded(self, force_n: float) -> None:
+        """The force of the newest answer (N): not used by this model."""
 
 
 class FilterpyVelocityKF:

@@ -122,6 +122,42 @@ def sliding_radius(p: SlidingPlant, v0: float, pid: PIDParams, est: EstimatorPar
     return spectral_radius(*discretise(*continuous(p, v0), t), pid_controller(pid, est, t, **kw))
 
 
+def ekf_pid_radius(plant: SlidingPlant, model: SlidingPlant, v0: float, pid: PIDParams,
+                   est: EstimatorParams, t: float) -> float:
+    """Closed-loop spectral radius on ``plant`` of ``pid`` on the spool's EKF
+    (:mod:`valvebench.controller.spool_ekf`), linearised: the steady-state Kalman filter of
+    ``model``'s (x, v, z, F_a, w) with the unmodelled force d, noises q_v on v and q_d on d
+    from ``est.spool``; sliding at v0 (m/s), period t (s)."""
+    if est.spool is None:
+        raise ValueError("ekf_pid_radius needs the EKF's parameters (EstimatorParams.spool)")
+    a, b = augmented(model, v0, t)
+    a_c, _ = continuous(model, v0)
+    _, b_d = discretise(a_c, np.eye(4, 1, -1) / model.mass, t)  # d acts as a force on v
+    am = np.block([[a, np.vstack([b_d, [[0.0]]])], [np.zeros((1, 5)), np.ones((1, 1))]])
+    bm = np.vstack([b, [[0.0]]])
+    noise = np.diag([0.0, est.spool.q_v, 0.0, 0.0, 0.0, est.spool.q_d]) * t
+    c = np.eye(1, 6)
+    pe = solve_discrete_are(am.T, c.T, noise, np.array([[est.r_m2]]))
+    gain = pe @ c.T / (pe[0, 0] + est.r_m2)
+    ki = pid.k_p / pid.T_i if math.isfinite(pid.T_i) else 0.0
+    k = np.zeros((1, 6))
+    k[0, :2] = pid.k_p, pid.k_p * pid.T_d  # u = −k·ŝ + ki·I, I_k = I_(k−1) − T·x̂_k
+    at, bt = augmented(plant, v0, t)
+    eye = np.eye(6)
+    ct = np.eye(1, 5)
+    m = np.zeros((12, 12))  # plant (5), estimate (6), ∫x̂ (1)
+    m[:5, :5], m[:5, 5:11], m[:5, 11:] = at, -bt @ k, bt * ki
+    m[5:11, :5] = gain @ ct @ at
+    m[5:11, 5:11] = (eye - gain @ c) @ (am - bm @ k) - gain @ ct @ bt @ k
+    m[5:11, 11:] = (eye - gain @ c) @ bm * ki + gain @ ct @ bt * ki
+    m[11, 5:11] = -t * m[5, 5:11]
+    m[11, :5] = -t * m[5, :5]
+    m[11, 11] = 1.0 - t * m[5, 11]
+    if not ki:  # without an integrator its state stays 0 (not a spurious eigenvalue 1)
+        m = m[:11, :11]
+    return float(max(abs(np.linalg.eigvals(m))))
+
+
 def augmented(p: SlidingPlant, v0: float, t: float) -> tuple[np.ndarray, np.ndarray]:
     """(A, B) of the state (x, v, z, F_a, w) over one period t (s), w the command in flight."""
     ad, bd = discretise(*continuous(p, v0), t)

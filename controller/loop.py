@@ -20,7 +20,8 @@ from valvebench.daq.wire import (AmplifierCommand, BenchSample, BenchStatus, Con
 from valvebench.controller import estimator as kf
 from valvebench.controller.laws import Law
 from valvebench.controller.laws.common import Meas
-from valvebench.controller.actuator import Actuator
+from valvebench.controller.actuator import Actuator, applied_force
+from valvebench.controller.spool_ekf import SpoolEKF
 from valvebench.controller.profiles import Profile
 
 LAW_IDS = {"pid": ControlLaw.PID, "feedforward": ControlLaw.FEEDFORWARD,
@@ -35,6 +36,13 @@ class LoopConfig(NamedTuple):
     estimator: kf.EstimatorParams
     period_s: float  # nominal control period (s)
     lead_s: float  # reference look-ahead for the feed-forward terms (s)
+
+
+def _filter(est: kf.EstimatorParams) -> kf.VelocityKF | SpoolEKF:
+    """The velocity estimator the parameters describe: constant-velocity, or the spool's EKF."""
+    if est.spool is None:
+        return kf.VelocityKF(est.q, est.r_m2)
+    return SpoolEKF(est.spool, est.q, est.r_m2)
 
 
 class ControlLoop:
@@ -53,7 +61,7 @@ class ControlLoop:
     def _restart(self) -> None:
         self._law_state: Any = self.cfg.law.initial
         self._map_state: Any = self.cfg.actuator.initial
-        self._kf: kf.KFState | None = None
+        self._filter = _filter(self.cfg.estimator)
         self._t0_ns: int | None = None
 
     def t_s(self, sample: BenchSample) -> float:
@@ -90,13 +98,13 @@ class ControlLoop:
             self._seq += 1
             return AmplifierCommand(self._seq, sample.seq, time.time_ns(), 0.0, False), None
         x = sample.position_m
-        k = self._kf = (kf.initial_state(t, x, c.estimator.r_m2) if self._kf is None
-                        else kf.step(self._kf, t, x, c.estimator.q, c.estimator.r_m2))
+        k = self._filter.step(t, x)
         xd, vd, ad = c.profile.sample(t)
         meas = Meas(x, k.x, k.v, xd, vd, ad, *c.profile.sample(t + c.lead_s))
         u, self._law_state = c.law.step(t, c.period_s, meas, self._law_state, c.law.params)
         current, self._map_state = c.actuator.step(u, sample.p_l_pa, c.period_s,
                                                    self._map_state, c.actuator.params)
+        self._filter.commanded(applied_force(current, c.actuator.params))
         self._seq += 1
         command = AmplifierCommand(self._seq, sample.seq, time.time_ns(), current, True)
         return command, self._state(sample, k, meas, u, current, time.perf_counter() - started)

@@ -10,7 +10,7 @@ from valvebench.controller.loop import ControlLoop, LoopConfig
 from valvebench.controller.actuator import Actuator
 from valvebench.controller.choices import ALL_LAWS, FIDELITIES
 from valvebench.controller.profiles import Profile, ProfileError, load_profile
-from valvebench.controller.tuning import Tuning, load_tuning, make_law
+from valvebench.controller.tuning import Tuning, TuningError, load_tuning, make_law
 
 
 def profile_path(name_or_path: str) -> Path:
@@ -43,6 +43,10 @@ def make_loop(law: str, profile: Profile, tuning: Tuning | None = None,
     if law not in ALL_LAWS:
         raise ValueError(f"unknown law {law!r}; expected one of {', '.join(ALL_LAWS)}")
     estimator = tuning.identify.estimator if law == "identify" else tuning.estimator
+    if estimator.spool is not None and fidelity != "main_stage":
+        raise TuningError(f"{tuning.source}: [estimator] model = \"lugre\" predicts with the "
+                          f"main-stage actuator's force; the {fidelity} bench's force is its "
+                          "pressure loop's: use the constant-velocity filter there")
     return ControlLoop(LoopConfig(make_law(law, tuning), profile, make_actuator(tuning, fidelity),
                                   estimator, tuning.period_s, tuning.lead_s))
 

@@ -25,6 +25,7 @@ from valvebench.controller.laws import (Law, adaptive, adaptive_law, crossing, f
                                         feedforward_law, identify, identify_law, pid, pid_law)
 from valvebench.controller.laws.common import ConfigError, ModelParams, number, read_toml, table
 from valvebench.controller.laws.friction import Friction, FrictionFileError, load_friction
+from valvebench.controller.spool_ekf import SpoolModel
 
 DEFAULT = PACKAGED["default"]  # the tuning used without --tuning
 
@@ -75,6 +76,36 @@ def _friction(tab: dict, key: str, base: Path, src: str,
     if not isinstance(name, str):
         raise TuningError(f"{src}: key {key!r} must be a path string")
     return override or load_friction(base / name)
+
+
+ESTIMATOR_MODELS = ("constant_velocity", "lugre")
+
+
+def _estimator(tab: dict, src: str, mech: ModelParams, base: Path,
+               friction: Friction | None) -> EstimatorParams:
+    """``[estimator]``: the constant-velocity Kalman filter, with ``model = "lugre"`` the spool's
+    EKF on top (its ``[estimator.lugre]`` table; docs/controller-tuning.md section 16)."""
+    n = lambda k, **kw: number(tab, k, src, **kw)  # noqa: E731
+    est = EstimatorParams(n("q", lo=0), measurement_variance(n("noise_rms_m", lo=0),
+                                                             n("lsb_m", lo=0)))
+    model = tab.get("model", "constant_velocity")
+    if model not in ESTIMATOR_MODELS:
+        raise TuningError(f"{src}: key [estimator].model must be one of {ESTIMATOR_MODELS}, "
+                          f"got {model!r}")
+    if "lugre" not in tab:
+        if model == "lugre":
+            raise TuningError(f"{src}: model = \"lugre\" needs the table [estimator.lugre]")
+        return est
+    lg = table(tab, "lugre", src)
+    m = lambda k, **kw: number(lg, k, src, **kw)  # noqa: E731
+    substeps = m("substeps", lo=1, hi=64)
+    if substeps != int(substeps):
+        raise TuningError(f"{src}: key [estimator.lugre].substeps must be a whole number, "
+                          f"got {substeps!r}")
+    spool = SpoolModel(mech, _friction(lg, "friction_file", base, src, friction),
+                       m("lag_s", lo=0), m("q_v", lo=0), m("q_d", lo=0),
+                       m("centre_band_m", lo=0), int(substeps))
+    return est._replace(spool=spool) if model == "lugre" else est
 
 
 def _adaptive(tab: dict, src: str, common: dict, fr: Friction) -> adaptive.AdaptiveParams:
@@ -257,9 +288,7 @@ def load_tuning(path: str | Path | None = None, friction: Friction | None = None
     doc = _Read(raw)
     try:
         c = _common(doc, src)
-        e = table(doc, "estimator", src)
-        est = EstimatorParams(number(e, "q", src, lo=0), measurement_variance(
-            number(e, "noise_rms_m", src, lo=0), number(e, "lsb_m", src, lo=0)))
+        est = _estimator(table(doc, "estimator", src), src, c["model"], base, friction)
         p_pid = _pid(table(doc, "pid", src), src, c["freeze"])
         ff = table(doc, "feedforward", src)
         fr_ff = _friction(ff, "friction_file", base, src, friction)

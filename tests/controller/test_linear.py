@@ -67,3 +67,23 @@ def test_the_smooth_tunings_pd_holds_the_paper_speeds_on_30_percent_benches():
 
     assert all(worst(t.adaptive.pid, f) < 0.995 for f in (0.7, 1.0, 1.3))
     assert worst(t.adaptive.pid._replace(k_p=1e5), 0.7) > 1.0
+
+
+def test_the_smooth_pd_on_the_spool_ekf_is_stable_on_30_percent_benches(rows):
+    """The same PD on the tuning's EKF option (section 16), its model the nominal bench's, run on the
+    nominal and ±30 % benches: stable up to 2.36 mm/s (largest radius 0.995, +30 %, negative
+    side), and so is the stiffer PD of section 11 (10⁵ N/m, 4 ms) that the constant-velocity
+    filter makes unstable on −30 %."""
+    from valvebench.controller.linear import ekf_pid_radius
+    from valvebench.controller.tuning import load_tuning
+
+    t = load_tuning("smooth", overrides=["estimator.model=lugre"])
+
+    def worst(pid, f):
+        benches = plant_rows(scaled_friction(load_params(), fs=f, fc=f, sigma0=f, sigma1=f,
+                                             sigma2=f))
+        return max(ekf_pid_radius(benches[d], rows[d], v, pid, t.estimator, t.period_s)
+                   for d in rows for v in (0.5e-3, 1e-3, 2.36e-3))
+
+    assert all(worst(t.adaptive.pid, f) < 1.0 for f in (0.7, 1.0, 1.3))
+    assert worst(t.adaptive.pid._replace(k_p=1e5), 0.7) < 1.0

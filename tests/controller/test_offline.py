@@ -1,12 +1,13 @@
 """Closed loop on the simulated bench, through the daq's own frame and command path
 (controller.compare.run_tables): no divergence, the linearised loop's verdict on smoothness
-holds on the nonlinear bench, and issue #14's targets (missed today, marked xfail below).
+holds on the nonlinear bench, and issue #14's targets (those missed today are strict xfails).
 
 Short runs only; the long comparison is ``valvebench simulate`` / bench/controller_study.py.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from concurrent.futures import ProcessPoolExecutor
 
@@ -73,12 +74,16 @@ def test_no_divergence_over_20_seeds_and_four_benches(seeds: range):
         assert all(v == 1.0 for v in r.values()), f"{where}: estimate outside its bounds {r}"
 
 
-# Targets of issue #14, missed today (docs/controller-tuning.md section 11). At 1 kHz with ~2 ms
-# of loop delay every default loop is linearly unstable about sliding (bench/loop_linear.py:
-# spectral radius 1.4-1.9) and sits in a ~140 Hz limit cycle that re-sticks every period;
-# softer, linearly stable loops (``--tuning smooth``, sections 13-14) slide without reversals and
-# cross the preloaded centre without a slip, at 0.38 mm/s of velocity error (target 0.3).
-# strict: when a change meets them, these fail and must be unmarked.
+# Targets of issue #14, missed today (docs/controller-tuning.md section 11). At 1 kHz with ~2 ms of
+# loop delay every default loop is linearly unstable about sliding (bench/loop_linear.py: spectral
+# radius 1.4-1.9) and sits in a ~140 Hz limit cycle that re-sticks every period; softer, linearly
+# stable loops (``--tuning smooth``, sections 13-14) slide without reversals and cross the
+# preloaded centre without a slip, at 0.38 mm/s of velocity error (target 0.3) on the
+# constant-velocity filter; on the spool's EKF (section 16) at 0.10-0.19 mm/s, but with more slips
+# in the drift. strict: when a change meets them, these fail and must be unmarked.
+LUGRE = ("estimator.model=lugre",)
+
+
 def target_missed(test):
     """Strict xfail, in the slow tier (~90 s of simulation for targets known to be missed)."""
     xfail = pytest.mark.xfail(strict=True, reason="#14: chatter at 1 kHz; the smooth law 0.38 mm/s")
@@ -93,6 +98,18 @@ def test_every_law_slides_smoothly(law: str, tuning: str | None):
     most 1 % of the samples against the reference, velocity error RMS at most 0.3 mm/s (the
     smooth tuning meets the first, not the second: 0.38 mm/s at 1 kHz)."""
     m = run_one(Scenario(duration_s=12.0, tuning=tuning), law, 3)
+    assert m["reverse_motion_share"] <= 0.01
+    assert m["sliding_velocity_error_rms_m_s"] <= 0.3e-3
+
+
+@pytest.mark.parametrize("bench", ["nominal", "minus30", "plus30"])
+def test_the_smooth_adaptive_law_on_the_spool_ekf_slides_smoothly(bench: str):
+    """``--tuning smooth --set estimator.model=lugre`` on the nominal and ±30 % benches (12 s,
+    seed 3): at most 1 % of the sliding samples against the reference, velocity error RMS at
+    most 0.3 mm/s (20 seeds × 40 s: 0.09-0.19 mm/s, docs/controller-tuning.md section 16)."""
+    sc = dataclasses.replace(SCENARIOS[bench], duration_s=12.0, tuning="smooth",
+                             tuning_set=LUGRE)
+    m = run_one(sc, "adaptive", 3)
     assert m["reverse_motion_share"] <= 0.01
     assert m["sliding_velocity_error_rms_m_s"] <= 0.3e-3
 
