@@ -23,8 +23,9 @@ Mean: RK4 over ``substeps`` substeps (the spool–bristle mode is at ~3.5·10³ 
 paper's friction, ~0.4 per 0.125 ms substep). Covariance: per substep P ← Φ·P·Φᵀ + Q·h with Φ
 the 4th-order Taylor series of exp(A·h), A the Jacobian at the substep's start. Update: the
 LVDT position, variance R, Joseph form. The kernels are compiled by numba (cached beside this
-file); a sample costs ~55 µs of CPU on this 2-core VM under load, against the constant-velocity
-filter's ~6 µs (docs/controller-tuning.md section 16).
+file, 12 s the first time, 0.35 s from the cache); a sample costs ~21 µs on this 2-core VM idle
+(~55 under load), against the constant-velocity filter's ~4 µs (docs/controller-tuning.md
+section 16).
 """
 
 from __future__ import annotations
