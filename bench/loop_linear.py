@@ -12,7 +12,9 @@ scaled one): a linear bound, not a law the controller has.
 
 The feed-forward and adaptive laws' friction and preload terms are driven by the reference and
 do not enter the linearised loop, so each law's radius is that of its PID ([pid],
-[feedforward.pid], [adaptive.pid]) on the Kalman filter. The paper sine slides at up to
+[feedforward.pid], [adaptive.pid]) on the Kalman filter: the constant-velocity one, or with
+``[estimator] model = "lugre"`` the spool's EKF (controller.linear.ekf_pid_radius, its model the
+packaged, unscaled bench). The paper sine slides at up to
 2.36 mm/s; a slip runs through the faster speeds of the Stribeck slope (up to ~20 mm/s), so a
 loop that is stable there too does not let a perturbation grow into a slip.
 """
@@ -23,8 +25,8 @@ import argparse
 
 from valvebench.controller.choices import LAWS
 from valvebench.controller.cli import add_tuning_arguments, tuning_from
-from valvebench.controller.linear import (StateWeights, open_loop_growth, plant_rows,
-                                          sliding_radius, state_feedback_radius)
+from valvebench.controller.linear import (StateWeights, ekf_pid_radius, open_loop_growth,
+                                          plant_rows, sliding_radius, state_feedback_radius)
 from valvebench.controller.tuning import Tuning
 from valvebench.daq.sim.params import load_params, scaled_friction
 
@@ -56,9 +58,12 @@ def main() -> None:
     if f != 1.0:
         params = scaled_friction(params, fs=f, fc=f, sigma0=f, sigma1=f, sigma2=f)
     t = 1.0 / args.rate_hz if args.rate_hz else tuning.period_s
-    rows = plant_rows(params)
-    print(f"# loop {1 / t:g} Hz, bench friction x{f:g}; spectral radius per speed (mm/s), "
-          "* unstable; open-loop growth rate of the spool's sliding (1/s) in the first lines")
+    rows, design = plant_rows(params), plant_rows(nominal)
+    est = tuning.estimator
+    print(f"# loop {1 / t:g} Hz, bench friction x{f:g}, "
+          f"{'spool EKF' if est.spool else 'constant-velocity filter'}; spectral radius per "
+          "speed (mm/s), * unstable; open-loop growth rate of the spool's sliding (1/s) in the "
+          "first lines")
     for name, row in rows.items():
         print(f"{'growth ' + name:<22}", " ".join(f"{v:>5g}:{open_loop_growth(row, v * 1e-3):+5.0f}"
                                                  for v in SPEEDS_MM_S))
@@ -68,10 +73,10 @@ def main() -> None:
             continue
         pid = law_pid(tuning, law)
         for name, row in rows.items():
-            cells = [sliding_radius(row, v * 1e-3, pid, tuning.estimator, t) for v in SPEEDS_MM_S]
+            cells = [ekf_pid_radius(row, design[name], v * 1e-3, pid, est, t) if est.spool
+                     else sliding_radius(row, v * 1e-3, pid, est, t) for v in SPEEDS_MM_S]
             print_row(f"{law} {name}", cells)
     if args.state_feedback:
-        design = plant_rows(nominal)
         for name, row in rows.items():
             cells = [state_feedback_radius(row, design[name], v * 1e-3, t, StateWeights())
                      for v in SPEEDS_MM_S]
