@@ -67,11 +67,9 @@ def main_stage_current(force_n: float, p_l_pa: float, period_s: float, s: MapSta
     return i, MapState(0.0, i)
 
 
-def applied_force(current_a: float, p: MainStageMap | TwoStageMap) -> float:
+def applied_force(current_a: float, p: MainStageMap) -> float:
     """The main-stage force (N) a held current (A) settles to: k_f·deadzone(i), the bench's
-    model of the main-stage fidelity; nan for the two-stage map (its force is the pressures')."""
-    if not isinstance(p, MainStageMap):
-        return math.nan
+    model of the main-stage fidelity (the inverse of :func:`main_stage_current`)."""
     return sign(current_a) * p.k_f * max(abs(current_a) - p.dead_zone_a, 0.0)
 
 

@@ -103,8 +103,8 @@ class VelocityKF:
             self.state = step(self.state, t_s, z_m, self.q, self.r)
         return self.state
 
-    def commanded(self, force_n: float) -> None:
-        """The force of the newest answer (N): not used by this model."""
+    def commanded(self, current_a: float) -> None:
+        """The current of the newest answer (A): not used by this model."""
 
 
 class FilterpyVelocityKF:

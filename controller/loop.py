@@ -20,7 +20,7 @@ from valvebench.daq.wire import (AmplifierCommand, BenchSample, BenchStatus, Con
 from valvebench.controller import estimator as kf
 from valvebench.controller.laws import Law
 from valvebench.controller.laws.common import Meas
-from valvebench.controller.actuator import Actuator, applied_force
+from valvebench.controller.actuator import Actuator
 from valvebench.controller.spool_ekf import SpoolEKF
 from valvebench.controller.profiles import Profile
 
@@ -38,11 +38,12 @@ class LoopConfig(NamedTuple):
     lead_s: float  # reference look-ahead for the feed-forward terms (s)
 
 
-def _filter(est: kf.EstimatorParams) -> kf.VelocityKF | SpoolEKF:
-    """The velocity estimator the parameters describe: constant-velocity, or the spool's EKF."""
+def _filter(est: kf.EstimatorParams, actuator: Actuator) -> kf.VelocityKF | SpoolEKF:
+    """The velocity estimator the parameters describe: constant-velocity, or the spool's EKF
+    (on the main-stage map's force; ``controller.setup`` refuses it for the two-stage map)."""
     if est.spool is None:
         return kf.VelocityKF(est.q, est.r_m2)
-    return SpoolEKF(est.spool, est.q, est.r_m2)
+    return SpoolEKF(est.spool, est.q, est.r_m2, actuator.params)
 
 
 class ControlLoop:
@@ -61,7 +62,7 @@ class ControlLoop:
     def _restart(self) -> None:
         self._law_state: Any = self.cfg.law.initial
         self._map_state: Any = self.cfg.actuator.initial
-        self._filter = _filter(self.cfg.estimator)
+        self._filter = _filter(self.cfg.estimator, self.cfg.actuator)
         self._t0_ns: int | None = None
 
     def t_s(self, sample: BenchSample) -> float:
@@ -104,7 +105,7 @@ class ControlLoop:
         u, self._law_state = c.law.step(t, c.period_s, meas, self._law_state, c.law.params)
         current, self._map_state = c.actuator.step(u, sample.p_l_pa, c.period_s,
                                                    self._map_state, c.actuator.params)
-        self._filter.commanded(applied_force(current, c.actuator.params))
+        self._filter.commanded(current)
         self._seq += 1
         command = AmplifierCommand(self._seq, sample.seq, time.time_ns(), current, True)
         return command, self._state(sample, k, meas, u, current, time.perf_counter() - started)

@@ -36,6 +36,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from valvebench.controller.actuator import MainStageMap, applied_force
 from valvebench.controller.estimator import KFState
 from valvebench.controller.laws.common import ModelParams
 from valvebench.controller.laws.friction import Friction
@@ -134,10 +135,10 @@ def _transition(a: np.ndarray, h: float) -> np.ndarray:
 
 @njit(cache=True)
 def predict(p: np.ndarray, s: np.ndarray, cov: np.ndarray, dt: float, f0: float,
-            u: float) -> float:
+            u: float, centre: bool) -> float:
     """Propagate s and cov in place over dt (s), the actuator force going from f0 toward the
-    held command u (N); returns the actuator force at the end (N)."""
-    centre = abs(s[X]) < p[BAND]
+    held command u (N), with the centre band's model if ``centre``; returns the actuator force
+    at the end (N)."""
     n = int(p[NSUB])
     h = dt / n
     qc = np.zeros((4, 4))
@@ -169,8 +170,7 @@ def release(p: np.ndarray, s: np.ndarray, cov: np.ndarray, f_a: float) -> None:
     than the Stribeck speed, or whose balance is beyond LuGre's |z| < F_s/σ0, passes the centre
     in a slip, not from a rest: z is kept."""
     x, v, d = s[X], s[V], s[D]
-    k = FS_P if v >= 0.0 else FS_N
-    if abs(v) >= p[k + 2]:
+    if abs(v) >= p[VS_P if v >= 0.0 else VS_N]:
         return
     g, _ = _g_dg(p, v)
     net = f_a - p[KSPR] * x - p[PRELOAD] * (1.0 if x > 0.0 else -1.0) + d
@@ -197,18 +197,19 @@ def _compile(p: np.ndarray) -> None:
     """Run the kernels once on scratch state: numba compiles (or loads its cache) here, when
     the loop is built, not at the first sample, which a daq's watchdog would see as late."""
     s, cov = np.zeros(4), np.eye(4) * 1e-12
-    predict(p, s, cov, 1e-3, 0.0, 0.0)
+    predict(p, s, cov, 1e-3, 0.0, 0.0, False)
     update(p, s, cov, 0.0)
 
 
 class SpoolEKF:
     """The filter between samples: :meth:`step` takes one LVDT sample, as
-    :class:`~valvebench.controller.estimator.VelocityKF` does, :meth:`commanded` the force of
-    each answer."""
+    :class:`~valvebench.controller.estimator.VelocityKF` does, :meth:`commanded` the current
+    of each answer, which ``actuator`` (the main-stage map) turns into its force."""
 
-    def __init__(self, model: SpoolModel, q_centre: float, r_m2: float,
+    def __init__(self, model: SpoolModel, q_centre: float, r_m2: float, actuator: MainStageMap,
                  v_var_m2_s2: float = 1e-6) -> None:
         self.p, self.v_var = parameter_vector(model, q_centre, r_m2), v_var_m2_s2
+        self.actuator = actuator
         self.s = np.zeros(4)
         self.cov = np.zeros((4, 4))
         self.t_s: float | None = None
@@ -230,13 +231,13 @@ class SpoolEKF:
                 release(self.p, self.s, self.cov, self.f_a)
             self._centre = centre
             self.f_a = predict(self.p, self.s, self.cov, t_s - self.t_s, self.f_a,
-                               self._queue[1])
+                               self._queue[1], centre)
             update(self.p, self.s, self.cov, z_m)
             self.t_s = t_s
         c = self.cov
         return KFState(self.t_s, float(self.s[X]), float(self.s[V]), float(c[X, X]),
                        float(c[X, V]), float(c[V, V]))
 
-    def commanded(self, force_n: float) -> None:
-        """The force (N) the command answering the newest sample will apply."""
-        self._queue = [force_n, self._queue[0]]
+    def commanded(self, current_a: float) -> None:
+        """The current (A) of the command answering the newest sample."""
+        self._queue = [applied_force(current_a, self.actuator), self._queue[0]]

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from valvebench.controller.actuator import MapState, applied_force, main_stage_current
+from valvebench.controller.actuator import MapState, main_stage_current
 from valvebench.controller.estimator import VelocityKF
 from valvebench.controller.setup import make_loop
 from valvebench.controller.spool_ekf import SpoolEKF
@@ -28,14 +28,14 @@ def open_loop(duration_s: float = 6.0) -> np.ndarray:
     7 Hz sine on top; stick-slip at up to ~0.1 m/s and stops at the centre."""
     est, cur_map = SMOOTH.estimator, SMOOTH.main_stage_map
     bench = OfflineBench(make_plant(load_params(), seed=3), load_bench_config())
-    ekf, kf = SpoolEKF(est.spool, est.q, est.r_m2), VelocityKF(est.q, est.r_m2)
+    ekf, kf = SpoolEKF(est.spool, est.q, est.r_m2, cur_map), VelocityKF(est.q, est.r_m2)
     rows = []
     for k in range(round(duration_s / 1e-3)):
         sample, truth, t = bench.sample, bench.truth(), k * 1e-3
         a, b = ekf.step(t, sample.position_m), kf.step(t, sample.position_m)
         force = 260.0 * math.sin(math.pi * t) + 40.0 * math.sin(14.0 * math.pi * t)
         current, _ = main_stage_current(force, 0.0, 1e-3, MapState(), cur_map)
-        ekf.commanded(applied_force(current, cur_map))
+        ekf.commanded(current)
         bench.command(AmplifierCommand(k + 1, sample.seq, 0, current, True))
         rows.append((t, truth.position_m, truth.velocity_m_s, a.v, b.v))
     return np.array(rows)
@@ -57,7 +57,7 @@ def test_the_force_model_estimates_the_velocity_far_better_than_constant_velocit
 
 def test_a_repeated_stamp_or_a_nan_sample_leaves_the_estimate_unchanged():
     est = SMOOTH.estimator
-    ekf = SpoolEKF(est.spool, est.q, est.r_m2)
+    ekf = SpoolEKF(est.spool, est.q, est.r_m2, SMOOTH.main_stage_map)
     ekf.step(0.0, 1e-3)
     first = ekf.step(1e-3, 1e-3)
     assert ekf.step(1e-3, 2e-3) == first
