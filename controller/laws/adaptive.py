@@ -162,6 +162,8 @@ def step(t_s: float, period_s: float, m: Meas, st: AdaptiveState,
     w = min(1.0, t_s / p.ramp_s) if p.ramp_s > 0.0 else 1.0
     f_hat = w * (s0 * z0 - s1 * h * z1 + s * vr)
     u = u_fb + mod.F_mk0 * cmd + f_hat
+    if p.crossing is not None:
+        u += crossing.press(t_s, period_s, gov, p.crossing)
     return u, AdaptiveState(m.x_hat, m.v_hat, eps, z0, z1, s0, s1, s, u, held, pre, integral,
                             f_hat, gov)
 

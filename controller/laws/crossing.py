@@ -12,10 +12,11 @@ The governor makes that the plan. The law tracks a *governed* reference x_g(t) =
 
 1. the reference comes to rest ``past_m`` beyond the centre (the spring stops the spool at
    x = 0, and the position feedback keeps it pressed there);
-2. ``flip_s`` into the rest, once the spool estimate is at the centre, the law's preload term
-   flips (the spool is held by the spring); until then the law's friction model takes the
-   bristle the spool arrived with (:func:`rest_bristle`), and at the flip the rest moves
-   to the centre itself;
+2. ``flip_s`` into the rest, once the spool estimate has been at the centre for ``settle_s``,
+   the law's preload term flips (the spool is held by the spring); until then the law's
+   friction model takes the bristle the spool arrived with (:func:`rest_bristle`), a spool
+   short of the centre is pushed onto it (:func:`press`), and at the flip the rest moves to
+   the centre itself;
 3. ``dwell_s`` after the flip the reference's speed ramps back from 0 over ``restart_s``: the spool
    leaves the centre with the friction its model expects, its bristles relaxing as in sliding;
 4. the lag Δ it has built up then decays with time constant ``catch_up_s``, at a speed within
@@ -45,7 +46,9 @@ class CrossingParams(NamedTuple):
     past_m: float = 2e-6  # the rest is this far past the centre until the flip, then at it (m)
     flip_s: float = 2e-3  # the preload term flips no sooner than this after the rest began (s)
     arrive_m: float = 1e-6  # … and once the spool estimate is within this of the centre (m)
+    settle_s: float = 0.0  # … has been for this long (s)
     wait_s: float = 20e-3  # … or this long after the rest began, arrived or not (s)
+    press_n_s: float = 0.0  # from flip_s into the rest until the flip, a push growing at this rate (N/s)
     dwell_s: float = 2e-3  # the reference rests this long after the flip (s)
     restart_s: float = 10e-3  # its speed ramps from 0 back to the profile's over this (s)
     catch_up_s: float = 0.1  # time constant of the lag's decay afterwards (s)
@@ -62,6 +65,7 @@ class CrossingState(NamedTuple):
     direction: float = 0.0  # sign of the crossing's velocity
     t_flip: float = math.inf  # when the flip acts, once decided (s)
     z_m: float = 0.0  # bristle state driven by the spool's estimated velocity v̂ (m)
+    t_arrived: float = math.inf  # since when the spool estimate has been at the centre (s)
 
 
 def _smoothstep_integral(s: float) -> float:
@@ -135,15 +139,19 @@ def plan(t: float, period_s: float, lead_s: float, m: Meas, st: CrossingState,
 def _flip(t: float, period_s: float, m: Meas, st: CrossingState,
           p: CrossingParams) -> CrossingState:
     """The plan with the flip's time decided by this step's command (acting over
-    [t + T, t + 2T]) if it is due: ``flip_s`` into the rest and the spool at the centre, or
-    ``wait_s`` into it."""
+    [t + T, t + 2T]) if it is due: ``flip_s`` into the rest and the spool estimate at the
+    centre for ``settle_s``, or ``wait_s`` into it; a period later if the spool was pressed
+    (the push decays through the actuator lag before the preload steps)."""
     earliest = st.t_stop + p.flip_s
+    at_centre = st.direction * m.x_hat >= -p.arrive_m
+    st = st._replace(t_arrived=(min(st.t_arrived, t) if at_centre else math.inf))
     if t + 2.0 * period_s <= earliest:
         return st
-    arrived = st.direction * m.x_hat >= -p.arrive_m
+    arrived = t - st.t_arrived >= p.settle_s - 1e-9 * period_s
     if not arrived and t + 2.0 * period_s < st.t_stop + p.wait_s:
         return st
-    return st._replace(t_flip=max(earliest, t + period_s))
+    pressed = p.press_n_s > 0.0 and t + period_s > earliest  # the last command pushed
+    return st._replace(t_flip=max(earliest, t + (2.0 if pressed else 1.0) * period_s))
 
 
 def govern(t: float, period_s: float, lead_s: float, m: Meas, st: CrossingState,
@@ -174,6 +182,20 @@ def rest_bristle(t: float, st: CrossingState, p: CrossingParams) -> float | None
     if not resting(t, st, p) or t >= st.t_flip:
         return None
     return st.z_m
+
+
+def press(t: float, period_s: float, st: CrossingState, p: CrossingParams) -> float:
+    """The push (N) toward the centre over the command's period [t + T, t + 2T]: from ``flip_s``
+    into the rest until the flip, growing at ``press_n_s``; 0 otherwise.
+
+    A spool that stops short of the centre is held by its static friction, which exceeds the
+    friction of sliding that the law's model holds by the Stribeck drop (~3 N at 2.4 mm/s);
+    a position gain of 7e4 N/m gives 0.35 N for 5 µm. Pressed, it breaks away and the spring
+    stops it at x = 0; flipped where it stands, the preload's 100 N step launches it.
+    """
+    if not resting(t, st, p) or not math.isinf(st.t_flip):
+        return 0.0
+    return st.direction * p.press_n_s * max(0.0, t + 2.0 * period_s - st.t_stop - p.flip_s)
 
 
 def preload(t: float, period_s: float, st: CrossingState, p: CrossingParams,

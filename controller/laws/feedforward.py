@@ -72,4 +72,6 @@ def step(t_s: float, period_s: float, m: Meas, s: FFState,
     if p.crossing is not None:
         pre, held = crossing.preload(t_s, period_s, gov, p.crossing, (pre, held))
     u = u_fb + p.model.F_mk0 * pre + f_f
+    if p.crossing is not None:
+        u += crossing.press(t_s, period_s, gov, p.crossing)
     return u, FFState(integral, z, held, u, f_f, gov)

@@ -20,17 +20,20 @@ P = crossing.CrossingParams()
 V = -2.356e-3  # the paper sine's speed at its zero crossing (m/s)
 
 
-def drive(x0: float = 30e-6, steps: int = 200, v: float = V, spool: float = 0.0):
+def drive(x0: float = 30e-6, steps: int = 200, v: float = V, spool: float = 0.0,
+          p: crossing.CrossingParams = P, spool_from: tuple[float, float] | None = None):
     """Govern a straight reference x_d = x0 + v·t through zero, the spool estimate held at
-    ``spool``; per step (t, x_d, x_g, v_g, preload factor, state)."""
+    ``spool`` (from time ``spool_from[0]`` on at ``spool_from[1]``); per step (t, x_d, x_g,
+    v_g, preload factor, state, push (N))."""
     st, out = crossing.CrossingState(), []
     for k in range(steps):
         t = k * T
         x = x0 + v * t
-        m = Meas(spool, spool, 0.0, x, v, 0.0, x + v * LEAD, v, 0.0)
-        g, st = crossing.govern(t, T, LEAD, m, st, P, PAPER)
-        pre, _ = crossing.preload(t, T, st, P, (math.copysign(1.0, x + v * 2 * T), 0.0))
-        out.append((t, x, g.x_d, g.v_d, pre, st))
+        at = spool if spool_from is None or t < spool_from[0] else spool_from[1]
+        m = Meas(at, at, 0.0, x, v, 0.0, x + v * LEAD, v, 0.0)
+        g, st = crossing.govern(t, T, LEAD, m, st, p, PAPER)
+        pre, _ = crossing.preload(t, T, st, p, (math.copysign(1.0, x + v * 2 * T), 0.0))
+        out.append((t, x, g.x_d, g.v_d, pre, st, crossing.press(t, T, st, p)))
     return out
 
 
@@ -82,6 +85,38 @@ def test_the_flip_waits_for_a_lagging_spool() -> None:
     flipped = [r for r in run if r[4] != 1.0]
     assert flipped[0][0] + 2 * T > rest_start + P.wait_s
     assert all(r[3] == 0.0 for r in run if rest_start + T < r[0] < rest_start + P.wait_s)
+
+
+def test_a_spool_short_of_the_centre_is_pressed_until_it_arrives() -> None:
+    """``press_n_s``: 3 µm short, the push toward the centre grows from ``flip_s`` into the rest;
+    once the spool is at the centre it ends, and the flip comes a period later than it would
+    unpressed (the actuator lag lets the push decay before the preload steps)."""
+    p = P._replace(press_n_s=1000.0)
+    run = drive(spool=3e-6, p=p)  # never arrives: pressed until wait_s, then flipped
+    rest_start = next(r[5].t_stop for r in run if r[3] == 0.0)
+    pushed = [(r[0], r[6]) for r in run if r[6] != 0.0]
+    assert all(push < 0.0 for _, push in pushed)  # toward the centre, the crossing moving −
+    assert pushed[0][0] + 2 * T > rest_start + p.flip_s
+    assert np.all(np.diff([push for _, push in pushed]) == pytest.approx(-p.press_n_s * T))
+    assert pushed[-1][0] + 2 * T >= rest_start + p.wait_s - T
+    arrive = rest_start + 6e-3
+    run = drive(spool=3e-6, p=p, spool_from=(arrive, 0.0))
+    decided = next(r[0] for r in run if math.isfinite(r[5].t_flip))
+    assert arrive <= decided < arrive + T
+    assert all(r[6] == 0.0 for r in run if r[0] >= decided)
+    assert run[0][5].t_flip == math.inf and next(
+        r[5].t_flip for r in run if r[0] == decided) == pytest.approx(decided + 2 * T)
+
+
+def test_a_spool_has_arrived_once_its_estimate_has_stayed_at_the_centre() -> None:
+    """``settle_s``: an estimate at the centre from 5 ms into the rest on decides the flip
+    ``settle_s`` later, not at once."""
+    p = P._replace(settle_s=2e-3)
+    rest_start = next(r[5].t_stop for r in drive() if r[3] == 0.0)
+    arrive = rest_start + 5e-3
+    run = drive(spool=3e-6, p=p, spool_from=(arrive, 0.0))
+    decided = next(r[0] for r in run if math.isfinite(r[5].t_flip))
+    assert arrive + p.settle_s <= decided + 1e-12 < arrive + p.settle_s + T
 
 
 def test_slow_crossings_and_references_at_rest_are_not_governed() -> None:

@@ -50,13 +50,14 @@ def test_state_feedback_at_2_khz_survives_30_percent_friction_errors(rows):
 
 
 def test_the_smooth_tunings_pd_holds_the_paper_speeds_on_30_percent_benches():
-    """``--tuning smooth`` (docs/controller-tuning.md section 13): its integrator-free PD is
-    stable about sliding up to 2.36 mm/s on the nominal and ±30 % benches; the soft loop of
-    section 11 (10⁵ N/m, 4 ms) is not on −30 %. No integrator: no eigenvalue at 1."""
+    """``--tuning smooth`` (docs/controller-tuning.md section 13) on the constant-velocity
+    filter: its integrator-free PD is stable about sliding up to 2.36 mm/s on the nominal and
+    ±30 % benches; the soft loop of section 11 (10⁵ N/m, 4 ms) is not on −30 %. No
+    integrator: no eigenvalue at 1."""
     from valvebench.controller.linear import sliding_radius
     from valvebench.controller.tuning import load_tuning
 
-    t = load_tuning("smooth")
+    t = load_tuning("smooth", overrides=["estimator.model=constant_velocity"])
     speeds = (0.5e-3, 1e-3, 2.36e-3)
 
     def worst(pid, f):
@@ -70,14 +71,14 @@ def test_the_smooth_tunings_pd_holds_the_paper_speeds_on_30_percent_benches():
 
 
 def test_the_smooth_pd_on_the_spool_ekf_is_stable_on_30_percent_benches(rows):
-    """The same PD on the tuning's EKF option (section 16), its model the nominal bench's, run on the
+    """The same PD on the tuning's EKF (section 16), its model the nominal bench's, run on the
     nominal and ±30 % benches: stable up to 2.36 mm/s (largest radius 0.995, +30 %, negative
     side), and so is the stiffer PD of section 11 (10⁵ N/m, 4 ms) that the constant-velocity
     filter makes unstable on −30 %."""
     from valvebench.controller.linear import ekf_pid_radius
     from valvebench.controller.tuning import load_tuning
 
-    t = load_tuning("smooth", overrides=["estimator.model=lugre"])
+    t = load_tuning("smooth")
 
     def worst(pid, f):
         benches = plant_rows(scaled_friction(load_params(), fs=f, fc=f, sigma0=f, sigma1=f,

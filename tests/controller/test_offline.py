@@ -77,38 +77,35 @@ def test_no_divergence_over_20_seeds_and_four_benches(seeds: range):
 # Targets of issue #14, missed today (docs/controller-tuning.md section 11). At 1 kHz with ~2 ms of
 # loop delay every default loop is linearly unstable about sliding (bench/loop_linear.py: spectral
 # radius 1.4-1.9) and sits in a ~140 Hz limit cycle that re-sticks every period; softer, linearly
-# stable loops (``--tuning smooth``, sections 13-14) slide without reversals and cross the
-# preloaded centre without a slip, at 0.38 mm/s of velocity error (target 0.3) on the
-# constant-velocity filter; on the spool's EKF (section 16) at 0.10-0.19 mm/s, but with more slips
-# in the drift. strict: when a change meets them, these fail and must be unmarked.
-LUGRE = ("estimator.model=lugre",)
+# stable loops (``--tuning smooth``, sections 13-17) slide without reversals and cross the
+# preloaded centre without a slip, at 0.10-0.21 mm/s of velocity error on the spool's EKF
+# (0.38 mm/s on the constant-velocity filter). strict: when a change meets them, these fail and
+# must be unmarked.
 
 
 def target_missed(test):
     """Strict xfail, in the slow tier (~90 s of simulation for targets known to be missed)."""
-    xfail = pytest.mark.xfail(strict=True, reason="#14: chatter at 1 kHz; the smooth law 0.38 mm/s")
+    xfail = pytest.mark.xfail(strict=True, reason="#14: the default loops chatter at 1 kHz")
     return pytest.mark.slow(xfail(test))
 
 
 @target_missed
-@pytest.mark.parametrize("law,tuning", [("pid", None), ("feedforward", None), ("adaptive", None),
-                                        ("adaptive", "smooth")])
-def test_every_law_slides_smoothly(law: str, tuning: str | None):
-    """Sliding (|v_ref| > 1 mm/s, outside the centre band), on the bench's true velocity: at
-    most 1 % of the samples against the reference, velocity error RMS at most 0.3 mm/s (the
-    smooth tuning meets the first, not the second: 0.38 mm/s at 1 kHz)."""
-    m = run_one(Scenario(duration_s=12.0, tuning=tuning), law, 3)
+@pytest.mark.parametrize("law", ["pid", "feedforward", "adaptive"])
+def test_every_law_slides_smoothly(law: str):
+    """The packaged default's laws, sliding (|v_ref| > 1 mm/s, outside the centre band), on
+    the bench's true velocity: at most 1 % of the samples against the reference, velocity
+    error RMS at most 0.3 mm/s (the smooth tuning meets both: the next test)."""
+    m = run_one(Scenario(duration_s=12.0), law, 3)
     assert m["reverse_motion_share"] <= 0.01
     assert m["sliding_velocity_error_rms_m_s"] <= 0.3e-3
 
 
-@pytest.mark.parametrize("bench", ["nominal", "minus30", "plus30"])
-def test_the_smooth_adaptive_law_on_the_spool_ekf_slides_smoothly(bench: str):
-    """``--tuning smooth --set estimator.model=lugre`` on the nominal and ±30 % benches (12 s,
-    seed 3): at most 1 % of the sliding samples against the reference, velocity error RMS at
-    most 0.3 mm/s (20 seeds × 40 s: 0.09-0.19 mm/s, docs/controller-tuning.md section 16)."""
-    sc = dataclasses.replace(SCENARIOS[bench], duration_s=12.0, tuning="smooth",
-                             tuning_set=LUGRE)
+@pytest.mark.parametrize("bench", ["nominal", "drift", "minus30", "plus30"])
+def test_the_smooth_adaptive_law_slides_smoothly(bench: str):
+    """``--tuning smooth`` (the spool's EKF) on the four benches (12 s, seed 3): at most 1 % of
+    the sliding samples against the reference, velocity error RMS at most 0.3 mm/s (20 seeds ×
+    40 s: 0.09-0.21 mm/s, docs/controller-tuning.md sections 16-17)."""
+    sc = dataclasses.replace(SCENARIOS[bench], duration_s=12.0, tuning="smooth")
     m = run_one(sc, "adaptive", 3)
     assert m["reverse_motion_share"] <= 0.01
     assert m["sliding_velocity_error_rms_m_s"] <= 0.3e-3

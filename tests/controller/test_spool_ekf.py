@@ -65,9 +65,11 @@ def test_a_repeated_stamp_or_a_nan_sample_leaves_the_estimate_unchanged():
     assert ekf.step(2e-3, 1e-3).t_s == 2e-3
 
 
-def test_the_ekf_is_the_smooth_tunings_option_and_needs_its_table():
+def test_the_ekf_is_the_smooth_tunings_estimator_and_needs_its_table():
     assert SMOOTH.estimator.spool is not None
-    assert load_tuning("smooth").estimator.spool is None  # constant-velocity by default
+    assert load_tuning("smooth").estimator.spool == SMOOTH.estimator.spool  # its default
+    cv = load_tuning("smooth", overrides=["estimator.model=constant_velocity"])
+    assert cv.estimator.spool is None and cv.estimator.q == SMOOTH.estimator.q
     with pytest.raises(TuningError, match=r"\[estimator.lugre\]"):
         load_tuning(overrides=["estimator.model=lugre"])  # the packaged default has no model
 
