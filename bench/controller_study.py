@@ -9,6 +9,8 @@ command path), as ``valvebench simulate`` runs it, one table per bench scenario.
 
 Drift: bench F_s, F_c +30 % over 10..15 s, adaptive estimates start 30 % low, feed-forward
 keeps the identified values. ±30 %: every friction parameter but v_s scaled.
+With a tuning on the spool's EKF (``--tuning smooth``), the two-stage bench runs on the
+constant-velocity filter: the EKF predicts the main stage's force, not a pressure loop's.
 ``--loop-rate-hz`` samples and controls at another rate than the bench config's 1 kHz (the bench
 integrating at 10x it), the gains unchanged: what the loop delay costs (docs/controller-tuning.md
 section 9).
@@ -22,7 +24,7 @@ import platform
 import time
 
 from valvebench.analysis.comparison import format_table
-from valvebench.controller.cli import add_tuning_arguments
+from valvebench.controller.cli import add_tuning_arguments, tuning_from
 from valvebench.controller.compare import Scenario, compare
 from valvebench.controller.choices import LAWS
 
@@ -50,14 +52,18 @@ def main() -> None:
           f" x {args.duration:g} s, paper sine "
           f"with random phase, {args.loop_rate_hz or 1000:g} Hz loop, 1 µm LVDT noise"
           + "".join(f", --set {a}" for a in args.set))
+    ekf = tuning_from(args).estimator.spool is not None
     for name in args.scenarios:
         t0 = time.perf_counter()
         seeds = tuple(range(args.first_seed, args.first_seed + args.seeds))
+        sets, note = tuple(args.set), ""
+        if name == "two_stage" and ekf:  # the spool EKF predicts the main stage's force only
+            sets, note = sets + ("estimator.model=constant_velocity",), ", constant-velocity filter"
         sc = Scenario(laws=tuple(args.laws), seeds=seeds, duration_s=args.duration,
-                      tuning=args.tuning, tuning_set=tuple(args.set), friction=args.friction,
+                      tuning=args.tuning, tuning_set=sets, friction=args.friction,
                       loop_rate_hz=args.loop_rate_hz, **SCENARIOS[name])
         result = compare(sc)
-        print(f"\n## {name} ({time.perf_counter() - t0:.0f} s)")
+        print(f"\n## {name} ({time.perf_counter() - t0:.0f} s{note})")
         print(format_table(result))
         if name == "drift" and {"feedforward", "adaptive"} <= set(args.laws):
             ratio = result["feedforward"]["error_max_abs_m"] / result["adaptive"]["error_max_abs_m"]

@@ -46,7 +46,8 @@ def make_loop(law: str, profile: Profile, tuning: Tuning | None = None,
     if estimator.spool is not None and fidelity != "main_stage":
         raise TuningError(f"{tuning.source}: [estimator] model = \"lugre\" predicts with the "
                           f"main-stage actuator's force; the {fidelity} bench's force is its "
-                          "pressure loop's: use the constant-velocity filter there")
+                          "pressure loop's: use the constant-velocity filter there "
+                          "(--set estimator.model=constant_velocity)")
     return ControlLoop(LoopConfig(make_law(law, tuning), profile, make_actuator(tuning, fidelity),
                                   estimator, tuning.period_s, tuning.lead_s))
 
