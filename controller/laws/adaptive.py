@@ -151,8 +151,10 @@ def step(t_s: float, period_s: float, m: Meas, st: AdaptiveState,
                  else (st.s0, st.s1, st.s))
     pre, held = preload_sign(m, st.preload, p.lead_s, p.preload_delay_s, period_s,
                              p.preload_margin_m, p.preload_ramp_m)
+    push = 0.0
     if p.crossing is not None:
         pre, held = crossing.preload(t_s, period_s, gov, p.crossing, (pre, held))
+        push = crossing.press(t_s, period_s, gov, p.crossing)
     cmd = pre + preload_lead(pre, st.pre_f, p.preload_lag_s, period_s)
     mod, integral = p.model, st.integral
     if p.pid is None:
@@ -161,9 +163,7 @@ def step(t_s: float, period_s: float, m: Meas, st: AdaptiveState,
         u_fb, integral = pid_with_model(t_s, period_s, m, integral, p.pid, mod)
     w = min(1.0, t_s / p.ramp_s) if p.ramp_s > 0.0 else 1.0
     f_hat = w * (s0 * z0 - s1 * h * z1 + s * vr)
-    u = u_fb + mod.F_mk0 * cmd + f_hat
-    if p.crossing is not None:
-        u += crossing.press(t_s, period_s, gov, p.crossing)
+    u = u_fb + mod.F_mk0 * cmd + f_hat + push
     return u, AdaptiveState(m.x_hat, m.v_hat, eps, z0, z1, s0, s1, s, u, held, pre, integral,
                             f_hat, gov)
 
