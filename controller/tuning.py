@@ -319,13 +319,19 @@ def load_tuning(path: str | Path | None = None, friction: Friction | None = None
 
 
 def at_loop_rate(tuning: Tuning, rate_hz: float) -> Tuning:
-    """``tuning`` run at another loop rate (Hz): period 1/rate, and the reference lead kept at
-    the same number of periods (docs/controller-tuning.md section 9); gains unchanged."""
+    """``tuning`` run at another loop rate (Hz): period 1/rate, the reference lead (section 9)
+    and the crossing plan's command-counted times (:func:`crossing.at_period`, section 18) kept
+    at the same number of periods; gains unchanged (docs/controller-tuning.md)."""
     period = 1.0 / rate_hz
-    lead = tuning.lead_s / tuning.period_s * period
+    scale = period / tuning.period_s
+    lead = tuning.lead_s * scale
+
+    def plan(p: crossing.CrossingParams | None) -> crossing.CrossingParams | None:
+        return None if p is None else crossing.at_period(p, scale)
+    ff, ad = tuning.feedforward, tuning.adaptive
     return tuning._replace(period_s=period, lead_s=lead,
-                           feedforward=tuning.feedforward._replace(lead_s=lead),
-                           adaptive=tuning.adaptive._replace(lead_s=lead))
+                           feedforward=ff._replace(lead_s=lead, crossing=plan(ff.crossing)),
+                           adaptive=ad._replace(lead_s=lead, crossing=plan(ad.crossing)))
 
 
 def make_law(name: str, tuning: Tuning) -> Law:

@@ -68,6 +68,15 @@ class CrossingState(NamedTuple):
     t_arrived: float = math.inf  # since when the spool estimate has been at the centre (s)
 
 
+def at_period(p: CrossingParams, scale: float) -> CrossingParams:
+    """The plan for a loop period ``scale`` times the one it was tuned at: the times that count
+    commands in flight and estimates (``flip_s``, ``settle_s``, ``dwell_s``) scale with the
+    period; those of the spool (``wait_s``, ``restart_s``, ``catch_up_s``) do not
+    (docs/controller-tuning.md section 18: at 2 kHz the halved rest takes 11-13 µm off 15-16)."""
+    return p._replace(flip_s=p.flip_s * scale, settle_s=p.settle_s * scale,
+                      dwell_s=p.dwell_s * scale)
+
+
 def _smoothstep_integral(s: float) -> float:
     """∫₀ˢ of the quintic smoothstep 10u³ − 15u⁴ + 6u⁵ (:func:`~.profiles.smoothstep`)."""
     return s**4 * (2.5 - 3.0 * s + s * s)

@@ -13,7 +13,7 @@ from valvebench.controller.compare import Scenario, run_one, run_tables
 from valvebench.controller.laws import crossing
 from valvebench.controller.laws.common import Meas
 from valvebench.controller.laws.friction import PAPER
-from valvebench.controller.tuning import TuningError, load_tuning
+from valvebench.controller.tuning import TuningError, at_loop_rate, load_tuning
 
 T, LEAD = 1e-3, 1.5e-3
 P = crossing.CrossingParams()
@@ -175,6 +175,32 @@ def test_the_spool_crosses_the_preloaded_centre_without_a_slip(law: str) -> None
         assert e <= 25e-6, (law, seed, e)
         assert reverse <= 0.01, (law, seed, reverse)
         assert v <= 1.5 * 2.356e-3, (law, seed, v)
+
+
+def test_at_another_loop_rate_the_plan_counts_the_same_periods() -> None:
+    """controller.tuning.at_loop_rate: the rest's command-counted times (flip, settle, dwell)
+    scale with the period, the spool's (wait, restart, catch-up) and the press rate do not;
+    at the tuning's own rate nothing changes."""
+    smooth = load_tuning("smooth")
+    assert at_loop_rate(smooth, 1000.0) == smooth
+    for law in ("adaptive", "feedforward"):
+        p, fast = getattr(smooth, law).crossing, getattr(at_loop_rate(smooth, 2000.0), law).crossing
+        assert (fast.flip_s, fast.settle_s, fast.dwell_s) == (p.flip_s / 2, p.settle_s / 2,
+                                                              p.dwell_s / 2)
+        assert fast._replace(flip_s=p.flip_s, settle_s=p.settle_s, dwell_s=p.dwell_s) == p
+    assert at_loop_rate(load_tuning(), 2000.0).adaptive.crossing is None
+
+
+@pytest.mark.timeout(300)
+def test_at_2_khz_the_shorter_rest_keeps_the_crossing_within_12_5_um() -> None:
+    """The smooth adaptive law at 2 kHz, seeds 0 and 3, 8 s: every crossing after the settling
+    window within 12.5 µm (10.1 and 11.4 µm; with the 1 kHz rest's 2 ms: 13.5 and 15.1),
+    reverse motion at most 1 % (docs/controller-tuning.md section 18)."""
+    for seed in (0, 3):
+        sc = Scenario(duration_s=8.0, tuning="smooth", loop_rate_hz=2000.0)
+        e, reverse, _ = crossing_error("adaptive", seed, sc)
+        assert e <= 12.5e-6, (seed, e)
+        assert reverse <= 0.01, (seed, reverse)
 
 
 @pytest.mark.slow
