@@ -72,7 +72,7 @@ def at_period(p: CrossingParams, scale: float) -> CrossingParams:
     """The plan for a loop period ``scale`` times the one it was tuned at: the times that count
     commands in flight and estimates (``flip_s``, ``settle_s``, ``dwell_s``) scale with the
     period; those of the spool (``wait_s``, ``restart_s``, ``catch_up_s``) do not
-    (docs/controller-tuning.md section 18: at 2 kHz the halved rest takes 11-13 µm off 15-16)."""
+    (docs/controller-tuning.md section 18: at 2 kHz, halved, 11.1-12.7 µm instead of 14.6-16.4)."""
     return p._replace(flip_s=p.flip_s * scale, settle_s=p.settle_s * scale,
                       dwell_s=p.dwell_s * scale)
 
