@@ -325,13 +325,11 @@ def at_loop_rate(tuning: Tuning, rate_hz: float) -> Tuning:
     period = 1.0 / rate_hz
     scale = period / tuning.period_s
     lead = tuning.lead_s * scale
-
-    def plan(p: crossing.CrossingParams | None) -> crossing.CrossingParams | None:
-        return None if p is None else crossing.at_period(p, scale)
     ff, ad = tuning.feedforward, tuning.adaptive
-    return tuning._replace(period_s=period, lead_s=lead,
-                           feedforward=ff._replace(lead_s=lead, crossing=plan(ff.crossing)),
-                           adaptive=ad._replace(lead_s=lead, crossing=plan(ad.crossing)))
+    return tuning._replace(
+        period_s=period, lead_s=lead,
+        feedforward=ff._replace(lead_s=lead, crossing=crossing.at_period(ff.crossing, scale)),
+        adaptive=ad._replace(lead_s=lead, crossing=crossing.at_period(ad.crossing, scale)))
 
 
 def make_law(name: str, tuning: Tuning) -> Law:

@@ -151,10 +151,7 @@ def step(t_s: float, period_s: float, m: Meas, st: AdaptiveState,
                  else (st.s0, st.s1, st.s))
     pre, held = preload_sign(m, st.preload, p.lead_s, p.preload_delay_s, period_s,
                              p.preload_margin_m, p.preload_ramp_m)
-    push = 0.0
-    if p.crossing is not None:
-        pre, held = crossing.preload(t_s, period_s, gov, p.crossing, (pre, held))
-        push = crossing.press(t_s, period_s, gov, p.crossing)
+    pre, held, push = crossing.preload_and_press(t_s, period_s, gov, p.crossing, (pre, held))
     cmd = pre + preload_lead(pre, st.pre_f, p.preload_lag_s, period_s)
     mod, integral = p.model, st.integral
     if p.pid is None:

@@ -68,11 +68,13 @@ class CrossingState(NamedTuple):
     t_arrived: float = math.inf  # since when the spool estimate has been at the centre (s)
 
 
-def at_period(p: CrossingParams, scale: float) -> CrossingParams:
-    """The plan for a loop period ``scale`` times the one it was tuned at: the times that count
-    commands in flight and estimates (``flip_s``, ``settle_s``, ``dwell_s``) scale with the
-    period; those of the spool (``wait_s``, ``restart_s``, ``catch_up_s``) do not
+def at_period(p: CrossingParams | None, scale: float) -> CrossingParams | None:
+    """The plan (None: no plan) for a loop period ``scale`` times the one it was tuned at: the
+    times that count commands in flight and estimates (``flip_s``, ``settle_s``, ``dwell_s``)
+    scale with the period; those of the spool (``wait_s``, ``restart_s``, ``catch_up_s``) do not
     (docs/controller-tuning.md section 18: at 2 kHz, halved, 11.1-12.7 µm instead of 14.6-16.4)."""
+    if p is None:
+        return None
     return p._replace(flip_s=p.flip_s * scale, settle_s=p.settle_s * scale,
                       dwell_s=p.dwell_s * scale)
 
@@ -205,6 +207,15 @@ def press(t: float, period_s: float, st: CrossingState, p: CrossingParams) -> fl
     if not resting(t, st, p) or not math.isinf(st.t_flip):
         return 0.0
     return st.direction * p.press_n_s * max(0.0, t + 2.0 * period_s - st.t_stop - p.flip_s)
+
+
+def preload_and_press(t: float, period_s: float, st: CrossingState, p: CrossingParams | None,
+                      own: tuple[float, float]) -> tuple[float, float, float]:
+    """(preload factor, held sign, push (N)) over the command's period: :func:`preload` and
+    :func:`press` of the plan ``p``, or ``own`` and no push without one."""
+    if p is None:
+        return own[0], own[1], 0.0
+    return (*preload(t, period_s, st, p, own), press(t, period_s, st, p))
 
 
 def preload(t: float, period_s: float, st: CrossingState, p: CrossingParams,

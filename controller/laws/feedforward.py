@@ -69,9 +69,6 @@ def step(t_s: float, period_s: float, m: Meas, s: FFState,
     f_f, z = lugre_ff(s.z if rest is None else rest, m.v_ahead, p.friction, p.v_eps, period_s)
     pre, held = preload_sign(m, s.preload, p.lead_s, p.preload_delay_s, period_s,
                              p.preload_margin_m, p.preload_ramp_m)
-    push = 0.0
-    if p.crossing is not None:
-        pre, held = crossing.preload(t_s, period_s, gov, p.crossing, (pre, held))
-        push = crossing.press(t_s, period_s, gov, p.crossing)
+    pre, held, push = crossing.preload_and_press(t_s, period_s, gov, p.crossing, (pre, held))
     u = u_fb + p.model.F_mk0 * pre + f_f + push
     return u, FFState(integral, z, held, u, f_f, gov)
