@@ -13,6 +13,7 @@ from valvebench.analysis.comparison import aggregate, format_table
 from valvebench.analysis.report import write_report
 from valvebench.analysis.report_text import verdict_lines
 from valvebench.analysis.report_pdf import pdf_beside
+from valvebench.controller.choices import DEFAULT_PROFILE, DEFAULT_TUNING
 
 
 def report(folder: Path, live: dict[str, dict | None], args: argparse.Namespace) -> str:
@@ -26,8 +27,11 @@ def report(folder: Path, live: dict[str, dict | None], args: argparse.Namespace)
     for r in result.results:
         if r.ok:
             per_law.setdefault(r.metrics["law"], []).append(r.metrics)
-    lines = [f"Paper scenario (sine 7.5 mm, 20 s period), {args.mode}, seed {args.seed}, "
-             f"{args.duration:.0f} s per controller; figures from the recorded archives:", ""]
+    scenario = ("Paper scenario (sine 7.5 mm, 20 s period)" if args.profile == DEFAULT_PROFILE
+                else f"Profile {args.profile}")
+    lines = [f"{scenario}, tuning {args.tuning or DEFAULT_TUNING}, {args.mode}, seed "
+             f"{args.seed}, {args.duration:.0f} s per controller; figures from the recorded "
+             "archives:", ""]
     order = [x.strip() for x in args.laws.split(",")]
     table = {law: aggregate(per_law[law]) for law in sorted(per_law, key=_rank(order))}
     lines.append(format_table(table) if table else "no run could be analysed")

@@ -9,8 +9,9 @@ command path), as ``valvebench simulate`` runs it, one table per bench scenario.
 
 Drift: bench F_s, F_c +30 % over 10..15 s, adaptive estimates start 30 % low, feed-forward
 keeps the identified values. ±30 %: every friction parameter but v_s scaled.
-With a tuning on the spool's EKF (``--tuning smooth``), the two-stage bench runs on the
-constant-velocity filter: the EKF predicts the main stage's force, not a pressure loop's.
+With a tuning on the spool's EKF (the default, ``smooth``), the two-stage bench runs on the
+constant-velocity filter (``controller.setup.make_loop``): the EKF predicts the main stage's
+force, not a pressure loop's.
 ``--loop-rate-hz`` samples and controls at another rate than the bench config's 1 kHz (the bench
 integrating at 10x it), the gains unchanged: what the loop delay costs (docs/controller-tuning.md
 section 9).
@@ -56,11 +57,9 @@ def main() -> None:
     for name in args.scenarios:
         t0 = time.perf_counter()
         seeds = tuple(range(args.first_seed, args.first_seed + args.seeds))
-        sets, note = tuple(args.set), ""
-        if name == "two_stage" and ekf:  # the spool EKF predicts the main stage's force only
-            sets, note = sets + ("estimator.model=constant_velocity",), ", constant-velocity filter"
+        note = ", constant-velocity filter" if name == "two_stage" and ekf else ""
         sc = Scenario(laws=tuple(args.laws), seeds=seeds, duration_s=args.duration,
-                      tuning=args.tuning, tuning_set=sets, friction=args.friction,
+                      tuning=args.tuning, tuning_set=tuple(args.set), friction=args.friction,
                       loop_rate_hz=args.loop_rate_hz, **SCENARIOS[name])
         result = compare(sc)
         print(f"\n## {name} ({time.perf_counter() - t0:.0f} s{note})")

@@ -11,8 +11,10 @@ from __future__ import annotations
 from pathlib import Path
 
 _HERE = Path(__file__).parent
-#: packaged tunings by name: the default and the smooth adaptive law (controller-tuning.md 13)
-PACKAGED = {"default": _HERE / "tuning.toml", "smooth": _HERE / "tuning_smooth.toml"}
+#: packaged tunings by name: the stiff loops of the first studies (tuning.toml, which chatter
+#: while they slide) and the smooth loops laid over them (docs/controller-tuning.md 13-19)
+PACKAGED = {"stiff": _HERE / "tuning.toml", "smooth": _HERE / "tuning_smooth.toml"}
+DEFAULT_TUNING = "smooth"  # without --tuning (docs/controller-tuning.md section 19)
 LAWS = ("pid", "feedforward", "adaptive")  # the controller comparison
 ALL_LAWS = (*LAWS, "identify")  # + the PID that runs the friction identification
 FIDELITIES = ("main_stage", "two_stage")  # the bench fidelity, selects the actuator map

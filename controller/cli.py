@@ -16,7 +16,8 @@ from valvebench.daq.service_cli import add_bench_arguments
 from valvebench.daq.shutdown import stop_on_signals
 from valvebench.daq.zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, open_session, zenoh_config
 
-from valvebench.controller.choices import ALL_LAWS, DEFAULT_PROFILE, FIDELITIES, PACKAGED
+from valvebench.controller.choices import (ALL_LAWS, DEFAULT_PROFILE, DEFAULT_TUNING, FIDELITIES,
+                                          PACKAGED)
 
 if TYPE_CHECKING:  # annotations only: the functions import what they use (scipy, cantools)
     from valvebench.daq.service import DaqService
@@ -61,7 +62,7 @@ def add_tuning_arguments(p: argparse.ArgumentParser) -> None:
     """--tuning, --friction and --set: what :func:`tuning_from` reads."""
     p.add_argument("--tuning", metavar="FILE.toml|NAME",
                    help="controller tuning: a file or a packaged name, "
-                        f"{' or '.join(PACKAGED)} (default: default)")
+                        f"{' or '.join(PACKAGED)} (default: {DEFAULT_TUNING})")
     p.add_argument("--friction", metavar="FILE.toml",
                    help="friction parameters (identification output) for feed-forward and as "
                         "the adaptive law's start")
@@ -132,6 +133,9 @@ def run_controller(args: argparse.Namespace) -> int:
             if daq is not None:
                 daq.close()
         counters = ctl.counters()
+    if ctl.loop.failure:  # ctl.loop: a daq restart gives the service a fresh loop
+        log.error(ctl.loop.failure, extra=counters)
+        return 1
     log.info("controller stopped", extra=counters)
     return 0
 

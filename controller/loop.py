@@ -6,6 +6,8 @@ whose status shows the amplifier enabled; the Kalman filter predicts over the ac
 between bench stamps. Until then (the daq is not armed yet) the loop answers with a zero
 command and does not run its profile; if enable drops during the run (watchdog trip, operator
 disarm) the run is interrupted and starts again from t = 0 once the bench is enabled again.
+A command that comes out non-finite (an estimate or a law state gone NaN) is never sent: the
+loop releases the bench instead and says why in :attr:`ControlLoop.failure`.
 """
 
 from __future__ import annotations
@@ -29,6 +31,10 @@ LAW_IDS = {"pid": ControlLaw.PID, "feedforward": ControlLaw.FEEDFORWARD,
 _NAN = math.nan
 
 
+class LoopFailure(ArithmeticError):
+    """The loop released the bench because its command came out non-finite."""
+
+
 class LoopConfig(NamedTuple):
     law: Law
     profile: Profile
@@ -40,7 +46,8 @@ class LoopConfig(NamedTuple):
 
 def _filter(est: kf.EstimatorParams, actuator: Actuator) -> kf.VelocityKF | SpoolEKF:
     """The velocity estimator the parameters describe: constant-velocity, or the spool's EKF
-    (on the main-stage map's force; ``controller.setup`` refuses it for the two-stage map)."""
+    (on the main-stage map's force; ``controller.setup`` picks the former for the PID and for
+    the two-stage map)."""
     if est.spool is None:
         return kf.VelocityKF(est.q, est.r_m2)
     return SpoolEKF(est.spool, est.q, est.r_m2, actuator.params)
@@ -57,6 +64,7 @@ class ControlLoop:
         self.repeated = 0  # samples seen twice or out of order (not answered)
         self.interruptions = 0  # runs cut short by enable dropping
         self._released = False
+        self.failure: str | None = None  # why the loop released the bench early, if it did
         self._restart()
 
     def _restart(self) -> None:
@@ -105,10 +113,20 @@ class ControlLoop:
         u, self._law_state = c.law.step(t, c.period_s, meas, self._law_state, c.law.params)
         current, self._map_state = c.actuator.step(u, sample.p_l_pa, c.period_s,
                                                    self._map_state, c.actuator.params)
+        if not math.isfinite(current):
+            return self._fail(sample, t, f"x̂ {k.x:.6g} m, v̂ {k.v:.6g} m/s, force {u:.6g} N")
         self._filter.commanded(current)
         self._seq += 1
         command = AmplifierCommand(self._seq, sample.seq, time.time_ns(), current, True)
         return command, self._state(sample, k, meas, u, current, time.perf_counter() - started)
+
+    def _fail(self, sample: BenchSample, t_s: float, what: str) -> tuple[AmplifierCommand, None]:
+        """Release the bench (0 A, amplifier disabled) instead of a non-finite command."""
+        self.failure = (f"{self.cfg.law.name}: non-finite command for sample {sample.seq} "
+                        f"(t = {t_s:.4f} s; {what}); the bench was released")
+        self._released = True
+        self._seq += 1
+        return AmplifierCommand(self._seq, sample.seq, time.time_ns(), 0.0, False), None
 
     def _state(self, sample: BenchSample, k: kf.KFState, m: Meas, u: float, current: float,
                cost_s: float) -> ControllerState:

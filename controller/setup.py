@@ -10,7 +10,7 @@ from valvebench.controller.loop import ControlLoop, LoopConfig
 from valvebench.controller.actuator import Actuator
 from valvebench.controller.choices import ALL_LAWS, FIDELITIES
 from valvebench.controller.profiles import Profile, ProfileError, load_profile
-from valvebench.controller.tuning import Tuning, TuningError, load_tuning, make_law
+from valvebench.controller.tuning import Tuning, load_tuning, make_law
 
 
 def profile_path(name_or_path: str) -> Path:
@@ -38,16 +38,20 @@ def make_actuator(tuning: Tuning, fidelity: str) -> Actuator:
 
 def make_loop(law: str, profile: Profile, tuning: Tuning | None = None,
               fidelity: str = "main_stage") -> ControlLoop:
-    """A fresh loop for ``law`` (``pid``, ``feedforward``, ``adaptive`` or ``identify``)."""
+    """A fresh loop for ``law`` (``pid``, ``feedforward``, ``adaptive`` or ``identify``).
+
+    The spool's EKF (``[estimator] model = "lugre"``) filters only for the laws that carry the
+    friction model it predicts with, on the main-stage bench. The PID baseline, which has none,
+    filters with the constant-velocity filter of the same tuning: on the EKF a bench whose
+    friction is off the model's fooled it (a slip the model held stuck; a ±3 mm limit cycle,
+    docs/controller-tuning.md section 19). A two-stage bench's force is its pressure loop's,
+    not the main-stage map's that the EKF predicts with."""
     tuning = tuning or load_tuning()
     if law not in ALL_LAWS:
         raise ValueError(f"unknown law {law!r}; expected one of {', '.join(ALL_LAWS)}")
     estimator = tuning.identify.estimator if law == "identify" else tuning.estimator
-    if estimator.spool is not None and fidelity != "main_stage":
-        raise TuningError(f"{tuning.source}: [estimator] model = \"lugre\" predicts with the "
-                          f"main-stage actuator's force; the {fidelity} bench's force is its "
-                          "pressure loop's: use the constant-velocity filter there "
-                          "(--set estimator.model=constant_velocity)")
+    if law == "pid" or fidelity != "main_stage":
+        estimator = estimator._replace(spool=None)  # see the docstring
     return ControlLoop(LoopConfig(make_law(law, tuning), profile, make_actuator(tuning, fidelity),
                                   estimator, tuning.period_s, tuning.lead_s))
 

@@ -15,7 +15,7 @@ from valvebench.daq.sim.api import Plant
 from valvebench.daq.sim.offline import OfflineBench
 from valvebench.daq.wire import COMMAND, SAMPLE, STATE, TRUTH, BenchKeys, Codec
 
-from valvebench.controller.loop import ControlLoop
+from valvebench.controller.loop import ControlLoop, LoopFailure
 
 
 @dataclass
@@ -50,6 +50,8 @@ def run_offline(loop: ControlLoop, plant: Plant, bench_cfg: BenchConfig,
         if state is not None:
             states.append(state)
         bench.command(command)
+    if loop.failure:
+        raise LoopFailure(loop.failure)
     return RunTables(_frame(samples, SAMPLE), _frame(states, STATE), _frame(commands, COMMAND),
                      _frame(truths, TRUTH))
 

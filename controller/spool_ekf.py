@@ -20,12 +20,14 @@ the |v|·z/g term), and 0.5 µm of z is 1.5 N of friction at the exit: the spool
 exit z is set from the forces on the spool (:func:`release`).
 
 Mean: RK4 over ``substeps`` substeps (the spool–bristle mode is at ~3.5·10³ rad/s with the
-paper's friction, ~0.4 per 0.125 ms substep). Covariance: per substep P ← Φ·P·Φᵀ + Q·h with Φ
-the 4th-order Taylor series of exp(A·h), A the Jacobian at the substep's start. Update: the
-LVDT position, variance R, Joseph form. The kernels are compiled by numba (cached beside this
-file, 12 s the first time, 0.35 s from the cache); a sample costs ~21 µs on this 2-core VM idle
-(~55 under load), against the constant-velocity filter's ~4 µs (docs/controller-tuning.md
-section 16).
+paper's friction, ~0.4 per 0.125 ms substep). The bristle's own rate |v|/g(v) grows with the
+speed (3·10⁴ /s at 1 m/s, where a stiff loop saturated on a 3 mm step takes the spool): a
+substep is split so that each part stays within 0.5 of it, else RK4 diverged to NaN there.
+Covariance: per substep P ← Φ·P·Φᵀ + Q·h with Φ the 4th-order Taylor series of exp(A·h), A the
+Jacobian at the substep's start. Update: the LVDT position, variance R, Joseph form. The
+kernels are compiled by numba (cached beside this file, 12 s the first time, 0.35 s from the
+cache); a sample costs ~21 µs on this 2-core VM idle (~55 under load), against the
+constant-velocity filter's ~4 µs (docs/controller-tuning.md section 16).
 """
 
 from __future__ import annotations
@@ -47,6 +49,8 @@ MASS, KSPR, PRELOAD, LAG, QV, QD, QC, BAND, R, NSUB = range(9, 19)
 N_PARAMS = 19
 X, V, Z, D = range(4)
 EXIT_FORCE_N = 0.2  # N: the friction's uncertainty at the centre band's exit (release)
+BRISTLE_STEP = 0.5  # |v|/g(v)·h of one RK4 step at most (predict)
+MAX_SPLIT = 256  # parts of one substep at most: |v| up to ~40 m/s with the paper's friction
 
 
 class SpoolModel(NamedTuple):
@@ -140,25 +144,45 @@ def predict(p: np.ndarray, s: np.ndarray, cov: np.ndarray, dt: float, f0: float,
     held command u (N), with the centre band's model if ``centre``; returns the actuator force
     at the end (N)."""
     n = int(p[NSUB])
-    h = dt / n
+    h_nominal = dt / n
     qc = np.zeros((4, 4))
     qc[V, V] = p[QC] if centre else p[QV]
     qc[D, D] = p[QD]
-    decay = math.exp(-h / p[LAG]) if p[LAG] > 0.0 else 0.0
-    decay_half = math.exp(-0.5 * h / p[LAG]) if p[LAG] > 0.0 else 0.0
     f = f0
     for _ in range(n):
-        phi = _transition(_jacobian(p, s, centre), h)
-        cov[:, :] = phi @ cov @ phi.T + qc * h
-        f_mid = u + (f - u) * decay_half
-        f_end = u + (f - u) * decay
-        k1 = _rates(p, s, f, centre)
-        k2 = _rates(p, s + 0.5 * h * k1, f_mid, centre)
-        k3 = _rates(p, s + 0.5 * h * k2, f_mid, centre)
-        k4 = _rates(p, s + h * k3, f_end, centre)
-        s += h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        f = f_end
+        split = 1 if centre else _split(p, s[V], h_nominal)
+        for _ in range(split):
+            f = _substep(p, s, cov, qc, h_nominal / split, f, u, centre)
     return f
+
+
+@njit(cache=True)
+def _split(p: np.ndarray, v: float, h: float) -> int:
+    """Parts of a substep h (s) that keep the bristle's rate |v|/g(v) times each part within
+    ``BRISTLE_STEP`` (RK4 and the 4th-order transition are stable to 2.8): more than one only
+    above ~0.16 m/s with the paper's friction, as when a stiff loop saturates on a step."""
+    g, _ = _g_dg(p, v)
+    parts = abs(v) / g * h / BRISTLE_STEP
+    if not parts < MAX_SPLIT:  # also a non-finite v: one part, the state is lost anyway
+        return MAX_SPLIT if math.isfinite(parts) else 1
+    return max(1, int(math.ceil(parts)))
+
+
+@njit(cache=True)
+def _substep(p: np.ndarray, s: np.ndarray, cov: np.ndarray, qc: np.ndarray, h: float,
+             f: float, u: float, centre: bool) -> float:
+    """One RK4 step of s and one of cov over h (s), in place; the actuator force at its end."""
+    lag = p[LAG]
+    f_mid = u + (f - u) * (math.exp(-0.5 * h / lag) if lag > 0.0 else 0.0)
+    f_end = u + (f - u) * (math.exp(-h / lag) if lag > 0.0 else 0.0)
+    phi = _transition(_jacobian(p, s, centre), h)
+    cov[:, :] = phi @ cov @ phi.T + qc * h
+    k1 = _rates(p, s, f, centre)
+    k2 = _rates(p, s + 0.5 * h * k1, f_mid, centre)
+    k3 = _rates(p, s + 0.5 * h * k2, f_mid, centre)
+    k4 = _rates(p, s + h * k3, f_end, centre)
+    s += h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return f_end
 
 
 def release(p: np.ndarray, s: np.ndarray, cov: np.ndarray, f_a: float) -> None:

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from valvebench.controller import actuator as act
-from valvebench.controller.choices import ALL_LAWS, PACKAGED
+from valvebench.controller.choices import ALL_LAWS, DEFAULT_TUNING, PACKAGED
 from valvebench.controller.estimator import EstimatorParams, measurement_variance
 from valvebench.controller.laws import (Law, adaptive, adaptive_law, crossing, feedforward,
                                         feedforward_law, identify, identify_law, pid, pid_law)
@@ -27,7 +27,7 @@ from valvebench.controller.laws.common import ConfigError, ModelParams, number, 
 from valvebench.controller.laws.friction import Friction, FrictionFileError, load_friction
 from valvebench.controller.spool_ekf import SpoolModel
 
-DEFAULT = PACKAGED["default"]  # the tuning used without --tuning
+DEFAULT = PACKAGED[DEFAULT_TUNING]  # the tuning used without --tuning
 
 
 class TuningError(ConfigError):
@@ -270,8 +270,9 @@ def _read_layered(path: Path) -> tuple[dict[str, Any], Path | None]:
     base = tuning_path(parent, path.parent)
     under = _anchored(read_toml(base, TuningError), base.parent)
     if "base" in under:
-        raise TuningError(f"{path}: its base {str(base)!r} has a 'base' of its own "
-                          "(one level only)")
+        raise TuningError(f"{path}: its base {str(base)!r} has a 'base' of its own (one "
+                          f"level only): start from a copy of {base.name}, which keeps its "
+                          f"base {under['base']!r}")
     return _merged(under, raw), base
 
 

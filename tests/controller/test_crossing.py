@@ -127,13 +127,13 @@ def test_slow_crossings_and_references_at_rest_are_not_governed() -> None:
 
 def test_a_crossing_table_that_waits_less_than_its_earliest_flip_is_refused(tmp_path) -> None:
     f = tmp_path / "t.toml"
-    f.write_text('base = "default"\n[adaptive.crossing]\nflip_s = 5e-3\nwait_s = 4e-3\n')
+    f.write_text('base = "stiff"\n[adaptive.crossing]\nflip_s = 5e-3\nwait_s = 4e-3\n')
     with pytest.raises(TuningError, match=r"'adaptive.crossing.wait_s'.*'adaptive.crossing.flip_s'"):
         load_tuning(str(f))
-    f.write_text('base = "default"\n[feedforward.crossing]\npast_m = -1e-6\n')
+    f.write_text('base = "stiff"\n[feedforward.crossing]\npast_m = -1e-6\n')
     with pytest.raises(TuningError, match=r"key 'feedforward.crossing.past_m' = -1e-06 outside"):
         load_tuning(str(f))
-    f.write_text('base = "default"\n[adaptive.crossing]\ndwel_s = 4e-3\n')
+    f.write_text('base = "stiff"\n[adaptive.crossing]\ndwel_s = 4e-3\n')
     with pytest.raises(TuningError, match="adaptive.crossing.dwel_s"):
         load_tuning(str(f))
 
@@ -141,7 +141,7 @@ def test_a_crossing_table_that_waits_less_than_its_earliest_flip_is_refused(tmp_
 def test_the_smooth_tuning_governs_both_model_based_laws() -> None:
     smooth = load_tuning("smooth")
     assert smooth.adaptive.crossing is not None and smooth.feedforward.crossing is not None
-    assert load_tuning().adaptive.crossing is None  # the default law keeps the paper's rule
+    assert load_tuning("stiff").adaptive.crossing is None  # the stiff law keeps the paper's rule
 
 
 def crossing_error(law: str, seed: int, scenario: Scenario) -> tuple[float, float, float]:
@@ -188,7 +188,7 @@ def test_at_another_loop_rate_the_plan_counts_the_same_periods() -> None:
         assert (fast.flip_s, fast.settle_s, fast.dwell_s) == (p.flip_s / 2, p.settle_s / 2,
                                                               p.dwell_s / 2)
         assert fast._replace(flip_s=p.flip_s, settle_s=p.settle_s, dwell_s=p.dwell_s) == p
-    assert at_loop_rate(load_tuning(), 2000.0).adaptive.crossing is None
+    assert at_loop_rate(load_tuning("stiff"), 2000.0).adaptive.crossing is None
 
 
 @pytest.mark.timeout(300)

@@ -11,7 +11,7 @@ from valvebench.controller.laws.friction import PAPER, FrictionFileError, g, loa
 from valvebench.controller.tuning import load_tuning, make_law
 
 T = 1e-3
-TUNING = load_tuning()
+TUNING = load_tuning("stiff")  # the file these tests edit; the default lays smooth over it
 FRICTION_PAPER = TUNING.source.replace("tuning.toml", "friction_paper.toml")
 
 
@@ -150,15 +150,16 @@ def test_friction_file_round_trip_and_errors(tmp_path) -> None:
 
 
 def test_tuning_errors_name_file_and_key(tmp_path) -> None:
-    from valvebench.controller.tuning import DEFAULT, TuningError
-    text = DEFAULT.read_text().replace("gamma0 = 0.03", "gamma0 = -1.0")
+    from valvebench.controller.tuning import PACKAGED, TuningError
+    STIFF = PACKAGED["stiff"]
+    text = STIFF.read_text().replace("gamma0 = 0.03", "gamma0 = -1.0")
     bad = tmp_path / "tuning.toml"
     bad.write_text(text)
     (tmp_path / "friction_paper.toml").write_text(
-        (DEFAULT.parent / "friction_paper.toml").read_text())
+        (STIFF.parent / "friction_paper.toml").read_text())
     with pytest.raises(TuningError, match=r"tuning\.toml.*'gamma0'"):
         load_tuning(bad)
-    misspelt = re.sub(r"(?m)^(\[adaptive\.pid\].*)$", r"\1\nT_j = 0.1", DEFAULT.read_text())
+    misspelt = re.sub(r"(?m)^(\[adaptive\.pid\].*)$", r"\1\nT_j = 0.1", STIFF.read_text())
     bad.write_text(misspelt)  # T_i misspelt: refused, not left at the default
     with pytest.raises(TuningError, match=r"tuning\.toml: unknown key\(s\) \['adaptive\.pid\.T_j'\]"):
         load_tuning(bad)
@@ -241,8 +242,8 @@ def test_identify_feedforward_adds_the_reference_driven_lugre_model_and_nothing_
 
 def test_tuning_overrides_replace_values_and_are_checked_like_the_file() -> None:
     from valvebench.controller.tuning import TuningError
-    t = load_tuning(overrides=["feedforward.pid.k_p=5e5", "estimator.q = 1e-3",
-                               "adaptive.ramp_s=0"])
+    t = load_tuning("stiff", overrides=["feedforward.pid.k_p=5e5", "estimator.q = 1e-3",
+                                        "adaptive.ramp_s=0"])
     assert (t.feedforward.pid.k_p, t.estimator.q, t.adaptive.ramp_s) == (5e5, 1e-3, 0.0)
     assert t.pid == TUNING.pid and t.adaptive.pid == TUNING.adaptive.pid
     assert t.source == TUNING.source  # the file's path: the recorder attaches that file
@@ -272,7 +273,8 @@ def test_adaptive_feedback_form_is_chosen_by_key() -> None:
     from valvebench.controller.tuning import TuningError
     assert TUNING.adaptive.pid is not None  # packaged: the feed-forward baseline's PID
     assert load_tuning(overrides=["adaptive.feedback=paper"]).adaptive.pid is None
-    assert load_tuning(overrides=['adaptive.feedback="pid"']).adaptive.pid == TUNING.adaptive.pid
+    assert load_tuning("stiff", overrides=['adaptive.feedback="pid"']).adaptive.pid \
+        == TUNING.adaptive.pid
     with pytest.raises(TuningError, match=r"'feedback' must be \"pid\" or \"paper\", got 'pd'"):
         load_tuning(overrides=["adaptive.feedback=pd"])
     with pytest.raises(TuningError, match=r"unknown key\(s\) \['adaptive\.pid\.T_j'\]"):
@@ -286,7 +288,7 @@ def test_run_descriptor_names_the_tuning_file_and_its_overrides_apart() -> None:
 
     from valvebench.controller.cli import run_descriptor
     from valvebench.daq.config import BenchConfig
-    t = load_tuning(overrides=["pid.k_p=5e5"])
+    t = load_tuning("stiff", overrides=["pid.k_p=5e5"])
     args = argparse.Namespace(law="pid", profile="paper_sine", seed=0, duration=None,
                               fidelity="main_stage", friction=None)
     d = run_descriptor(args, t, BenchConfig(unit_under_test="PV-250 s/n 7", operator="ana"))
@@ -299,25 +301,26 @@ def test_run_descriptor_names_the_tuning_file_and_its_overrides_apart() -> None:
 
 
 def test_a_tuning_with_a_base_changes_only_what_it_states(tmp_path) -> None:
-    """``base = "default"``: the variant's keys laid over the packaged file, its relative
+    """``base = "stiff"``: the variant's keys laid over the packaged file, its relative
     friction files still the base's; ``--tuning NAME`` finds packaged variants."""
     from valvebench.controller.tuning import DEFAULT, PACKAGED, TuningError
     variant = tmp_path / "lab.toml"
-    variant.write_text('base = "default"\n[adaptive.pid]\nk_p = 3e5\nT_i = inf\n')
+    variant.write_text('base = "stiff"\n[adaptive.pid]\nk_p = 3e5\nT_i = inf\n')
     t = load_tuning(variant)
     assert (t.adaptive.pid.k_p, t.adaptive.pid.T_i) == (3e5, math.inf)
     assert t.adaptive.pid.T_d == TUNING.adaptive.pid.T_d and t.pid == TUNING.pid
     assert t.adaptive.friction == TUNING.adaptive.friction  # the base's friction_paper.toml
-    assert (t.source, t.base_source) == (str(variant), str(DEFAULT))
+    assert (t.source, t.base_source) == (str(variant), str(PACKAGED["stiff"]))
     smooth = load_tuning("smooth")
-    assert smooth.source == str(PACKAGED["smooth"]) and smooth.adaptive.track_band_m_s > 0
+    assert smooth.source == str(PACKAGED["smooth"]) == str(DEFAULT) == load_tuning().source
+    assert smooth.adaptive.track_band_m_s > 0
     (tmp_path / "nested.toml").write_text('base = "lab.toml"\n')
     with pytest.raises(TuningError, match="has a 'base' of its own"):
         load_tuning(tmp_path / "nested.toml")
     with pytest.raises(TuningError, match=r"'smoth': no such file or packaged tuning \(packaged: "
-                                          r"default, smooth\)"):
+                                          r"stiff, smooth\)"):
         load_tuning("smoth")
-    (tmp_path / "typo.toml").write_text('base = "default"\n[adaptive]\ngama0 = 0\n')
+    (tmp_path / "typo.toml").write_text('base = "stiff"\n[adaptive]\ngama0 = 0\n')
     with pytest.raises(TuningError, match=r"unknown key\(s\) \['adaptive\.gama0'\]"):
         load_tuning(tmp_path / "typo.toml")
 

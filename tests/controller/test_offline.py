@@ -17,8 +17,8 @@ import pytest
 from valvebench.controller.compare import Scenario, run_one, run_tables
 from valvebench.controller.tuning import at_loop_rate, load_tuning
 
-TUNING = load_tuning()
-SMOOTH = load_tuning("smooth")
+TUNING = load_tuning()  # the default: smooth
+STIFF = load_tuning("stiff")
 SCENARIOS = {
     "nominal": Scenario(duration_s=6.0),
     "drift": Scenario(duration_s=6.0, drift=(1.3, 2.0, 4.0), start_scale=0.7),
@@ -61,8 +61,10 @@ CASES = [(law, scn) for law in ("pid", "adaptive") for scn in SCENARIOS] + \
 @pytest.mark.parametrize("seeds", SEED_GROUPS)
 def test_no_divergence_over_20_seeds_and_four_benches(seeds: range):
     """Bounded command, error and estimates for every law, bench and seed (6 s: a reversal or
-    a zero crossing in each, random phase). Fixed feed-forward on the −30 % bench is left out:
-    it over-compensates into a limit cycle at the end stops for some phases (see the README)."""
+    a zero crossing in each, random phase), on the default tuning. Fixed feed-forward on the
+    −30 % bench is left out: its friction is 43 % high there; on the stiff loops it
+    over-compensated into a limit cycle at the end stops, on the default's it slips by up to
+    0.7 mm (20 seeds × 40 s, docs/controller-tuning.md section 19)."""
     jobs = [(law, scn, seed) for law, scn in CASES for seed in seeds]
     with ProcessPoolExecutor(2) as pool:
         results = list(pool.map(extremes, jobs, chunksize=4))
@@ -74,27 +76,30 @@ def test_no_divergence_over_20_seeds_and_four_benches(seeds: range):
         assert all(v == 1.0 for v in r.values()), f"{where}: estimate outside its bounds {r}"
 
 
-# Targets of issue #14, missed today (docs/controller-tuning.md section 11). At 1 kHz with ~2 ms of
-# loop delay every default loop is linearly unstable about sliding (bench/loop_linear.py: spectral
-# radius 1.4-1.9) and sits in a ~140 Hz limit cycle that re-sticks every period; softer, linearly
-# stable loops (``--tuning smooth``, sections 13-17) slide without reversals and cross the
-# preloaded centre without a slip, at 0.10-0.21 mm/s of velocity error on the spool's EKF
-# (0.38 mm/s on the constant-velocity filter). strict: when a change meets them, these fail and
-# must be unmarked.
+# Targets of issue #14. The stiff loops of the first studies (``--tuning stiff``) are linearly
+# unstable about sliding at 1 kHz with ~2 ms of loop delay (bench/loop_linear.py: spectral radius
+# 1.4-1.9) and sit in a ~140 Hz limit cycle; the default (smooth) loops are stable, slide without
+# reversals and cross the preloaded centre without a slip (docs/controller-tuning.md sections
+# 13-19). The PID has no friction model and stick-slips at any stable gain (section 11): its
+# smoothness is a strict xfail, as is the drift target below. strict: when a change meets them,
+# these fail and must be unmarked.
 
 
-def target_missed(test):
+def target_missed(reason: str):
     """Strict xfail, in the slow tier (~90 s of simulation for targets known to be missed)."""
-    xfail = pytest.mark.xfail(strict=True, reason="#14: the default loops chatter at 1 kHz")
-    return pytest.mark.slow(xfail(test))
+    return pytest.mark.xfail(strict=True, reason=f"#14: {reason}")
 
 
-@target_missed
-@pytest.mark.parametrize("law", ["pid", "feedforward", "adaptive"])
+NO_FRICTION_MODEL = target_missed("no friction model: the PID stick-slips at any stable gain")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("law", [pytest.param("pid", marks=NO_FRICTION_MODEL),
+                                 "feedforward", "adaptive"])
 def test_every_law_slides_smoothly(law: str):
-    """The packaged default's laws, sliding (|v_ref| > 1 mm/s, outside the centre band), on
-    the bench's true velocity: at most 1 % of the samples against the reference, velocity
-    error RMS at most 0.3 mm/s (the smooth tuning meets both: the next test)."""
+    """The default tuning's laws, sliding (|v_ref| > 1 mm/s, outside the centre band), on the
+    bench's true velocity (12 s, seed 3): at most 1 % of the samples against the reference,
+    velocity error RMS at most 0.3 mm/s."""
     m = run_one(Scenario(duration_s=12.0), law, 3)
     assert m["reverse_motion_share"] <= 0.01
     assert m["sliding_velocity_error_rms_m_s"] <= 0.3e-3
@@ -111,7 +116,8 @@ def test_the_smooth_adaptive_law_slides_smoothly(bench: str):
     assert m["sliding_velocity_error_rms_m_s"] <= 0.3e-3
 
 
-@target_missed
+@pytest.mark.slow
+@target_missed("the drift's own lag: 32-40 µm through it (docs/controller-tuning.md 17)")
 def test_adaptive_beats_feedforward_under_drift():
     """Bench F_s, F_c +30 % over 10..15 s; feed-forward keeps the identified values, the
     adaptive estimates start 30 % low. 3 seeds x 20 s: within 25 µm, 1.5x better."""
@@ -135,7 +141,7 @@ def test_smooth_adaptive_estimate_converges_and_stays_off_its_bounds(start: floa
     t = run_tables(sc, "adaptive", 1)
     m = run_metrics(run_tables_to_signals(t.state, t.sample, t.truth), sc.options)
     s0 = t.state["sigma0_hat_n_m"].to_numpy()
-    lo, hi = (b * start for b in SMOOTH.adaptive.s0_bounds)
+    lo, hi = (b * start for b in TUNING.adaptive.s0_bounds)
     assert abs(m["sigma0_hat_ratio"] - 1.0) < 0.03
     assert lo * 1.05 < s0.min() and s0.max() < hi * 0.95
     assert m["friction_estimate_error_rms_n"] <= 10.0
@@ -154,21 +160,22 @@ def test_smooth_adaptive_estimate_follows_a_drift():
 
 
 def test_linear_stability_predicts_the_simulated_smoothness():
-    """controller.linear against the nonlinear bench: the default feed-forward loop (10^6 N/m,
+    """controller.linear against the nonlinear bench: the stiff feed-forward loop (10^6 N/m,
     spectral radius > 1 about sliding at the paper sine's speeds) chatters, a soft one
-    (10^5 N/m, T_d = 4 ms, radius < 1) slides; 12 s, seed 3, true velocity."""
+    (10^5 N/m, T_d = 4 ms, radius < 1) slides; 12 s, seed 3, true velocity, both on the
+    constant-velocity filter of ``--tuning stiff``."""
     from valvebench.controller.linear import plant_rows, sliding_radius
     from valvebench.daq.sim.params import load_params
 
     soft = ("feedforward.pid.k_p=1e5", "feedforward.pid.T_d=4e-3")
     rows = plant_rows(load_params()).values()
-    soft_pid = TUNING.feedforward.pid._replace(k_p=1e5, T_d=4e-3)
-    for pid, expect_stable in ((TUNING.feedforward.pid, False), (soft_pid, True)):
-        radius = max(sliding_radius(row, v, pid, TUNING.estimator, TUNING.period_s)
+    stiff_pid = STIFF.feedforward.pid
+    for pid, expect_stable in ((stiff_pid, False), (stiff_pid._replace(k_p=1e5, T_d=4e-3), True)):
+        radius = max(sliding_radius(row, v, pid, STIFF.estimator, STIFF.period_s)
                      for row in rows for v in (1e-3, 2.36e-3))
         assert (radius < 1.0) == expect_stable
-    stiff = run_one(Scenario(duration_s=12.0), "feedforward", 3)
-    smooth = run_one(Scenario(duration_s=12.0, tuning_set=soft), "feedforward", 3)
+    stiff = run_one(Scenario(duration_s=12.0, tuning="stiff"), "feedforward", 3)
+    smooth = run_one(Scenario(duration_s=12.0, tuning="stiff", tuning_set=soft), "feedforward", 3)
     assert stiff["reverse_motion_share"] > 0.2 and stiff["chatter_freq_hz"] > 100.0
     assert smooth["reverse_motion_share"] < 0.01
     assert smooth["chatter_rms_m"] < 0.5 * stiff["chatter_rms_m"]

@@ -71,7 +71,7 @@ def test_the_ekf_is_the_smooth_tunings_estimator_and_needs_its_table():
     cv = load_tuning("smooth", overrides=["estimator.model=constant_velocity"])
     assert cv.estimator.spool is None and cv.estimator.q == SMOOTH.estimator.q
     with pytest.raises(TuningError, match=r"\[estimator.lugre\]"):
-        load_tuning(overrides=["estimator.model=lugre"])  # the packaged default has no model
+        load_tuning("stiff", overrides=["estimator.model=lugre"])  # the stiff file has none
 
 
 @pytest.mark.parametrize("assignment,message", [
@@ -86,9 +86,60 @@ def test_bad_estimator_settings_are_refused_by_name(assignment: str, message: st
         load_tuning("smooth", overrides=["estimator.model=lugre", assignment])
 
 
-def test_the_ekf_is_refused_on_the_two_stage_bench():
-    """Its force is the main-stage actuator's; the two-stage bench's is its pressure loop's."""
+def test_the_ekf_filters_for_the_friction_model_laws_on_the_main_stage_only():
+    """The EKF's force is the main-stage actuator's (the two-stage bench's is its pressure
+    loop's), and its friction model is the laws' (the PID has none: on the EKF a bench off the
+    model fooled it, docs/controller-tuning.md section 19); elsewhere the loop filters as
+    ``--set estimator.model=constant_velocity`` does."""
     from valvebench.controller.setup import load_named_profile
 
-    with pytest.raises(TuningError, match="two_stage"):
-        make_loop("adaptive", load_named_profile("paper_sine"), SMOOTH, fidelity="two_stage")
+    profile = load_named_profile("paper_sine")
+    cv = load_tuning("smooth", overrides=["estimator.model=constant_velocity"])
+    assert cv.estimator.spool is None
+    for law in ("pid", "feedforward", "adaptive"):
+        assert make_loop(law, profile, SMOOTH, fidelity="two_stage").cfg.estimator == cv.estimator
+    assert make_loop("pid", profile, SMOOTH).cfg.estimator == cv.estimator
+    for law in ("feedforward", "adaptive"):
+        assert make_loop(law, profile, SMOOTH).cfg.estimator == SMOOTH.estimator
+
+
+def test_the_ekf_follows_a_stiff_loop_saturated_on_a_step(tmp_path):
+    """The stiff PID (10⁶ N/m) on a 3 mm step that rises in 1 ms asks 3000 N: the current
+    saturates and the spool bangs at up to ~1.4 m/s, where the bristle's rate |v|/g is ~3·10⁴ /s.
+    RK4 on the fixed 0.125 ms substeps diverged to NaN there (a remote PID run that started with
+    the spool 3 mm off, when the PID still filtered with the EKF); split, the EKF fed that run's
+    samples and commands stays finite and follows no worse than the loop's own filter."""
+    from valvebench.controller.setup import load_named_profile
+    from valvebench.controller.simulate import run_offline
+
+    step = tmp_path / "step.toml"
+    step.write_text('[profile]\nkind = "steps"\nlevels = [[0.05, 3.0e-3], [0.25, 0.0]]\n'
+                    "rise_s = 1.0e-3\nduration_s = 0.4\n")
+    loop = make_loop("pid", load_named_profile(str(step)), load_tuning("stiff"))
+    t = run_offline(loop, make_plant(load_params(), seed=0), load_bench_config())
+    truth = t.truth.set_index("stamp_ns")["position_m"]
+    assert truth.diff().abs().max() > 1e-3  # over 1 m/s: the regime that diverged
+    est = SMOOTH.estimator
+    ekf = SpoolEKF(est.spool, est.q, est.r_m2, SMOOTH.main_stage_map)
+    current = t.command.set_index("sample_seq")["current_a"]
+    x_hat = []
+    for sample in t.sample.itertuples():
+        x_hat.append(ekf.step(sample.stamp_ns * 1e-9, float(sample.position_m)).x)
+        ekf.commanded(float(current[sample.seq]))
+    x = truth.reindex(t.sample["stamp_ns"]).to_numpy()
+    loop_err = np.abs(t.state["x_hat_m"].to_numpy()
+                      - truth.reindex(t.state["stamp_ns"]).to_numpy()).max()
+    assert np.isfinite(x_hat).all() and np.abs(np.array(x_hat) - x).max() <= loop_err
+
+
+def test_the_pid_on_a_bench_off_the_model_stays_bounded():
+    """The −30 % bench (every friction parameter 0.7×), PID, seed 7, 2.5 s. In the ramp-in the
+    spool slips at 40 mm/s where the EKF's nominal model holds it stuck; the EKF trusted its
+    model (x̂ 1 mm off the LVDT), and the PID on it fell into a ±3 mm limit cycle at 2.5 A. The
+    PID has no friction model and now filters without one (docs/controller-tuning.md 19)."""
+    from valvebench.controller.compare import Scenario, run_tables
+
+    t = run_tables(Scenario(duration_s=2.5, friction_scale=0.7), "pid", 7)
+    x = t.truth.set_index("stamp_ns")["position_m"].reindex(t.state["stamp_ns"]).to_numpy()
+    assert np.abs(x - t.state["x_ref_m"].to_numpy()).max() < 0.2e-3
+    assert np.abs(t.state["x_hat_m"].to_numpy() - x).max() < 50e-6
