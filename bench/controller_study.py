@@ -9,7 +9,8 @@ command path), as ``valvebench simulate`` runs it, one table per bench scenario.
 
 Drift: bench F_s, F_c +30 % over 10..15 s, adaptive estimates start 30 % low, feed-forward
 keeps the identified values. ±30 %: every friction parameter but v_s scaled.
-With a tuning on the spool's EKF (the default, ``smooth``), the two-stage bench runs on the
+Without ``--tuning`` the two-stage bench runs the stiff tuning
+(``controller.choices.default_tuning``), and with a tuning on the spool's EKF the
 constant-velocity filter (``controller.setup.make_loop``): the EKF predicts the main stage's
 force, not a pressure loop's.
 ``--loop-rate-hz`` samples and controls at another rate than the bench config's 1 kHz (the bench
@@ -25,9 +26,9 @@ import platform
 import time
 
 from valvebench.analysis.comparison import format_table
-from valvebench.controller.cli import add_tuning_arguments, tuning_from
+from valvebench.controller.cli import add_tuning_arguments
 from valvebench.controller.compare import Scenario, compare
-from valvebench.controller.choices import LAWS
+from valvebench.controller.choices import LAWS, default_tuning
 
 SCENARIOS = {
     "nominal": {},
@@ -53,11 +54,11 @@ def main() -> None:
           f" x {args.duration:g} s, paper sine "
           f"with random phase, {args.loop_rate_hz or 1000:g} Hz loop, 1 µm LVDT noise"
           + "".join(f", --set {a}" for a in args.set))
-    ekf = tuning_from(args).estimator.spool is not None
     for name in args.scenarios:
         t0 = time.perf_counter()
         seeds = tuple(range(args.first_seed, args.first_seed + args.seeds))
-        note = ", constant-velocity filter" if name == "two_stage" and ekf else ""
+        fidelity = SCENARIOS[name].get("fidelity", "main_stage")
+        note = f", tuning {args.tuning or default_tuning(fidelity)}"
         sc = Scenario(laws=tuple(args.laws), seeds=seeds, duration_s=args.duration,
                       tuning=args.tuning, tuning_set=tuple(args.set), friction=args.friction,
                       loop_rate_hz=args.loop_rate_hz, **SCENARIOS[name])

@@ -19,3 +19,10 @@ LAWS = ("pid", "feedforward", "adaptive")  # the controller comparison
 ALL_LAWS = (*LAWS, "identify")  # + the PID that runs the friction identification
 FIDELITIES = ("main_stage", "two_stage")  # the bench fidelity, selects the actuator map
 DEFAULT_PROFILE = "paper_sine_random_phase"
+
+
+def default_tuning(fidelity: str = "main_stage") -> str:
+    """The packaged tuning used without --tuning on a bench of this fidelity: the smooth loops
+    were designed on the main-stage bench; behind the two-stage bench's pressure loop they are
+    not stable (0.67-0.75 mm, docs/controller-tuning.md section 19), the stiff ones are."""
+    return DEFAULT_TUNING if fidelity == "main_stage" else "stiff"

@@ -17,7 +17,7 @@ from valvebench.daq.shutdown import stop_on_signals
 from valvebench.daq.zconf import EMBEDDED_ENDPOINT, add_zenoh_arguments, open_session, zenoh_config
 
 from valvebench.controller.choices import (ALL_LAWS, DEFAULT_PROFILE, DEFAULT_TUNING, FIDELITIES,
-                                          PACKAGED)
+                                          PACKAGED, default_tuning)
 
 if TYPE_CHECKING:  # annotations only: the functions import what they use (scipy, cantools)
     from valvebench.daq.service import DaqService
@@ -62,7 +62,8 @@ def add_tuning_arguments(p: argparse.ArgumentParser) -> None:
     """--tuning, --friction and --set: what :func:`tuning_from` reads."""
     p.add_argument("--tuning", metavar="FILE.toml|NAME",
                    help="controller tuning: a file or a packaged name, "
-                        f"{' or '.join(PACKAGED)} (default: {DEFAULT_TUNING})")
+                        f"{' or '.join(PACKAGED)} (default: {DEFAULT_TUNING}; on the two-stage "
+                        f"bench {default_tuning('two_stage')})")
     p.add_argument("--friction", metavar="FILE.toml",
                    help="friction parameters (identification output) for feed-forward and as "
                         "the adaptive law's start")
@@ -84,8 +85,8 @@ def tuning_from(args: argparse.Namespace) -> Tuning:
     from valvebench.controller.laws.friction import load_friction
     from valvebench.controller.tuning import load_tuning
 
-    return load_tuning(args.tuning, load_friction(args.friction) if args.friction else None,
-                       args.set)
+    name = args.tuning or default_tuning(getattr(args, "fidelity", "main_stage"))
+    return load_tuning(name, load_friction(args.friction) if args.friction else None, args.set)
 
 
 def add_subparser(subparsers) -> None:

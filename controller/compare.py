@@ -80,7 +80,7 @@ def run_tables(sc: Scenario, law: str, seed: int) -> RunTables:
         scale, t0, t1 = sc.drift
         params = with_drift(params, fs_scale=scale, fc_scale=scale, t_start_s=t0, t_end_s=t1)
     tuning = tuning_from(argparse.Namespace(tuning=sc.tuning, friction=sc.friction,
-                                            set=sc.tuning_set))
+                                            set=sc.tuning_set, fidelity=sc.fidelity))
     if sc.start_scale != 1.0:
         tuning = tuning._replace(adaptive=scaled_start(tuning.adaptive, sc.start_scale))
     bench_cfg = load_bench_config(sc.bench_config)

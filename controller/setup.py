@@ -8,7 +8,7 @@ from pathlib import Path
 from valvebench.controller import actuator
 from valvebench.controller.loop import ControlLoop, LoopConfig
 from valvebench.controller.actuator import Actuator
-from valvebench.controller.choices import ALL_LAWS, FIDELITIES
+from valvebench.controller.choices import ALL_LAWS, FIDELITIES, default_tuning
 from valvebench.controller.profiles import Profile, ProfileError, load_profile
 from valvebench.controller.tuning import Tuning, load_tuning, make_law
 
@@ -46,7 +46,7 @@ def make_loop(law: str, profile: Profile, tuning: Tuning | None = None,
     friction is off the model's fooled it (a slip the model held stuck; a ±3 mm limit cycle,
     docs/controller-tuning.md section 19). A two-stage bench's force is its pressure loop's,
     not the main-stage map's that the EKF predicts with."""
-    tuning = tuning or load_tuning()
+    tuning = tuning or load_tuning(default_tuning(fidelity))
     if law not in ALL_LAWS:
         raise ValueError(f"unknown law {law!r}; expected one of {', '.join(ALL_LAWS)}")
     estimator = tuning.identify.estimator if law == "identify" else tuning.estimator

@@ -86,6 +86,25 @@ def test_bad_estimator_settings_are_refused_by_name(assignment: str, message: st
         load_tuning("smooth", overrides=["estimator.model=lugre", assignment])
 
 
+def test_without_a_tuning_the_two_stage_bench_runs_the_stiff_loops():
+    """The smooth loops were designed on the main-stage bench; behind the two-stage bench's
+    pressure loop they are not stable (docs/controller-tuning.md section 19)."""
+    import argparse
+
+    from valvebench.controller.cli import tuning_from
+    from valvebench.controller.setup import load_named_profile
+    from valvebench.controller.tuning import PACKAGED
+
+    def source(**kw) -> str:
+        return tuning_from(argparse.Namespace(tuning=None, friction=None, set=[], **kw)).source
+
+    assert source() == source(fidelity="main_stage") == str(PACKAGED["smooth"])
+    assert source(fidelity="two_stage") == str(PACKAGED["stiff"])
+    profile = load_named_profile("paper_sine")
+    stiff = load_tuning("stiff")
+    assert make_loop("adaptive", profile, fidelity="two_stage").cfg.law.params == stiff.adaptive
+
+
 def test_the_ekf_filters_for_the_friction_model_laws_on_the_main_stage_only():
     """The EKF's force is the main-stage actuator's (the two-stage bench's is its pressure
     loop's), and its friction model is the laws' (the PID has none: on the EKF a bench off the
