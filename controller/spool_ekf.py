@@ -148,12 +148,23 @@ def predict(p: np.ndarray, s: np.ndarray, cov: np.ndarray, dt: float, f0: float,
     qc = np.zeros((4, 4))
     qc[V, V] = p[QC] if centre else p[QV]
     qc[D, D] = p[QD]
+    nominal = _decays(p[LAG], h_nominal)
     f = f0
     for _ in range(n):
         split = 1 if centre else _split(p, s[V], h_nominal)
+        h = h_nominal / split
+        half, full = nominal if split == 1 else _decays(p[LAG], h)
         for _ in range(split):
-            f = _substep(p, s, cov, qc, h_nominal / split, f, u, centre)
+            f = _substep(p, s, cov, qc, h, f, u, half, full, centre)
     return f
+
+
+@njit(cache=True)
+def _decays(lag_s: float, h: float) -> tuple[float, float]:
+    """The actuator lag's decay over h/2 and over h (s); 0 without a lag."""
+    if lag_s <= 0.0:
+        return 0.0, 0.0
+    return math.exp(-0.5 * h / lag_s), math.exp(-h / lag_s)
 
 
 @njit(cache=True)
@@ -170,11 +181,11 @@ def _split(p: np.ndarray, v: float, h: float) -> int:
 
 @njit(cache=True)
 def _substep(p: np.ndarray, s: np.ndarray, cov: np.ndarray, qc: np.ndarray, h: float,
-             f: float, u: float, centre: bool) -> float:
-    """One RK4 step of s and one of cov over h (s), in place; the actuator force at its end."""
-    lag = p[LAG]
-    f_mid = u + (f - u) * (math.exp(-0.5 * h / lag) if lag > 0.0 else 0.0)
-    f_end = u + (f - u) * (math.exp(-h / lag) if lag > 0.0 else 0.0)
+             f: float, u: float, half: float, full: float, centre: bool) -> float:
+    """One RK4 step of s and one of cov over h (s), in place, the actuator force decaying from
+    f toward u by ``half`` at mid-step and ``full`` at its end; that end force (N)."""
+    f_mid = u + (f - u) * half
+    f_end = u + (f - u) * full
     phi = _transition(_jacobian(p, s, centre), h)
     cov[:, :] = phi @ cov @ phi.T + qc * h
     k1 = _rates(p, s, f, centre)
