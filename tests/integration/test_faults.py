@@ -94,6 +94,14 @@ class Watch:
         off = [q for q, s in self.seen.items() if q > seq and not s.status & BenchStatus.ENABLED]
         return min(off, default=None)
 
+    def missing(self, answered: int) -> str:
+        """What this process has not seen of the fault at ``answered`` (a failure's message)."""
+        self.pump()
+        return (f"last answered sample {answered}: seen samples up to {self.latest()}, "
+                f"first disabled after it {self.first_disabled_after(answered)}, its command "
+                f"{'seen' if answered in self.answers else 'not seen'} (commands seen up to "
+                f"{max(self.answers, default=None)}, {len(self.answers)} in all)")
+
     def close(self) -> None:
         self.samples.close()
         self.commands.close()
@@ -159,7 +167,7 @@ def one_fault(p, client: zenoh.Session, tokens: Liveliness, service: list[str],
         # a busy machine: what it saw last is no measure)
         answered = query(client, KEYS.status, timeout_s=10.0)["last_answered_sample"]
         assert wait_for(lambda: watch.first_disabled_after(answered) is not None
-                        and answered in watch.answers, 10.0)
+                        and answered in watch.answers, 10.0), watch.missing(answered)
         dropped = watch.first_disabled_after(answered)
         if sig == signal.SIGSTOP:  # it answers again: the bench stays disabled
             assert wait_for(lambda: watch.latest() > dropped + AFTER_STOP, 10.0)
