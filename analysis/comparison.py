@@ -23,7 +23,13 @@ def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
     """Figures over seeds: envelope of the bands, worst max |e|, RMS of RMS, all lags, the worst
     seed's sliding quality (the chatter frequency is that of the seed with the largest line) and
     friction estimation (the largest F̂_f error RMS; the mean error and the σ̂ ratios farthest
-    from 0 and 1)."""
+    from 0 and 1). Runs whose bench tripped (a ``tripped`` reason, no metrics) are listed in
+    ``tripped`` and left out of the figures, which are absent when every run tripped."""
+    tripped = [r for r in runs if "tripped" in r]
+    runs = [r for r in runs if "tripped" not in r]
+    if not runs:
+        return {"seeds": [], "tripped": tripped, "runs": []}
+
     def band(key: str) -> list[float]:
         return [min(r[key][0] for r in runs), max(r[key][1] for r in runs)]
 
@@ -56,6 +62,7 @@ def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
         **{key: farthest(key, ideal) for key, ideal in ESTIMATE_FARTHEST.items()},
         "chatter_freq_hz": chatter.get("chatter_freq_hz"),
         "runs": runs,
+        "tripped": tripped,
     }
 
 
@@ -67,6 +74,9 @@ def format_table(result: dict[str, Any]) -> str:
             f"{'F̂_f err N':>9} {'σ̂0/σ0':>6}")
     lines = [head, "-" * len(head)]
     for law, r in result.items():
+        if not r["runs"]:
+            lines.append(f"{law:<12} {'every run tripped the bench':>28}")
+            continue
         paper = PAPER_BANDS.get(law)
         lines.append(
             f"{law:<12} {_band(r['error_band_m']):>18} {r['error_max_abs_m'] * 1e6:>9.1f} "
@@ -76,12 +86,15 @@ def format_table(result: dict[str, Any]) -> str:
             f"{_scaled(r.get('reverse_motion_share'), 1e2, 1):>9} {_chatter(r):>14} "
             f"{_scaled(r.get('friction_estimate_error_rms_n'), 1.0, 1):>9} "
             f"{_scaled(r.get('sigma0_hat_ratio'), 1.0, 2):>6}")
-    seeds = next(iter(result.values()))["seeds"]
+    seeds = sorted({s for r in result.values() for s in r["seeds"]
+                    + [t["seed"] for t in r.get("tripped", ())]})
     lines.append(f"seeds {seeds[0]}..{seeds[-1]} ({len(seeds)}); true error from the bench's "
                  "ground truth after the settling window; sliding (|v_ref| > 1 mm/s, outside the "
                  "centre band): velocity error RMS, share moving against the reference, the "
                  "position error's dominant line above 20 Hz, the friction estimate's error RMS after "
                  "10 s (worst seed); the final σ̂0 over the true σ0 (seed farthest from 1)")
+    lines += [f"tripped: {law} seed {t['seed']}: {t['tripped']}"
+              for law, r in result.items() for t in r.get("tripped", ())]
     return "\n".join(lines)
 
 

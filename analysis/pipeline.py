@@ -29,7 +29,7 @@ import zenoh
 from valvebench.controller.choices import DEFAULT_PROFILE, LAWS
 from valvebench.controller.cli import (add_tuning_arguments, check_count, check_duration,
                                        parse_laws, tuning_from)
-from valvebench.daq.bench_cli import NoReply, query
+from valvebench.daq.bench_cli import NoReply, lost_run, query
 from valvebench.daq.wire import BenchKeys
 from valvebench.daq.zconf import free_loopback_port, loopback_peer
 
@@ -236,9 +236,10 @@ def _status(client: zenoh.Session, keys: BenchKeys, daq: Child) -> dict:
 
 def _check_armed(status: dict, law: str) -> None:
     """A run whose bench was disarmed before the controller released it is lost: say why."""
-    if not status["armed"] and status["trip_reason"] != "released by the controller":
-        raise PipelineError(f"{law}: the daq disarmed during the run ({status['trip_reason']});"
-                            " the run is incomplete")
+    reason = lost_run(status)
+    if reason is not None:
+        raise PipelineError(f"{law}: the daq disarmed during the run ({reason}); the run is "
+                            "incomplete")
 
 
 def _run_metrics(metrics: queue.Queue, analysis: Child,

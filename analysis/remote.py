@@ -16,7 +16,7 @@ import zenoh
 
 from valvebench.controller.choices import DEFAULT_PROFILE
 from valvebench.controller.cli import check_count, check_duration, parse_laws
-from valvebench.daq.bench_cli import query
+from valvebench.daq.bench_cli import lost_run, query
 from valvebench.daq.wire import BenchKeys
 from valvebench.daq.zconf import (EMBEDDED_ENDPOINT, TOOL_CONNECT_S, add_zenoh_arguments,
                                   open_session, zenoh_config)
@@ -37,14 +37,21 @@ def request(session: zenoh.Session, keys: BenchKeys, action: str, payload: dict 
 
 
 def remote_run(session: zenoh.Session, keys: BenchKeys, run: dict, poll_s: float = 1.0) -> dict:
-    """Start ``run`` on the remote bench, wait for its end; the supervisor's ``last_run`` and
-    the daq's watchdog state at the end (a trip during the run shows in ``trip_reason``)."""
+    """Start ``run`` on the remote bench, wait for its end; the supervisor's ``last_run``, the
+    daq's watchdog state at the end, and ``lost``: why the daq disarmed during the run, if it did
+    (a trip). A tripped run is stopped at once: its controller would wait for an operator's
+    re-arm, and a lock-step bench with it, forever."""
     request(session, keys, "start", run)
+    lost = None
     while (status := request(session, keys, "status"))["state"] == "running":
+        lost = lost_run(daq := query(session, keys.status, timeout_s=QUERY_S))
+        if lost is not None:
+            status = request(session, keys, "stop", {"by": "valvebench run (the daq disarmed)"})
+            break
         time.sleep(poll_s)
     daq = query(session, keys.status, timeout_s=QUERY_S)
-    return {**status["last_run"], "daq": {k: daq.get(k) for k in
-                                          ("armed", "trip_reason", "watchdog_trips")}}
+    return {**status["last_run"], "lost": lost,
+            "daq": {k: daq.get(k) for k in ("armed", "trip_reason", "watchdog_trips")}}
 
 
 def add_subparser(subparsers) -> None:
@@ -105,10 +112,18 @@ def _run_job(args: argparse.Namespace, local) -> int:
     keys = BenchKeys(args.bench_id)
     zargs = argparse.Namespace(config=args.config, connect=args.connect, listen=[], mode=None)
     conf = zenoh_config(zargs)
+    failed = []
     with open_session(conf, args.config, connect_within_s=TOOL_CONNECT_S) as session:
-        for law in laws:
+        for law in laws:  # as the local job: a lost run is reported, the other laws still run
             last = remote_run(session, keys, {"law": law, "profile": args.profile,
                                               "seed": args.seed, "duration_s": args.duration})
             print(json.dumps({"law": law, "run": last}, indent=1), flush=True)
+            if last["lost"] is not None:
+                failed.append(f"{law}: the daq disarmed during the run ({last['lost']}); the run "
+                              "is incomplete")
+            elif last.get("returncode") != 0:
+                failed.append(f"{law}: the controller exited with {last.get('returncode')}")
         print(json.dumps(request(session, keys, "runs"), indent=1))
-    return 0
+    for line in failed:
+        print(f"failed: {line}")
+    return 1 if failed else 0

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field, replace
@@ -26,6 +27,7 @@ from valvebench.controller.choices import DEFAULT_PROFILE, LAWS
 from valvebench.controller.cli import (add_law_arguments, check_count, check_duration, parse_laws,
                                        run_descriptor, tuning_from)
 from valvebench.controller.laws.adaptive import scaled_start
+from valvebench.controller.errors import BenchTrip, RunFailure
 
 if TYPE_CHECKING:  # annotations only: the runs import the plant, loop and metrics (numba, scipy)
     from valvebench.controller.simulate import RunTables
@@ -115,10 +117,15 @@ def offline_descriptor(sc: Scenario, law: str, seed: int, tuning: "Tuning",
 
 
 def run_one(sc: Scenario, law: str, seed: int) -> dict[str, Any]:
-    """One offline run; its metrics (:func:`valvebench.analysis.run.run_metrics`), with law and seed."""
+    """One offline run; its metrics (:func:`valvebench.analysis.run.run_metrics`), with law and
+    seed; a run whose bench tripped (the saturation guard) gives ``tripped``, the reason, instead
+    (a study goes on with the other seeds)."""
     from valvebench.analysis.run import run_metrics, run_tables_to_signals
 
-    tables = run_tables(sc, law, seed)
+    try:
+        tables = run_tables(sc, law, seed)
+    except BenchTrip as err:
+        return {"law": law, "seed": seed, "tripped": str(err)}
     metrics = run_metrics(run_tables_to_signals(tables.state, tables.sample, tables.truth),
                           sc.options)
     return {"law": law, "seed": seed, **metrics}
@@ -171,6 +178,13 @@ def run_simulate(args: argparse.Namespace) -> int:
                   drift=tuple(args.drift) if args.drift else None,
                   start_scale=args.start_scale, tuning=args.tuning, tuning_set=tuple(args.set),
                   friction=args.friction, out=args.out)
-    result = compare(sc, args.workers)
+    try:
+        result = compare(sc, args.workers)
+    except RunFailure as err:  # a failed loop: no figures for that scenario
+        print(f"error: {err}", file=sys.stderr)
+        return 1
     print(json.dumps(result, indent=1) if args.json else format_table(result))
-    return 0
+    tripped = sum(len(r["tripped"]) for r in result.values())
+    if tripped:
+        print(f"error: {tripped} run(s) tripped the bench (the \"tripped\" lines)", file=sys.stderr)
+    return 1 if tripped else 0

@@ -6,6 +6,8 @@ whose status shows the amplifier enabled; the Kalman filter predicts over the ac
 between bench stamps. Until then (the daq is not armed yet) the loop answers with a zero
 command and does not run its profile; if enable drops during the run (watchdog trip, operator
 disarm) the run is interrupted and starts again from t = 0 once the bench is enabled again.
+A run that starts with the spool away from the profile's start blends into it
+(:func:`~valvebench.controller.profiles.bumpless_start`), not with a step.
 A command that comes out non-finite (an estimate or a law state gone NaN) is never sent: the
 loop releases the bench instead and says why in :attr:`ControlLoop.failure`.
 """
@@ -24,15 +26,11 @@ from valvebench.controller.laws import Law
 from valvebench.controller.laws.common import Meas
 from valvebench.controller.actuator import Actuator
 from valvebench.controller.spool_ekf import SpoolEKF
-from valvebench.controller.profiles import Profile
+from valvebench.controller.profiles import Profile, StartBlend, bumpless_start
 
 LAW_IDS = {"pid": ControlLaw.PID, "feedforward": ControlLaw.FEEDFORWARD,
            "adaptive": ControlLaw.ADAPTIVE, "identify": ControlLaw.IDENTIFY}
 _NAN = math.nan
-
-
-class LoopFailure(ArithmeticError):
-    """The loop released the bench because its command came out non-finite."""
 
 
 class LoopConfig(NamedTuple):
@@ -72,6 +70,7 @@ class ControlLoop:
         self._map_state: Any = self.cfg.actuator.initial
         self._filter = _filter(self.cfg.estimator, self.cfg.actuator)
         self._t0_ns: int | None = None
+        self._start: StartBlend | None = None  # the run's bumpless start, if it needs one
 
     def t_s(self, sample: BenchSample) -> float:
         """Run time of ``sample`` (s): bench time since the first answered sample."""
@@ -98,18 +97,19 @@ class ControlLoop:
             self._seq += 1
             return AmplifierCommand(self._seq, sample.seq, time.time_ns(), 0.0, True), None
         started = time.perf_counter()
+        c = self.cfg
         if self._t0_ns is None:
             self._t0_ns = sample.stamp_ns
+            self._start = bumpless_start(c.profile, sample.position_m)
         t = self.t_s(sample)
-        c = self.cfg
         if t >= c.profile.duration_s or self._released:  # the end: release the bench
             self._released = True
             self._seq += 1
             return AmplifierCommand(self._seq, sample.seq, time.time_ns(), 0.0, False), None
         x = sample.position_m
         k = self._filter.step(t, x)
-        xd, vd, ad = c.profile.sample(t)
-        meas = Meas(x, k.x, k.v, xd, vd, ad, *c.profile.sample(t + c.lead_s))
+        xd, vd, ad = self._reference(t)
+        meas = Meas(x, k.x, k.v, xd, vd, ad, *self._reference(t + c.lead_s))
         u, self._law_state = c.law.step(t, c.period_s, meas, self._law_state, c.law.params)
         current, self._map_state = c.actuator.step(u, sample.p_l_pa, c.period_s,
                                                    self._map_state, c.actuator.params)
@@ -119,6 +119,14 @@ class ControlLoop:
         self._seq += 1
         command = AmplifierCommand(self._seq, sample.seq, time.time_ns(), current, True)
         return command, self._state(sample, k, meas, u, current, time.perf_counter() - started)
+
+    def _reference(self, t_s: float) -> tuple[float, float, float]:
+        """(x_d, v_d, a_d) at run time t (s): the profile's, with the bumpless start if any."""
+        x, v, a = self.cfg.profile.sample(t_s)
+        if self._start is None:
+            return x, v, a
+        dx, dv, da = self._start.sample(t_s)
+        return x + dx, v + dv, a + da
 
     def _fail(self, sample: BenchSample, t_s: float, what: str) -> tuple[AmplifierCommand, None]:
         """Release the bench (0 A, amplifier disabled) instead of a non-finite command."""

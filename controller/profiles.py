@@ -62,6 +62,39 @@ class Profile(NamedTuple):
         return w * x, w * v + dw / T * x, w * a + 2 * dw / T * v + ddw / T**2 * x
 
 
+#: a run that starts with the spool this far from the profile's start gets a bumpless start
+#: (20 LVDT noise RMS: a fresh bench never does, so its runs are unchanged)
+START_TOLERANCE_M = 20e-6
+START_SPEED_M_S = 2.5e-3  # the bumpless start's peak speed: the paper sine's own, 2.36 mm/s
+START_MIN_S = 0.1  # and its shortest duration (s)
+
+
+class StartBlend(NamedTuple):
+    """A reference that starts where the spool is: the offset from the profile's start (m)
+    fades out with the quintic smoothstep over ``duration_s`` (s)."""
+
+    offset_m: float
+    duration_s: float
+
+    def sample(self, t_s: float) -> tuple[float, float, float]:
+        """(Δx, Δv, Δa) to add to the profile's (x_d, v_d, a_d) at t (s)."""
+        T = self.duration_s
+        w, dw, ddw = smoothstep(t_s / T)
+        return self.offset_m * (1.0 - w), -self.offset_m * dw / T, -self.offset_m * ddw / T**2
+
+
+def bumpless_start(profile: Profile, x_m: float) -> StartBlend | None:
+    """The blend from the spool's position ``x_m`` (m) at a run's start into ``profile``, or None
+    within :data:`START_TOLERANCE_M`. A spool left off centre by a run before (the centring
+    springs do not overcome the stiction near the centre) would otherwise start the run with a
+    step, which the stiff PID answers with a saturated limit cycle (docs/controller-tuning.md
+    section 20); the blend moves at most at :data:`START_SPEED_M_S`."""
+    offset = x_m - profile.sample(0.0)[0]
+    if abs(offset) <= START_TOLERANCE_M:
+        return None
+    return StartBlend(offset, max(START_MIN_S, 1.875 * abs(offset) / START_SPEED_M_S))
+
+
 def sine(amplitude_m: float, period_s: float, phase_rad: float = 0.0) -> Shape:
     """x = A·sin(ωt + φ); the paper's reference is A = 7.5 mm, period 20 s."""
     w = 2 * math.pi / period_s

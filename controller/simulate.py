@@ -15,7 +15,8 @@ from valvebench.daq.sim.api import Plant
 from valvebench.daq.sim.offline import OfflineBench
 from valvebench.daq.wire import COMMAND, SAMPLE, STATE, TRUTH, BenchKeys, Codec
 
-from valvebench.controller.loop import ControlLoop, LoopFailure
+from valvebench.controller.errors import BenchTrip, LoopFailure
+from valvebench.controller.loop import ControlLoop
 
 
 @dataclass
@@ -32,7 +33,9 @@ class RunTables:
 def run_offline(loop: ControlLoop, plant: Plant, bench_cfg: BenchConfig,
                 writer: ArchiveWriter | None = None) -> RunTables:
     """Step bench and loop until the loop's profile is over (recording into ``writer``); the
-    messages are stamped with the writer's origin when it has one (else: now is bench time 0)."""
+    messages are stamped with the writer's origin when it has one (else: now is bench time 0).
+    :class:`BenchTrip` if the bench's gate trips, :class:`LoopFailure` if the loop fails (what
+    was recorded until then stays in ``writer``)."""
     origin_ns = writer.run_clock.origin_ns if writer is not None else None
     bench = OfflineBench(plant, bench_cfg, origin_ns)
     samples, states, commands, truths = [], [], [], []
@@ -50,6 +53,8 @@ def run_offline(loop: ControlLoop, plant: Plant, bench_cfg: BenchConfig,
         if state is not None:
             states.append(state)
         bench.command(command)
+        if bench.trip is not None:
+            raise BenchTrip(f"{loop.cfg.law.name}: the bench tripped at {bench.trip}")
     if loop.failure:
         raise LoopFailure(loop.failure)
     return RunTables(_frame(samples, SAMPLE), _frame(states, STATE), _frame(commands, COMMAND),

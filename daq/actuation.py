@@ -24,17 +24,21 @@ monotonic time in s), so that every rule of docs/design.md section 6 is tested d
   (:meth:`trip`, called by the service). Tripped, the gate only emits the safe command with
   enable dropped, until :meth:`arm`;
 * a valid command with enable dropped *releases* the bench: the safe command goes out and the
-  gate disarms (a controller at the end of its run), without counting a watchdog trip.
+  gate disarms (a controller at the end of its run), without counting a watchdog trip;
+* the saturation guard, by bench samples in both modes: trips when the current in force was at
+  ``±current_limit_a`` for more than ``saturated_s`` of the last ``saturation_window_s``. The
+  commands of a saturated limit cycle are finite and within the limits, so nothing else stops
+  a loop that bangs the spool between the limits (docs/controller-tuning.md section 20).
 """
 
 from __future__ import annotations
 
 import math
-from collections import Counter
+from collections import Counter, deque
 from dataclasses import dataclass
 
 from .config import CommandLimits, WatchdogConfig
-from .wire.messages import AmplifierCommand, RejectReason
+from .wire.messages import RELEASED, AmplifierCommand, RejectReason
 
 #: how far above the last accepted ``seq`` a command may be (a controller sends one command
 #: per sample: this is a second at 1 kHz of commands all rejected, while the watchdog trips
@@ -71,6 +75,9 @@ class CommandGate:
         self._last_valid_s = 0.0  # when the last valid command arrived (s)
         self._current = limits.safe_current_a  # last current sent (A)
         self._boundary_current = self._current  # current in force since the latest sample (A)
+        self._at_limit: deque[bool] = deque(maxlen=max(1, round(watchdog.saturation_window_s
+                                                                / period_s)))
+        self._n_at_limit = 0  # how many of them are True
 
     @property
     def last_answered(self) -> int:
@@ -84,6 +91,8 @@ class CommandGate:
         self._last_seq = None
         self._last_answered = self.latest_sample
         self._last_valid_s = now_s
+        self._at_limit.clear()
+        self._n_at_limit = 0
 
     def disarm(self, reason: str) -> Output:
         """Disarm without a trip (operator, controller release, service stop): the safe output."""
@@ -105,7 +114,24 @@ class CommandGate:
         self._boundary_current = self._current
         if seq - self._last_answered > self.watchdog.periods:
             return self.trip(f"no valid command for {seq - self._last_answered} periods")
+        saturated = self._saturation() if self.armed else None
+        if saturated is not None:
+            return self.trip(saturated)
         return self.check_clock(now_s)
+
+    def _saturation(self) -> str | None:
+        """Note whether the current latched at this boundary is at its limit; the trip reason
+        when more than ``saturated_s`` of the window was."""
+        lim, window = self.limits.current_limit_a, self._at_limit
+        if len(window) == window.maxlen:
+            self._n_at_limit -= window[0]
+        window.append(abs(self._boundary_current) >= lim)
+        self._n_at_limit += window[-1]
+        if self._n_at_limit <= self.watchdog.saturated_s / self.period_s + 1e-9:
+            return None
+        at_limit_s, window_s = self._n_at_limit * self.period_s, len(window) * self.period_s
+        return (f"the current was at its ±{lim:g} A limit for {at_limit_s:.3f} s of the last "
+                f"{window_s:.3f} s: saturated (a limit cycle, or a load the spool cannot move)")
 
     def check_clock(self, now_s: float) -> Output | None:
         """The clock watchdog; returns the safe output when it trips."""
@@ -150,7 +176,7 @@ class CommandGate:
             self.deadline_misses += 1
         self._last_seq, self._last_answered, self._last_valid_s = cmd.seq, cmd.sample_seq, now_s
         if not cmd.enable:
-            return self.disarm("released by the controller")
+            return self.disarm(RELEASED)
         self._current = self._clamp(cmd.current_a)
         return Output(self._current, True, cmd.sample_seq)
 

@@ -9,12 +9,21 @@ from typing import Any
 import zenoh
 
 from .wire import BenchKeys
+from .wire.messages import RELEASED
 from .zconf import (EMBEDDED_ENDPOINT, TOOL_CONNECT_S, add_zenoh_arguments, open_session,
                     zenoh_config)
 
 
 class NoReply(ConnectionError):
     """No answer (the service is not running, not reachable, or access was denied)."""
+
+
+def lost_run(status: dict) -> str | None:
+    """Why a run on the bench whose daq status is ``status`` (the status query's answer) was
+    lost: its trip or disarm reason while disarmed, unless the controller released it."""
+    if status["armed"] or status["trip_reason"] == RELEASED:
+        return None
+    return str(status["trip_reason"])
 
 
 def query(session: zenoh.Session, key: str, payload: dict | None = None,

@@ -36,6 +36,8 @@ class WatchdogConfig:
     periods: int = 3  # trip after this many bench periods without a valid fresh command
     wall_timeout_s: float = 0.05  # real time: trip after this long with no valid command (s)
     stall_limit_s: float = 60.0  # lock-step: trip after this long without progress (s)
+    saturated_s: float = 0.125  # trip when the current was at its limit for more than this …
+    saturation_window_s: float = 0.25  # … of the last this long (s); saturated_s = window: off
     arm_on_start: bool = False  # arm without an operator action (embedded demo only)
 
 
@@ -129,6 +131,8 @@ MAX_WATCHDOG_S = 1.0  # s: the longest a valve may stay enabled on a dead contro
 #                       command in real time (watchdog.periods × period, wall_timeout_s)
 STALL_LIMIT_S = (1.0, 3600.0)  # s: lock-step only (the bench waits for its controller, so a
 #                                 slow machine is no fault); longer leaves a dead run armed
+SATURATION_WINDOW_S = 10.0  # s: a limit cycle banging between the current limits for longer
+#                              hammers a real valve's stops and pilot; a window is kept per period
 STALE_PERIODS = (1, 10)  # periods: an older answer reacts to a state long gone
 PER_SAMPLE = (1, 100)  # commands: a controller sends one per sample (a late one, a release and
 #                        a resend fit in a few); more per sample is a flood that costs samples
@@ -157,6 +161,11 @@ def _bounds(cfg: BenchConfig) -> dict[str, tuple[float, float, float, str]]:
                                     f"{MAX_WATCHDOG_S} s enabled without a valid command"),
         "watchdog.stall_limit_s": (w.stall_limit_s, *STALL_LIMIT_S,
                                    "lock-step stall limit; a dead controller's token trips first"),
+        "watchdog.saturation_window_s": (w.saturation_window_s, period, SATURATION_WINDOW_S,
+                                         f"from one period to {SATURATION_WINDOW_S} s of a "
+                                         "saturated current"),
+        "watchdog.saturated_s": (w.saturated_s, period, w.saturation_window_s,
+                                 "from one period to the window (the window: never trips)"),
         "command.stale_periods": (c.stale_periods, *STALE_PERIODS,
                                   "an older answer reacts to a state long gone"),
         "command.per_sample": (c.per_sample, *PER_SAMPLE,

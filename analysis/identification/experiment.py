@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 import logging
 from pathlib import Path
-from typing import Iterable
+from typing import TYPE_CHECKING, Iterable
 
 from valvebench.analysis.archive import ArchiveError
 from valvebench.analysis.batch import find_archives, group_runs, read_parts
@@ -24,6 +24,10 @@ from .errors import IdentificationError
 from .fit import RunData
 from .two_pass import PASS2, PROFILE, Pass2, plan
 from .valve import valve_from
+
+if TYPE_CHECKING:
+    from valvebench.controller.compare import Scenario
+    from valvebench.controller.simulate import RunTables
 
 log = logging.getLogger(__name__)
 
@@ -41,14 +45,14 @@ def run_offline(folder: Path, seed: int = 0, bench_params: str | None = None,
     another rate than its file's), then the sweep's second pass if ``passes`` is 2 and pass 1
     leaves a gap (:mod:`.two_pass`; ``feedforward`` False: pass 2 without the provisional
     model, at its own k_p still, a study's control); the MCAP files written."""
-    from valvebench.controller.compare import Scenario, run_tables
+    from valvebench.controller.compare import Scenario
 
     def one(profile: str, name: str, tuning_set: tuple[str, ...] = ()) -> Path:
-        run_tables(Scenario(laws=(LAW,), seeds=(seed,), profile=profile,
-                            bench_params=bench_params, bench_config=bench_config,
-                            tuning=tuning, tuning_set=tuning_set,
-                            random_friction=random_friction, out=str(folder), run_name=name,
-                            rate_hz=rate_hz), LAW, seed)
+        offline_run(Scenario(laws=(LAW,), seeds=(seed,), profile=profile,
+                             bench_params=bench_params, bench_config=bench_config,
+                             tuning=tuning, tuning_set=tuning_set,
+                             random_friction=random_friction, out=str(folder), run_name=name,
+                             rate_hz=rate_hz), LAW, seed)
         return folder / f"{name}_seed{seed}.mcap"
 
     folder.mkdir(parents=True, exist_ok=True)
@@ -57,6 +61,21 @@ def run_offline(folder: Path, seed: int = 0, bench_params: str | None = None,
     if second is not None:
         paths.append(one(str(second.profile_file), PASS2, second.overrides(feedforward)))
     return paths
+
+
+def offline_run(sc: Scenario, law: str, seed: int) -> RunTables:
+    """One offline run of an experiment (:func:`controller.compare.run_tables`); the bench's
+    saturation guard tripping (a sweep asking for more than the current limit for long) as an
+    :class:`IdentificationError` that says what to change."""
+    from valvebench.controller.compare import run_tables
+    from valvebench.controller.errors import BenchTrip
+
+    try:
+        return run_tables(sc, law, seed)
+    except BenchTrip as err:
+        raise IdentificationError(f"{sc.run_name or sc.profile}: {err}: the measured force is not "
+                                  "the friction; lower the fastest speed or raise "
+                                  "[command].current_limit_a") from err
 
 
 def run_pipeline(folder: Path, args: argparse.Namespace, passes: int = 2) -> list[Path]:

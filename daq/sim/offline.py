@@ -18,8 +18,9 @@ from .cycle import BenchCycle
 
 class OfflineBench:
     """A lock-step bench stepped by the caller: read :attr:`sample`, answer with
-    :meth:`command`, repeat. The gate is armed from the start. ``origin_ns``: the wall-clock
-    time of bench time 0 the messages are stamped with (default: when this is made)."""
+    :meth:`command`, repeat. The gate is armed from the start; :attr:`trip` says why it
+    tripped, if it did (the bench then runs on the safe command, as a tripped daq). ``origin_ns``:
+    the wall-clock time of bench time 0 the messages are stamped with (default: now)."""
 
     def __init__(self, plant: Plant, cfg: BenchConfig, origin_ns: int | None = None):
         self.origin = BenchOrigin(origin_ns)
@@ -27,6 +28,7 @@ class OfflineBench:
         self.gate = CommandGate(cfg.command, cfg.watchdog, cfg.period_s)
         self._assembler = frames.SampleAssembler(self.origin)
         self._counter = 0
+        self.trip: str | None = None
         self.gate.arm(0.0)  # as a lock-step daq: armed first, then the bench starts
         self.sample = self._read()
         self.gate.on_sample(self.sample.seq, 0.0)
@@ -44,7 +46,9 @@ class OfflineBench:
         self.cycle.take_command(frames.decode(frame)[1])
         self.cycle.advance()
         self.sample = self._read()
-        self.gate.on_sample(self.sample.seq, 0.0)  # the watchdog, as in the daq
+        if self.gate.on_sample(self.sample.seq, 0.0) is not None:  # the watchdog, as in the daq
+            self.trip = (f"sample {self.sample.seq} ({self.sample.seq * self.gate.period_s:.3f} s): "
+                         f"{self.gate.trip_reason}")
         return result
 
     def _read(self) -> BenchSample:

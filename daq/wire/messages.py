@@ -71,6 +71,11 @@ class EventKind(enum.IntEnum):
     DEADLINE_MISS = 11
 
 
+#: the daq status's ``trip_reason`` after a controller released the bench at its run's end (no
+#: trip: every other reason while disarmed is a trip or an operator's disarm)
+RELEASED = "released by the controller"
+
+
 class RejectReason(enum.IntEnum):
     """Why the daq refused a command (``BenchEvent.code`` of ``COMMAND_REJECTED``)."""
 

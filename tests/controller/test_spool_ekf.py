@@ -127,7 +127,8 @@ def test_the_ekf_follows_a_stiff_loop_saturated_on_a_step(tmp_path):
     saturates and the spool bangs at up to ~1.4 m/s, where the bristle's rate |v|/g is ~3·10⁴ /s.
     RK4 on the fixed 0.125 ms substeps diverged to NaN there (a remote PID run that started with
     the spool 3 mm off, when the PID still filtered with the EKF); split, the EKF fed that run's
-    samples and commands stays finite and follows no worse than the loop's own filter."""
+    samples and commands stays finite and follows no worse than the loop's own filter. (The
+    bench's saturation guard would trip that run at 0.22 s: it is switched off here.)"""
     from valvebench.controller.setup import load_named_profile
     from valvebench.controller.simulate import run_offline
 
@@ -135,7 +136,8 @@ def test_the_ekf_follows_a_stiff_loop_saturated_on_a_step(tmp_path):
     step.write_text('[profile]\nkind = "steps"\nlevels = [[0.05, 3.0e-3], [0.25, 0.0]]\n'
                     "rise_s = 1.0e-3\nduration_s = 0.4\n")
     loop = make_loop("pid", load_named_profile(str(step)), load_tuning("stiff"))
-    t = run_offline(loop, make_plant(load_params(), seed=0), load_bench_config())
+    unguarded = {"watchdog.saturated_s": 0.25, "watchdog.saturation_window_s": 0.25}
+    t = run_offline(loop, make_plant(load_params(), seed=0), load_bench_config(None, **unguarded))
     truth = t.truth.set_index("stamp_ns")["position_m"]
     assert truth.diff().abs().max() > 1e-3  # over 1 m/s: the regime that diverged
     est = SMOOTH.estimator

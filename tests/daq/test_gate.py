@@ -171,3 +171,51 @@ def test_a_command_after_the_next_sample_is_a_deadline_miss_but_accepted():
     g.on_sample(3, 0.0)
     assert isinstance(g.on_command(cmd(2, 2), 0.0), Output)  # one period late: held over
     assert g.deadline_misses == 1
+
+
+def saturating(saturated_s=0.005, window_s=0.01, **limits) -> CommandGate:
+    """A gate with a saturation guard of ``saturated_s`` in ``window_s`` at 1 kHz."""
+    g = CommandGate(CommandLimits(**limits),
+                    WatchdogConfig(periods=100, wall_timeout_s=1.0, saturated_s=saturated_s,
+                                   saturation_window_s=window_s), 1e-3)
+    g.on_sample(0, 0.0)
+    g.arm(0.0)
+    return g
+
+
+def drive(g: CommandGate, currents, first_seq=1):
+    """Answer each sample with the next current; the output of each boundary (None: no trip)."""
+    outs = []
+    for k, current in enumerate(currents):
+        g.on_command(cmd(first_seq + k, g.latest_sample, current), 0.0)
+        outs.append(g.on_sample(g.latest_sample + 1, 0.0))
+    return outs
+
+
+def test_a_current_at_its_limit_beyond_saturated_s_of_the_window_trips():
+    g = saturating(current_limit_a=2.0)  # more than 5 of 10 periods at ±2 A: a trip
+    outs = drive(g, [3.0] * 5)  # asked beyond the limit: clamped to 2 A, five periods
+    assert outs == [None] * 5 and g.armed
+    (out,) = drive(g, [3.0], first_seq=6)
+    assert out == Output(0.0, False, 6) and not g.armed and g.trips == 1
+    assert g.trip_reason == ("the current was at its ±2 A limit for 0.006 s of the last 0.006 s: "
+                             "saturated (a limit cycle, or a load the spool cannot move)")
+
+
+def test_a_limit_cycle_banging_between_the_limits_trips_and_one_below_them_does_not():
+    bang = [2.0, 2.0, -2.0, -2.0] * 10  # slew 4 A in a period is beyond 2000 A/s: allow it
+    assert drive(saturating(slew_limit_a_s=20_000.0), bang)[5] is not None
+    assert drive(saturating(slew_limit_a_s=20_000.0), [1.999, -1.999] * 20) == [None] * 40
+
+
+def test_the_window_forgets_what_it_no_longer_covers_and_an_arm_clears_it():
+    g = saturating()  # 5 in any 10: five at the limit, five off, forever, never trips
+    assert drive(g, ([2.0] * 5 + [0.0] * 5) * 4) == [None] * 40
+    g = saturating()
+    drive(g, [2.0] * 5)
+    g.arm(0.0)  # an operator's re-arm: a fresh window
+    assert drive(g, [2.0] * 5, first_seq=6) == [None] * 5 and g.armed
+
+
+def test_saturated_s_equal_to_the_window_never_trips():
+    assert drive(saturating(saturated_s=0.01), [2.0] * 50) == [None] * 50

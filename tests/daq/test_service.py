@@ -175,6 +175,27 @@ def test_watchdog_trips_within_n_plus_one_periods_and_stays_tripped(zenoh_pair, 
     bench.close()
 
 
+def test_a_current_held_at_its_limit_trips_the_saturation_guard(zenoh_pair, channel):
+    """Finite commands within the limits, but the current sits at its 2 A limit: more than 5 of
+    the last 10 periods (10 Hz bench) and the daq drops enable and says why."""
+    guard = {"watchdog.saturation_window_s": 1.0, "watchdog.saturated_s": 0.5}
+    with armed_scripted(zenoh_pair, channel, **guard) as (daq, bench, client, samples):
+        events = Collector(client, KEYS.event, EVENT)
+        enables = []
+        for k in range(7):  # the current in force at 6 boundaries once the 7th sample is out
+            seq = bench.send_cycle()
+            samples.get()
+            client.put(KEYS.command, command(k + 1, seq, current=2.5))  # clamped to 2 A
+            enables.append(bench.commands(2.0, count=1)[0]["Enable"])
+        assert enables == [1] * 6 + [0]
+        got = events.until(lambda got: any(e.kind == EventKind.WATCHDOG_TRIP for e in got))
+        (trip,) = [e for e in got if e.kind == EventKind.WATCHDOG_TRIP]
+        assert trip.detail.startswith("the current was at its ±2 A limit for 0.600 s of the last")
+        status = query_json(client, KEYS.status)
+        assert not status["armed"] and status["watchdog_trips"] == 1
+        events.close()
+
+
 def test_the_clock_watchdog_trips_after_n_periods_when_the_samples_stop(zenoh_pair, channel):
     """Issue 15: by the clock, not by the sample count (no sample follows the answered one);
     100 periods of 1 ms (and a 1 s wall timeout), so that the test can answer in time."""

@@ -145,6 +145,13 @@ def test_remote_run_and_remote_cli(bench):
     out = cli("operator", "run", "--laws", "pid", "--profile", "steps", "--duration", "3")
     assert out.returncode == 0, out.stderr[-1000:]
     assert '"returncode": 0' in out.stdout and '"runs"' in out.stdout
+    # the whole `steps` profile: the PID bangs the spool between the current limits after the
+    # 3 → −2 mm step at 6 s and the daq's saturation guard trips; the remote job stops the run
+    # (its controller would wait for a re-arm, the lock-step bench with it) and says why
+    tripped = cli("operator", "run", "--laws", "pid", "--profile", "steps")
+    assert tripped.returncode == 1, tripped.stderr[-1000:]
+    assert "failed: pid: the daq disarmed during the run (the current was at its ±2 A limit" \
+        in tripped.stdout, tripped.stdout[-2000:]
     # denied: no answer ever comes, so a short wait is enough to see it
     denied = cli("monitor", "remote", "start", "--law", "pid", "--profile", "steps",
                  "--timeout", "10")

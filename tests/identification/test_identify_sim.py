@@ -10,11 +10,11 @@ from pathlib import Path
 import pytest
 
 from valvebench.analysis.identification.errors import IdentificationError
-from valvebench.analysis.identification.experiment import read_runs, run_offline
+from valvebench.analysis.identification.experiment import offline_run, read_runs, run_offline
 from valvebench.analysis.identification.fit import identify
 from valvebench.analysis.identification.step_response import StepResponse
 from valvebench.analysis.identification.valve import valve_from
-from valvebench.controller.compare import Scenario, run_tables
+from valvebench.controller.compare import Scenario
 from valvebench.controller.tuning import load_tuning
 from valvebench.daq.config import load_bench_config
 from valvebench.daq.sim.params import DEFAULT_FILE, load_params, random_friction
@@ -154,8 +154,8 @@ cruise_s = 0.6
 
 def _fit_one(profile: str, law: str = "identify", bench_config: str | None = None,
              bench_params: str | None = None, duration_s: float | None = None):
-    tables = run_tables(Scenario(laws=(law,), profile=profile, bench_config=bench_config,
-                                 bench_params=bench_params, duration_s=duration_s), law, 0)
+    tables = offline_run(Scenario(laws=(law,), profile=profile, bench_config=bench_config,
+                                  bench_params=bench_params, duration_s=duration_s), law, 0)
     valve = valve_from(load_tuning(), load_bench_config(bench_config).command.current_limit_a)
     from valvebench.analysis.identification.fit import RunData
     return identify([RunData(profile, tables.sample, tables.state)], valve)
@@ -175,7 +175,8 @@ def test_a_saturated_command_is_an_error(tmp_path: Path) -> None:
     cfg = tmp_path / "bench.toml"
     cfg.write_text((Path(__file__).parents[2] / "daq" / "default_bench.toml").read_text()
                    .replace("current_limit_a = 2.0", "current_limit_a = 0.6"))
-    with pytest.raises(IdentificationError, match=r"saturates .*limit 0.6 A.*mm/s segment"):
+    with pytest.raises(IdentificationError, match=r"at its ±0\.6 A limit .* lower the fastest "
+                                                  r"speed or raise \[command\]\.current_limit_a"):
         _fit_one(_write_profile(tmp_path, [0.5e-3, 32e-3]), bench_config=str(cfg))
 
 
