@@ -197,7 +197,7 @@ def run_law(law: str, args: argparse.Namespace, folder: Path,
         controller = children["controller"].proc
         while controller.poll() is None:
             _check_running(children, finished_ok=("controller",))
-            _check_armed(_status(client, keys, children["daq"]), law)
+            _check_armed(_status(client, keys, children["daq"]))
             tokens.wait_change(0.5)
         _check_running({"controller": children["controller"]}, finished_ok=("controller",))
         return _run_metrics(metrics, children["analysis"])
@@ -234,12 +234,11 @@ def _status(client: zenoh.Session, keys: BenchKeys, daq: Child) -> dict:
             _check_running({"daq": daq})
 
 
-def _check_armed(status: dict, law: str) -> None:
+def _check_armed(status: dict) -> None:
     """A run whose bench was disarmed before the controller released it is lost: say why."""
-    reason = lost_run(status)
-    if reason is not None:
-        raise PipelineError(f"{law}: the daq disarmed during the run ({reason}); the run is "
-                            "incomplete")
+    lost = lost_run(status)
+    if lost is not None:
+        raise PipelineError(lost)
 
 
 def _run_metrics(metrics: queue.Queue, analysis: Child,

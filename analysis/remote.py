@@ -119,8 +119,7 @@ def _run_job(args: argparse.Namespace, local) -> int:
                                               "seed": args.seed, "duration_s": args.duration})
             print(json.dumps({"law": law, "run": last}, indent=1), flush=True)
             if last["lost"] is not None:
-                failed.append(f"{law}: the daq disarmed during the run ({last['lost']}); the run "
-                              "is incomplete")
+                failed.append(f"{law}: {last['lost']}")
             elif last.get("returncode") != 0:
                 failed.append(f"{law}: the controller exited with {last.get('returncode')}")
         print(json.dumps(request(session, keys, "runs"), indent=1))

@@ -20,10 +20,11 @@ class NoReply(ConnectionError):
 
 def lost_run(status: dict) -> str | None:
     """Why a run on the bench whose daq status is ``status`` (the status query's answer) was
-    lost: its trip or disarm reason while disarmed, unless the controller released it."""
+    lost (its trip or disarm reason, in a sentence), or None: armed, or released by the
+    controller at the run's end."""
     if status["armed"] or status["trip_reason"] == RELEASED:
         return None
-    return str(status["trip_reason"])
+    return f"the daq disarmed during the run ({status['trip_reason']}); the run is incomplete"
 
 
 def query(session: zenoh.Session, key: str, payload: dict | None = None,
