@@ -42,13 +42,19 @@ def test_a_non_finite_command_releases_the_bench_instead():
         assert not again.enable and math.isfinite(again.current_a)
 
 
+def _steps(tmp_path, name: str, level_m: float, at_s: float, duration_s: float,
+           rise_s: float = 0.1) -> str:
+    """A steps profile file: from 0 to ``level_m`` (m) at ``at_s`` (s), rising in ``rise_s``."""
+    path = tmp_path / f"{name}.toml"
+    path.write_text(f'[profile]\nkind = "steps"\nlevels = [[{at_s}, {level_m}]]\n'
+                    f'rise_s = {rise_s}\nduration_s = {duration_s}\n')
+    return str(path)
+
+
 @pytest.fixture
 def fast_step(tmp_path):
     """A 3 mm position step in 1 ms at 0.05 s, held to 0.8 s."""
-    path = tmp_path / "step.toml"
-    path.write_text('[profile]\nkind = "steps"\nlevels = [[0.05, 3.0e-3]]\nrise_s = 1.0e-3\n'
-                    'duration_s = 0.8\n')
-    return str(path)
+    return _steps(tmp_path, "step", 3.0e-3, 0.05, 0.8, rise_s=1.0e-3)
 
 
 def test_a_saturated_limit_cycle_trips_the_bench_and_a_loop_that_holds_the_step_does_not(
@@ -72,13 +78,6 @@ def test_simulate_reports_the_trip_and_fails(fast_step, capsys):
     assert "pid           every run tripped the bench" in out.out
     assert "tripped: pid seed 0: pid: the bench tripped at sample 221 (0.221 s)" in out.out
     assert "error: 1 run(s) tripped the bench" in out.err
-
-
-def _steps(tmp_path, name: str, level_m: float, at_s: float, duration_s: float) -> str:
-    path = tmp_path / f"{name}.toml"
-    path.write_text(f'[profile]\nkind = "steps"\nlevels = [[{at_s}, {level_m}]]\nrise_s = 0.1\n'
-                    f'duration_s = {duration_s}\n')
-    return str(path)
 
 
 def test_the_bumpless_start_begins_at_the_spool_and_ends_on_the_profile():
