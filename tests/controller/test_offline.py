@@ -159,6 +159,31 @@ def test_smooth_adaptive_estimate_follows_a_drift():
     assert m["sigma0_hat_ratio"] >= 1.25
 
 
+def settled_lags(job: tuple[str, int]) -> list[float]:
+    """The dead-zone lags (s) of one nominal run's passages after the settling window (20 s:
+    two passages; worker of the lag test)."""
+    law, seed = job
+    m = run_one(Scenario(duration_s=20.0), law, seed)
+    settle_s = Scenario().options.settle_s
+    return [lag for lag, t in zip(m["dead_zone_lag_s"], m["dead_zone_t_s"]) if t > settle_s]
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(600)
+@target_missed("the crossing plan's rest is the lag: median passage 6.2-6.3 ms against the "
+               "feed-forward's 5.0 and the PID's 4.4-4.6 (docs/controller-tuning.md 21)")
+def test_adaptive_dead_zone_lag_no_longer_than_either_baseline():
+    """Nominal bench, seeds 0-9 × 20 s, the passages after the settling window: the adaptive
+    law's median dead-zone lag is no longer than the feed-forward's or the PID's."""
+    laws = ("pid", "feedforward", "adaptive")
+    jobs = [(law, seed) for law in laws for seed in range(10)]
+    with ProcessPoolExecutor(2) as pool:
+        lags = list(pool.map(settled_lags, jobs))
+    median = {law: float(np.median([lag for (name, _), run in zip(jobs, lags) if name == law
+                                    for lag in run])) for law in laws}
+    assert median["adaptive"] <= min(median["pid"], median["feedforward"]), median
+
+
 def test_linear_stability_predicts_the_simulated_smoothness():
     """controller.linear against the nonlinear bench: the stiff feed-forward loop (10^6 N/m,
     spectral radius > 1 about sliding at the paper sine's speeds) chatters, a soft one
