@@ -116,16 +116,43 @@ def test_the_smooth_adaptive_law_slides_smoothly(bench: str):
     assert m["sliding_velocity_error_rms_m_s"] <= 0.3e-3
 
 
+#: where the fixed feed-forward's friction is 30 % off the bench's (issue #14: the adaptive law
+#: ≥ 1.5× better there); 20 s each, the drift within them
+MISMATCHED = {"drift": Scenario(duration_s=20.0, drift=(1.3, 10.0, 15.0), start_scale=0.7),
+              "minus30": Scenario(duration_s=20.0, friction_scale=0.7),
+              "plus30": Scenario(duration_s=20.0, friction_scale=1.3)}
+
+
+def max_error(job: tuple[str, str, int]) -> float:
+    """max |e| (m) of one run on a :data:`MISMATCHED` bench (worker of the tests below)."""
+    bench, law, seed = job
+    return run_one(MISMATCHED[bench], law, seed)["error_max_abs_m"]
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(600)
+def test_adaptive_beats_feedforward_where_its_friction_is_off():
+    """The drift (bench F_s, F_c +30 % over 10..15 s; the adaptive estimates start 30 % low)
+    and the ±30 % benches, where the feed-forward keeps the nominal friction: on each, the
+    adaptive law's worst max |e| over seeds 1-3 is at least 1.5× smaller than the
+    feed-forward's (20 seeds × 40 s: 10.5×, 4.8× and 3.8×, README Results)."""
+    jobs = [(bench, law, seed) for bench in MISMATCHED for law in ("feedforward", "adaptive")
+            for seed in (1, 2, 3)]
+    with ProcessPoolExecutor(2) as pool:
+        errors = list(pool.map(max_error, jobs))
+    worst: dict[tuple[str, str], float] = {}
+    for (bench, law, _), e in zip(jobs, errors):
+        worst[bench, law] = max(e, worst.get((bench, law), 0.0))
+    for bench in MISMATCHED:
+        assert worst[bench, "feedforward"] >= 1.5 * worst[bench, "adaptive"], (bench, worst)
+
+
 @pytest.mark.slow
 @target_missed("the drift's own lag: 32-40 µm through it (docs/controller-tuning.md 17)")
-def test_adaptive_beats_feedforward_under_drift():
-    """Bench F_s, F_c +30 % over 10..15 s; feed-forward keeps the identified values, the
-    adaptive estimates start 30 % low. 3 seeds x 20 s: within 25 µm, 1.5x better."""
-    sc = Scenario(duration_s=20.0, drift=(1.3, 10.0, 15.0), start_scale=0.7)
-    worst = {law: max(run_one(sc, law, seed)["error_max_abs_m"] for seed in (1, 2, 3))
-             for law in ("feedforward", "adaptive")}
-    assert worst["adaptive"] < 25e-6
-    assert worst["feedforward"] > 1.5 * worst["adaptive"]
+def test_adaptive_holds_the_nominal_bound_through_the_drift():
+    """The nominal bench's 25 µm, through the drift (seeds 1-3 × 20 s): beyond issue #14's
+    targets, which ask the drift for the ratio above and the friction estimate below."""
+    assert max(max_error(("drift", "adaptive", seed)) for seed in (1, 2, 3)) < 25e-6
 
 
 @pytest.mark.slow
