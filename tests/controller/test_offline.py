@@ -197,8 +197,9 @@ def settled_lags(job: tuple[str, int]) -> list[float]:
 
 @pytest.mark.slow
 @pytest.mark.timeout(600)
-@target_missed("the crossing plan's rest is the lag: median passage 6.2-6.3 ms against the "
-               "feed-forward's 5.0 and the PID's 4.4-4.6 (docs/controller-tuning.md 21)")
+@target_missed("the crossing plan's rest, and the adaptation resuming in the break-away: median "
+               "passage 6.2-6.3 ms against the feed-forward's 5.0 and the PID's 4.4-4.6 "
+               "(docs/controller-tuning.md 21)")
 def test_adaptive_dead_zone_lag_no_longer_than_either_baseline():
     """Nominal bench, seeds 0-9 × 20 s, the passages after the settling window: the adaptive
     law's median dead-zone lag is no longer than the feed-forward's or the PID's."""
