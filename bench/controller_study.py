@@ -9,6 +9,9 @@ command path), as ``valvebench simulate`` runs it, one table per bench scenario.
 
 Drift: bench F_s, F_c +30 % over 10..15 s, adaptive estimates start 30 % low, feed-forward
 keeps the identified values. ±30 %: every friction parameter but v_s scaled.
+Under each table: every law's dead-zone lag over the passages after the settling window
+(median passage and worst: issue #14's lag target), and on the drift and ±30 % benches the
+feed-forward's worst max |e| over the adaptive law's (issue #14: at least 1.5).
 Without ``--tuning`` the two-stage bench runs the stiff tuning
 (``controller.choices.default_tuning``), and with a tuning on the spool's EKF the
 constant-velocity filter (``controller.setup.make_loop``): the EKF predicts the main stage's
@@ -23,6 +26,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import statistics
 import time
 
 from valvebench.analysis.comparison import format_table
@@ -37,6 +41,8 @@ SCENARIOS = {
     "plus30": {"friction_scale": 1.3},
     "two_stage": {"fidelity": "two_stage"},
 }
+#: the benches where the fixed feed-forward's friction is 30 % off (issue #14: adaptive ≥ 1.5× better)
+MISMATCHED = ("drift", "minus30", "plus30")
 
 
 def main() -> None:
@@ -65,9 +71,24 @@ def main() -> None:
         result = compare(sc)
         print(f"\n## {name} ({time.perf_counter() - t0:.0f} s{note})")
         print(format_table(result))
-        if name == "drift" and {"feedforward", "adaptive"} <= set(args.laws):
+        for law, r in result.items():
+            print(settled_lags(law, r, sc.options.settle_s))
+        if name in MISMATCHED and {"feedforward", "adaptive"} <= set(args.laws) \
+                and all(result[law]["runs"] for law in ("feedforward", "adaptive")):
             ratio = result["feedforward"]["error_max_abs_m"] / result["adaptive"]["error_max_abs_m"]
-            print(f"feed-forward / adaptive worst max|e| = {ratio:.2f} (target >= 3)")
+            print(f"feed-forward / adaptive worst max|e| = {ratio:.2f} (issue #14: >= 1.5)")
+
+
+def settled_lags(law: str, r: dict, settle_s: float) -> str:
+    """The law's dead-zone lags after the settling window (issue #14's target): the median
+    passage and the worst, over every seed's passages."""
+    lags = [lag for run in r["runs"] for lag, t in zip(run["dead_zone_lag_s"], run["dead_zone_t_s"])
+            if t > settle_s]
+    if not lags:
+        return f"{law}: no dead-zone passage after {settle_s:g} s"
+    return (f"{law}: dead-zone lag after {settle_s:g} s: median passage "
+            f"{statistics.median(lags) * 1e3:.2f} ms, worst {max(lags) * 1e3:.2f} ms "
+            f"({len(lags)} passages)")
 
 
 if __name__ == "__main__":
