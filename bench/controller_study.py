@@ -72,7 +72,8 @@ def main() -> None:
         print(f"\n## {name} ({time.perf_counter() - t0:.0f} s{note})")
         print(format_table(result))
         for law, r in result.items():
-            print(settled_lags(law, r, sc.options.settle_s))
+            if r["runs"]:  # a law whose every run tripped: the table says so
+                print(settled_lags(law, r, sc.options.settle_s))
         if name in MISMATCHED and {"feedforward", "adaptive"} <= set(args.laws) \
                 and all(result[law]["runs"] for law in ("feedforward", "adaptive")):
             ratio = result["feedforward"]["error_max_abs_m"] / result["adaptive"]["error_max_abs_m"]
