@@ -66,6 +66,12 @@ def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
+def lags_after(run: dict[str, Any], settle_s: float) -> list[float]:
+    """One run's dead-zone lags (s) whose passage ended after ``settle_s`` (s): the passages
+    issue #14's lag target counts."""
+    return [lag for lag, t in zip(run["dead_zone_lag_s"], run["dead_zone_t_s"]) if t > settle_s]
+
+
 def format_table(result: dict[str, Any]) -> str:
     """A human-readable comparison (µm, ms), the paper's simulated bands beside."""
     head = (f"{'law':<12} {'true band [µm]':>18} {'max|e| µm':>9} {'rms µm':>7} "

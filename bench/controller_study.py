@@ -29,7 +29,7 @@ import platform
 import statistics
 import time
 
-from valvebench.analysis.comparison import format_table
+from valvebench.analysis.comparison import format_table, lags_after
 from valvebench.controller.cli import add_tuning_arguments
 from valvebench.controller.compare import Scenario, compare
 from valvebench.controller.choices import LAWS, default_tuning
@@ -74,8 +74,8 @@ def main() -> None:
         for law, r in result.items():
             if r["runs"]:  # a law whose every run tripped: the table says so
                 print(settled_lags(law, r, sc.options.settle_s))
-        if name in MISMATCHED and {"feedforward", "adaptive"} <= set(args.laws) \
-                and all(result[law]["runs"] for law in ("feedforward", "adaptive")):
+        if name in MISMATCHED and all(result.get(law, {}).get("runs")
+                                      for law in ("feedforward", "adaptive")):
             ratio = result["feedforward"]["error_max_abs_m"] / result["adaptive"]["error_max_abs_m"]
             print(f"feed-forward / adaptive worst max|e| = {ratio:.2f} (issue #14: >= 1.5)")
 
@@ -83,8 +83,7 @@ def main() -> None:
 def settled_lags(law: str, r: dict, settle_s: float) -> str:
     """The law's dead-zone lags after the settling window (issue #14's target): the median
     passage and the worst, over every seed's passages."""
-    lags = [lag for run in r["runs"] for lag, t in zip(run["dead_zone_lag_s"], run["dead_zone_t_s"])
-            if t > settle_s]
+    lags = [lag for run in r["runs"] for lag in lags_after(run, settle_s)]
     if not lags:
         return f"{law}: no dead-zone passage after {settle_s:g} s"
     return (f"{law}: dead-zone lag after {settle_s:g} s: median passage "

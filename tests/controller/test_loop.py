@@ -8,7 +8,7 @@ import math
 
 import pytest
 
-from valvebench.analysis.comparison import aggregate, format_table
+from valvebench.analysis.comparison import aggregate, format_table, lags_after
 from valvebench.controller.compare import Scenario, run_one
 from valvebench.controller.errors import BenchTrip, RunFailure
 from valvebench.controller.profiles import START_SPEED_M_S, START_TOLERANCE_M, bumpless_start
@@ -106,6 +106,14 @@ def test_a_run_after_a_run_starts_where_the_spool_was_left_without_a_trip(tmp_pa
     x = then.truth["position_m"].to_numpy()
     assert abs(x[0] - 2.9e-3) < 2e-5 and abs(x[-1] - 1e-3) < 2e-5
     assert abs(then.state["error_m"]).max() < 2e-4  # the step it was: 2.9 mm
+
+
+def test_the_lags_after_the_settling_window_are_those_of_later_passages():
+    """``lags_after`` (issue #14's lag target, bench/controller_study.py): a passage counts when
+    the reference left the band after the window; start-up passages do not."""
+    run = {"dead_zone_lag_s": [0.030, 0.006, 0.007], "dead_zone_t_s": [0.4, 3.1, 13.1]}
+    assert lags_after(run, 2.0) == [0.006, 0.007]
+    assert lags_after(run, 20.0) == []
 
 
 def test_a_study_goes_on_past_a_tripped_seed_and_lists_it(tmp_path):

@@ -14,6 +14,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 import pytest
 
+from valvebench.analysis.comparison import lags_after
 from valvebench.controller.compare import Scenario, run_one, run_tables
 from valvebench.controller.tuning import at_loop_rate, load_tuning
 
@@ -190,9 +191,8 @@ def settled_lags(job: tuple[str, int]) -> list[float]:
     """The dead-zone lags (s) of one nominal run's passages after the settling window (20 s:
     two passages; worker of the lag test)."""
     law, seed = job
-    m = run_one(Scenario(duration_s=20.0), law, seed)
-    settle_s = Scenario().options.settle_s
-    return [lag for lag, t in zip(m["dead_zone_lag_s"], m["dead_zone_t_s"]) if t > settle_s]
+    sc = Scenario(duration_s=20.0)
+    return lags_after(run_one(sc, law, seed), sc.options.settle_s)
 
 
 @pytest.mark.slow
