@@ -30,6 +30,7 @@ from valvebench.controller.choices import DEFAULT_PROFILE, LAWS
 from valvebench.controller.cli import (add_tuning_arguments, check_count, check_duration,
                                        parse_laws, tuning_from)
 from valvebench.daq.bench_cli import NoReply, lost_run, query
+from valvebench.daq.config import load_bench_config
 from valvebench.daq.wire import BenchKeys
 from valvebench.daq.zconf import free_loopback_port, loopback_peer
 
@@ -207,7 +208,9 @@ def _commands(law: str, args: argparse.Namespace, keys: BenchKeys, endpoint: str
               out: Path) -> dict[str, list[str]]:
     """The command line of each service of one run."""
     common = ["--log-level", args.log_level, "--log-format", "json"]
-    link = ["--bench-id", keys.bench_id, "--connect", endpoint]
+    config = getattr(args, "bench_config", None)  # every service takes it
+    bench = ["--bench-id", keys.bench_id, *(["--bench-config", str(config)] if config else [])]
+    link = [*bench, "--connect", endpoint]
     law_args = ["--law", law, "--seed", str(args.seed), "--profile", args.profile]
     if args.duration is not None:
         law_args += ["--duration", str(args.duration)]
@@ -217,7 +220,7 @@ def _commands(law: str, args: argparse.Namespace, keys: BenchKeys, endpoint: str
     for assignment in getattr(args, "set", ()):
         law_args += ["--set", assignment]
     return {
-        "daq": [*common, "daq", "--bench-id", keys.bench_id, "--listen", endpoint,
+        "daq": [*common, "daq", *bench, "--listen", endpoint,
                 "--sim-mode", args.mode, "--seed", str(args.seed)],
         "recorder": [*common, "record", *link, "--out", str(out)],
         "analysis": [*common, "live", *link],
@@ -267,6 +270,11 @@ def check_inputs(args: argparse.Namespace) -> tuple[str, ...]:
     check_duration(args.duration)
     check_count(args.seed, "--seed", lo=0)
     BenchKeys(args.bench_id)
+    bench = load_bench_config(args.bench_config)
+    if not bench.sim.enabled or bench.replay.file:
+        raise ValueError(f"--bench-config {args.bench_config}: valvebench run arms and drives "
+                         "the simulated bench; a real bench is armed by its operator "
+                         "(valvebench daq, controller and arm: docs/design.md section 6)")
     tuning_from(args)
     load_named_profile(args.profile, args.seed, args.duration)
     return laws
@@ -285,6 +293,9 @@ def add_subparser(subparsers) -> None:
     p.add_argument("--bench-id", default="bench0",
                    help="bench id: keys are valvebench/<bench-id>/…")
     p.add_argument("--out", default="runs", help="parent folder of the run folder")
+    p.add_argument("--bench-config", metavar="FILE.toml",
+                   help="the simulated bench's configuration, for every service (default: the "
+                        "embedded one; e.g. its rate_hz or command_latency_s)")
     add_tuning_arguments(p)
     p.set_defaults(func=run)
 

@@ -29,7 +29,8 @@ def report(folder: Path, live: dict[str, dict | None], args: argparse.Namespace)
             per_law.setdefault(r.metrics["law"], []).append(r.metrics)
     scenario = ("Paper scenario (sine 7.5 mm, 20 s period)" if args.profile == DEFAULT_PROFILE
                 else f"Profile {args.profile}")
-    lines = [f"{scenario}, tuning {args.tuning or DEFAULT_TUNING}, {args.mode}, seed "
+    bench = f", bench config {args.bench_config}" if getattr(args, "bench_config", None) else ""
+    lines = [f"{scenario}, tuning {args.tuning or DEFAULT_TUNING}{bench}, {args.mode}, seed "
              f"{args.seed}, {args.duration:.0f} s per controller; figures from the recorded "
              "archives:", ""]
     order = [x.strip() for x in args.laws.split(",")]

@@ -5,7 +5,7 @@ command path), as ``valvebench simulate`` runs it, one table per bench scenario.
                                      [--scenarios nominal drift …] [--laws adaptive …]
                                      [--tuning FILE.toml] [--friction FILE.toml]
                                      [--set SECTION.KEY=VALUE …]
-                                     [--loop-rate-hz 4000]
+                                     [--loop-rate-hz 4000] [--command-latency-s 0.3e-3]
 
 Drift: bench F_s, F_c +30 % over 10..15 s, adaptive estimates start 30 % low, feed-forward
 keeps the identified values. ±30 %: every friction parameter but v_s scaled.
@@ -18,7 +18,9 @@ constant-velocity filter (``controller.setup.make_loop``): the EKF predicts the 
 force, not a pressure loop's.
 ``--loop-rate-hz`` samples and controls at another rate than the bench config's 1 kHz (the bench
 integrating at 10x it), the gains unchanged: what the loop delay costs (docs/controller-tuning.md
-section 9).
+section 9). ``--command-latency-s`` has the amplifier apply each command that long after its
+sample instead of at the next cycle boundary (the bench config's ``command_latency_s``; the
+controller's lead and EKF follow it: section 22).
 """
 
 from __future__ import annotations
@@ -54,11 +56,15 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=40.0)
     ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=SCENARIOS)
     ap.add_argument("--loop-rate-hz", type=float, help="sample and control rate (default: 1 kHz)")
+    ap.add_argument("--command-latency-s", type=float,
+                    help="sample → amplifier applying its answer (s; default: one period)")
     args = ap.parse_args()
     print(f"# machine: {platform.machine()}, {os.cpu_count()} cores, Python "
           f"{platform.python_version()}; seeds {args.first_seed}..{args.first_seed + args.seeds - 1}"
           f" x {args.duration:g} s, paper sine "
           f"with random phase, {args.loop_rate_hz or 1000:g} Hz loop, 1 µm LVDT noise"
+          + (f", command applied {args.command_latency_s * 1e3:g} ms after its sample"
+             if args.command_latency_s else "")
           + "".join(f", --set {a}" for a in args.set))
     for name in args.scenarios:
         t0 = time.perf_counter()
@@ -67,7 +73,8 @@ def main() -> None:
         note = f", tuning {args.tuning or default_tuning(fidelity)}"
         sc = Scenario(laws=tuple(args.laws), seeds=seeds, duration_s=args.duration,
                       tuning=args.tuning, tuning_set=tuple(args.set), friction=args.friction,
-                      loop_rate_hz=args.loop_rate_hz, **SCENARIOS[name])
+                      loop_rate_hz=args.loop_rate_hz, command_latency_s=args.command_latency_s,
+                      **SCENARIOS[name])
         result = compare(sc)
         print(f"\n## {name} ({time.perf_counter() - t0:.0f} s{note})")
         print(format_table(result))

@@ -9,6 +9,10 @@ scaled one): a linear bound, not a law the controller has.
 
     python bench/loop_linear.py [--tuning FILE.toml] [--set SECTION.KEY=VALUE …]
                                 [--friction-scale 0.7] [--rate-hz 2000] [--state-feedback]
+                                [--command-latency-s 0.3e-3]
+
+``--command-latency-s``: the command acts that long after its sample instead of one period
+(an amplifier applying on arrival, the bench config's ``command_latency_s``); the PID loops only.
 
 The feed-forward and adaptive laws' friction and preload terms are driven by the reference and
 do not enter the linearised loop, so each law's radius is that of its PID ([pid],
@@ -49,6 +53,8 @@ def main() -> None:
     add_tuning_arguments(ap)
     ap.add_argument("--friction-scale", type=float, default=1.0, help="bench friction x this")
     ap.add_argument("--rate-hz", type=float, help="loop rate (default: the tuning's)")
+    ap.add_argument("--command-latency-s", type=float,
+                    help="sample → command acting (s; default: one period)")
     ap.add_argument("--state-feedback", action="store_true",
                     help="also the observer-based state feedback (designed on the unscaled bench)")
     args = ap.parse_args()
@@ -60,7 +66,9 @@ def main() -> None:
     t = 1.0 / args.rate_hz if args.rate_hz else tuning.period_s
     rows, design = plant_rows(params), plant_rows(nominal)
     est = tuning.estimator
-    print(f"# loop {1 / t:g} Hz, bench friction x{f:g}, "
+    delay = args.command_latency_s or None
+    print(f"# loop {1 / t:g} Hz, command acting {(delay or t) * 1e3:g} ms after its sample, "
+          f"bench friction x{f:g}, "
           f"{'spool EKF' if est.spool else 'constant-velocity filter'}; spectral radius per "
           "speed (mm/s), * unstable; open-loop growth rate of the spool's sliding (1/s) in the "
           "first lines")
@@ -73,8 +81,9 @@ def main() -> None:
             continue
         pid = law_pid(tuning, law)
         for name, row in rows.items():
-            cells = [ekf_pid_radius(row, design[name], v * 1e-3, pid, est, t) if est.spool
-                     else sliding_radius(row, v * 1e-3, pid, est, t) for v in SPEEDS_MM_S]
+            cells = [ekf_pid_radius(row, design[name], v * 1e-3, pid, est, t, delay)
+                     if est.spool else sliding_radius(row, v * 1e-3, pid, est, t, delay)
+                     for v in SPEEDS_MM_S]
             print_row(f"{law} {name}", cells)
     if args.state_feedback:
         for name, row in rows.items():

@@ -106,12 +106,13 @@ def add_subparser(subparsers) -> None:
 def run_controller(args: argparse.Namespace) -> int:
     from valvebench.controller.service import ControllerService
     from valvebench.controller.setup import load_named_profile, make_loop
+    from valvebench.controller.tuning import at_command_latency
 
     check_duration(args.duration)
     check_count(args.seed, "--seed", lo=0)
     bench = load_bench_config(args.bench_config, **({"bench_id": args.bench_id}
                                                     if args.bench_id else {}))
-    tuning = tuning_from(args)
+    tuning = at_command_latency(tuning_from(args), bench.command_latency_s)
     loop = make_loop(args.law, load_named_profile(args.profile, args.seed, args.duration),
                      tuning, args.fidelity)
     tune_for_realtime(bench.realtime)
@@ -156,7 +157,8 @@ def run_descriptor(args: argparse.Namespace, tuning: Tuning, bench: BenchConfig)
             "tuning_set": list(tuning.overrides),
             "friction_file": args.friction,
             "law_params": law_params._asdict(), "estimator": tuning.estimator._asdict(),
-            "period_s": tuning.period_s, "software": f"valvebench {daq.__version__}",
+            "period_s": tuning.period_s, "command_latency_s": bench.command_latency_s,
+            "software": f"valvebench {daq.__version__}",
             "host": platform.node(),
             "started": datetime.datetime.now(datetime.timezone.utc).isoformat()}
 

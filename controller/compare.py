@@ -58,6 +58,8 @@ class Scenario:
     rate_hz: float | None = None  # bench integration rate (None: the file's)
     loop_rate_hz: float | None = None  # sample and control rate (None: the bench config's);
     # the bench then integrates at 10x it unless rate_hz is given
+    command_latency_s: float | None = None  # sample → amplifier applying its answer (s; None:
+    # the bench config's; 0: one period)
 
 
 def run_tables(sc: Scenario, law: str, seed: int) -> RunTables:
@@ -67,7 +69,7 @@ def run_tables(sc: Scenario, law: str, seed: int) -> RunTables:
 
     from valvebench.controller.setup import load_named_profile, make_loop
     from valvebench.controller.simulate import run_offline
-    from valvebench.controller.tuning import at_loop_rate
+    from valvebench.controller.tuning import at_command_latency, at_loop_rate
 
     params = load_params(sc.bench_params)
     if sc.friction_scale != 1.0:
@@ -89,6 +91,9 @@ def run_tables(sc: Scenario, law: str, seed: int) -> RunTables:
     if sc.loop_rate_hz is not None:
         tuning = at_loop_rate(tuning, sc.loop_rate_hz)
         bench_cfg = replace(bench_cfg, rate_hz=sc.loop_rate_hz)
+    if sc.command_latency_s is not None:
+        bench_cfg = replace(bench_cfg, command_latency_s=sc.command_latency_s)
+    tuning = at_command_latency(tuning, bench_cfg.command_latency_s)
     loop = make_loop(law, load_named_profile(sc.profile, seed, sc.duration_s), tuning,
                      sc.fidelity)
     plant = make_plant(params, seed=seed, fidelity=sc.fidelity)

@@ -45,6 +45,7 @@ class EstimatorParams(NamedTuple):
     q: float
     r_m2: float
     spool: "SpoolModel | None" = None
+    command_delay_s: float | None = None  # the EKF's: sample → its answer acting (s); None: T
 
 
 def measurement_variance(noise_rms_m: float, lsb_m: float) -> float:

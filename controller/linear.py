@@ -2,8 +2,9 @@
 
 Plant (main stage): m_m·v̇ = F_a − k_mk·x − F_f, LuGre linearised at v0 > 0
 (ż = (v0·g'/g)·δv − (σ0·v0/g)·δz, F_f = σ0·z + σ1·ż + σ2·v), F_a the first-order amplifier
-lag of the command, held over one period and acting one period after the sample it answers.
-State (x, v, z, F_a), deviations from sliding along the reference.
+lag of the command, held over one period and acting one period after the sample it answers
+(or ``delay`` after it: an amplifier applying on arrival, the bench config's
+``command_latency_s``). State (x, v, z, F_a), deviations from sliding along the reference.
 
 Controller: the steady-state constant-velocity Kalman filter on the position, then the PID of
 :mod:`valvebench.controller.laws.pid` (T_d on v̂, the integrator included), optionally with the
@@ -103,34 +104,35 @@ def pid_controller(pid: PIDParams, est: EstimatorParams, t: float, *, t_d: float
     return ac, bc, cc[None, :], np.zeros((1, 1))
 
 
-def spectral_radius(ad: np.ndarray, bd: np.ndarray, ctrl) -> float:
-    """Spectral radius of plant (ad, bd) in closed loop with ``ctrl``, one period of delay."""
+def spectral_radius(a: np.ndarray, b: np.ndarray, ctrl) -> float:
+    """Spectral radius of the plant with its command in flight (a, b of :func:`augmented`)
+    in closed loop with ``ctrl``, which answers the sample of x."""
     ac, bc, cc, dc = ctrl
-    n, nc = len(ad), len(ac)
-    c = np.zeros((1, n))
-    c[0, 0] = 1.0
-    m = np.zeros((n + 1 + nc, n + 1 + nc))  # plant, command acting now (w), controller
-    m[:n, :n], m[:n, n:n + 1] = ad, bd
-    m[n, :n], m[n, n + 1:] = (cc @ bc @ c + dc @ c)[0], (cc @ ac)[0]
-    m[n + 1:, :n], m[n + 1:, n + 1:] = bc @ c, ac
+    n, nc = len(a), len(ac)
+    c = np.eye(1, n)
+    m = np.zeros((n + nc, n + nc))  # plant and command in flight, controller
+    m[:n, :n], m[:n, n:] = a + b @ (cc @ bc + dc) @ c, b @ cc @ ac
+    m[n:, :n], m[n:, n:] = bc @ c, ac
     return float(max(abs(np.linalg.eigvals(m))))
 
 
 def sliding_radius(p: SlidingPlant, v0: float, pid: PIDParams, est: EstimatorParams,
-                   t: float, **kw) -> float:
-    """Closed-loop spectral radius of ``pid`` on ``p`` sliding at v0 (m/s), period t (s)."""
-    return spectral_radius(*discretise(*continuous(p, v0), t), pid_controller(pid, est, t, **kw))
+                   t: float, delay: float | None = None, **kw) -> float:
+    """Closed-loop spectral radius of ``pid`` on ``p`` sliding at v0 (m/s), period t (s), the
+    command acting ``delay`` (s) after its sample (None: one period)."""
+    return spectral_radius(*augmented(p, v0, t, delay), pid_controller(pid, est, t, **kw))
 
 
 def ekf_pid_radius(plant: SlidingPlant, model: SlidingPlant, v0: float, pid: PIDParams,
-                   est: EstimatorParams, t: float) -> float:
+                   est: EstimatorParams, t: float, delay: float | None = None) -> float:
     """Closed-loop spectral radius on ``plant`` of ``pid`` on the spool's EKF
     (:mod:`valvebench.controller.spool_ekf`), linearised: the steady-state Kalman filter of
     ``model``'s (x, v, z, F_a, w) with the unmodelled force d, noises q_v on v and q_d on d
-    from ``est.spool``; sliding at v0 (m/s), period t (s)."""
+    from ``est.spool``; sliding at v0 (m/s), period t (s), the command acting ``delay`` (s)
+    after its sample (None: one period), on the bench and in the filter alike."""
     if est.spool is None:
         raise ValueError("ekf_pid_radius needs the EKF's parameters (EstimatorParams.spool)")
-    a, b = augmented(model, v0, t)
+    a, b = augmented(model, v0, t, delay)
     a_c, _ = continuous(model, v0)
     _, b_d = discretise(a_c, np.eye(4, 1, -1) / model.mass, t)  # d acts as a force on v
     am = np.block([[a, np.vstack([b_d, [[0.0]]])], [np.zeros((1, 5)), np.ones((1, 1))]])
@@ -142,7 +144,7 @@ def ekf_pid_radius(plant: SlidingPlant, model: SlidingPlant, v0: float, pid: PID
     ki = pid.k_p / pid.T_i if math.isfinite(pid.T_i) else 0.0
     k = np.zeros((1, 6))
     k[0, :2] = pid.k_p, pid.k_p * pid.T_d  # u = −k·ŝ + ki·I, I_k = I_(k−1) − T·x̂_k
-    at, bt = augmented(plant, v0, t)
+    at, bt = augmented(plant, v0, t, delay)
     eye = np.eye(6)
     ct = np.eye(1, 5)
     m = np.zeros((12, 12))  # plant (5), estimate (6), ∫x̂ (1)
@@ -158,13 +160,19 @@ def ekf_pid_radius(plant: SlidingPlant, model: SlidingPlant, v0: float, pid: PID
     return float(max(abs(np.linalg.eigvals(m))))
 
 
-def augmented(p: SlidingPlant, v0: float, t: float) -> tuple[np.ndarray, np.ndarray]:
-    """(A, B) of the state (x, v, z, F_a, w) over one period t (s), w the command in flight."""
-    ad, bd = discretise(*continuous(p, v0), t)
+def augmented(p: SlidingPlant, v0: float, t: float,
+              delay: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(A, B) of the state (x, v, z, F_a, w) over one period t (s), w the command in flight:
+    it drives the plant until ``delay`` (s) after the sample (None: the whole period), the new
+    command for the rest of the period."""
+    a_c, b_c = continuous(p, v0)
+    ad, _ = discretise(a_c, b_c, t)
+    held = t if delay is None else delay
+    a_rest, b_rest = discretise(a_c, b_c, t - held)
     a = np.zeros((5, 5))
-    a[:4, :4], a[:4, 4] = ad, bd[:, 0]
+    a[:4, :4], a[:4, 4] = ad, (a_rest @ discretise(a_c, b_c, held)[1])[:, 0]
     b = np.zeros((5, 1))
-    b[4, 0] = 1.0
+    b[:4], b[4, 0] = b_rest, 1.0
     return a, b
 
 

@@ -48,7 +48,8 @@ def _filter(est: kf.EstimatorParams, actuator: Actuator) -> kf.VelocityKF | Spoo
     the two-stage map)."""
     if est.spool is None:
         return kf.VelocityKF(est.q, est.r_m2)
-    return SpoolEKF(est.spool, est.q, est.r_m2, actuator.params)
+    return SpoolEKF(est.spool, est.q, est.r_m2, actuator.params,
+                    command_delay_s=est.command_delay_s)
 
 
 class ControlLoop:

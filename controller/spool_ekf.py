@@ -239,12 +239,15 @@ def _compile(p: np.ndarray) -> None:
 class SpoolEKF:
     """The filter between samples: :meth:`step` takes one LVDT sample, as
     :class:`~valvebench.controller.estimator.VelocityKF` does, :meth:`commanded` the current
-    of each answer, which ``actuator`` (the main-stage map) turns into its force."""
+    of each answer, which ``actuator`` (the main-stage map) turns into its force. The answer to
+    a sample drives the valve from ``command_delay_s`` after it (s; None: from the next sample
+    on, the bench's default one-period delay) until the next answer does."""
 
     def __init__(self, model: SpoolModel, q_centre: float, r_m2: float, actuator: MainStageMap,
-                 v_var_m2_s2: float = 1e-6) -> None:
+                 v_var_m2_s2: float = 1e-6, command_delay_s: float | None = None) -> None:
         self.p, self.v_var = parameter_vector(model, q_centre, r_m2), v_var_m2_s2
         self.actuator = actuator
+        self.command_delay_s = command_delay_s
         self.s = np.zeros(4)
         self.cov = np.zeros((4, 4))
         self.t_s: float | None = None
@@ -265,13 +268,22 @@ class SpoolEKF:
             if self._centre and not centre:
                 release(self.p, self.s, self.cov, self.f_a)
             self._centre = centre
-            self.f_a = predict(self.p, self.s, self.cov, t_s - self.t_s, self.f_a,
-                               self._queue[1], centre)
+            self._predict(t_s - self.t_s, centre)
             update(self.p, self.s, self.cov, z_m)
             self.t_s = t_s
         c = self.cov
         return KFState(self.t_s, float(self.s[X]), float(self.s[V]), float(c[X, X]),
                        float(c[X, V]), float(c[V, V]))
+
+    def _predict(self, dt: float, centre: bool) -> None:
+        """Over dt (s) since the last sample: the older answer in flight, then the newest from
+        ``command_delay_s`` after that sample on (one period when None)."""
+        older, newest, held = self._queue[1], self._queue[0], self.command_delay_s
+        if held is None or held >= dt:
+            self.f_a = predict(self.p, self.s, self.cov, dt, self.f_a, older, centre)
+            return
+        self.f_a = predict(self.p, self.s, self.cov, held, self.f_a, older, centre)
+        self.f_a = predict(self.p, self.s, self.cov, dt - held, self.f_a, newest, centre)
 
     def commanded(self, current_a: float) -> None:
         """The current (A) of the command answering the newest sample."""

@@ -333,6 +333,27 @@ def at_loop_rate(tuning: Tuning, rate_hz: float) -> Tuning:
         adaptive=ad._replace(lead_s=lead, crossing=crossing.at_period(ad.crossing, scale)))
 
 
+def at_command_latency(tuning: Tuning, latency_s: float) -> Tuning:
+    """``tuning`` on a bench whose amplifier applies a command ``latency_s`` (s) after the
+    sample it answers (the bench config's ``command_latency_s``) instead of one period after,
+    every time that waits for a command in flight moved by the difference: the reference lead
+    (it stays the middle of the period the command acts over), the crossing plan's ``flip_s``
+    and ``dwell_s`` (:func:`crossing.at_command_delay`); and the spool EKF told when each
+    command takes over. Unchanged for 0 (the next cycle boundary) or one period
+    (docs/controller-tuning.md section 22)."""
+    shift = latency_s - tuning.period_s
+    if latency_s == 0.0 or shift == 0.0:
+        return tuning
+    ff, ad = tuning.feedforward, tuning.adaptive
+    return tuning._replace(
+        lead_s=tuning.lead_s + shift,
+        estimator=tuning.estimator._replace(command_delay_s=latency_s),
+        feedforward=ff._replace(lead_s=ff.lead_s + shift,
+                                crossing=crossing.at_command_delay(ff.crossing, shift)),
+        adaptive=ad._replace(lead_s=ad.lead_s + shift,
+                             crossing=crossing.at_command_delay(ad.crossing, shift)))
+
+
 def make_law(name: str, tuning: Tuning) -> Law:
     """The named law (one of :data:`ALL_LAWS`) with the tuning's parameters."""
     if name == "pid":

@@ -71,6 +71,7 @@ class BenchConfig:
     unit_under_test: str = ""  # the valve on the bench (model, serial): the report's cover
     operator: str = ""  # who runs the bench: the report's cover
     rate_hz: float = 1000.0  # bench cycle rate (Hz)
+    command_latency_s: float = 0.0  # sample → amplifier applying its answer (s); 0: one period
     dead_band_m: float = 50e-6  # centre dead band half width d for dead-zone lag (m)
     bus: dict[str, Any] = field(default_factory=dict)  # python-can Bus kwargs
     bus_load_limit: float = 0.8  # refuse a rate_hz whose worst-case CAN load exceeds this share
@@ -85,6 +86,12 @@ class BenchConfig:
     @property
     def period_s(self) -> float:
         return 1.0 / self.rate_hz
+
+    @property
+    def command_delay_s(self) -> float:
+        """How long after sample k the command answering it starts to drive the valve (s):
+        ``command_latency_s``, or one period (the next cycle boundary) when that is 0."""
+        return self.command_latency_s or self.period_s
 
     @property
     def lockstep(self) -> bool:
@@ -174,6 +181,9 @@ def _bounds(cfg: BenchConfig) -> dict[str, tuple[float, float, float, str]]:
                                    "faster than a pilot amplifier's current loop is no limit"),
         "command.current_limit_a": (c.current_limit_a, 1e-3, CURRENT_LIMIT_A,
                                     "the DBC's CurrentDemand range"),
+        "command_latency_s": (cfg.command_latency_s, 0.0, period,
+                              "0: the next cycle boundary; later than one period the bench's "
+                              "latch and the controller's estimator hold too few commands"),
     }
 
 

@@ -165,7 +165,7 @@ class DaqService:
         self.sim = SimBenchNode(open_sim_bus(self.cfg), plant, self.cfg.period_s,
                                 lockstep=self.cfg.sim.mode == "lockstep",
                                 on_truth=lambda t: truth.put(TRUTH.encode(t)),
-                                origin=self.origin)
+                                origin=self.origin, delay_s=self.cfg.command_delay_s)
         return self.sim
 
     def close(self) -> None:

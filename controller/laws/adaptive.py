@@ -149,7 +149,7 @@ def step(t_s: float, period_s: float, m: Meas, st: AdaptiveState,
     z1 = observer_step(st.z1, vr + p.gamma1 * h * inj, h, period_s)
     s0, s1, s = (_adapt(st, eps, h, vr, period_s, p) if active and tracking(de, p)
                  else (st.s0, st.s1, st.s))
-    pre, held = preload_sign(m, st.preload, p.lead_s, p.preload_delay_s, period_s,
+    pre, held = preload_sign(m, st.preload, p.preload_delay_s, period_s,
                              p.preload_margin_m, p.preload_ramp_m)
     pre, held, push = crossing.preload_and_press(t_s, period_s, gov, p.crossing, (pre, held))
     cmd = pre + preload_lead(pre, st.pre_f, p.preload_lag_s, period_s)

@@ -69,12 +69,14 @@ def sign(x: float) -> float:
     return (x > 0.0) - (x < 0.0)
 
 
-def preload_sign(m: Meas, held: float, lead_s: float, delay_s: float, period_s: float,
+def preload_sign(m: Meas, held: float, delay_s: float, period_s: float,
                  margin_m: float = math.inf, ramp_m: float = 0.0) -> tuple[float, float]:
     """(factor in [−1, 1] for F_mk0, new held sign): sign(x_d(t − delay)) over the command's period.
 
-    The command computed at t_k acts over [t_k + T, t_k + 2T]; ``x_ahead`` was taken at
-    t_k + lead_s. The reference is extrapolated linearly and delayed by delay_s, so F_mk0
+    The command computed at t_k acts over the period centred on where ``x_ahead`` was taken,
+    t_k + lead (the loop's ``lead_s``: 1.5 T when it acts over [t_k + T, t_k + 2T], the
+    default one-period delay; the bench's command delay + T/2 in general). The reference is
+    extrapolated linearly and delayed by delay_s, so F_mk0
     flips delay_s after the reference crosses zero, never before; the period in which the
     flip falls gets the time-average of the two signs (what a flip at that instant would
     give through the amplifier's zero-order hold). The flip also waits until the spool
@@ -82,7 +84,7 @@ def preload_sign(m: Meas, held: float, lead_s: float, delay_s: float, period_s: 
     ``held`` is the sign in force before (±1, or 0 before x_d first leaves 0); it stays when
     x_d ≡ 0.
     """
-    x0 = m.x_ahead + m.v_ahead * (period_s - delay_s - lead_s)
+    x0 = m.x_ahead - m.v_ahead * (delay_s + 0.5 * period_s)
     x1 = x0 + m.v_ahead * period_s
     if ramp_m > 0.0:  # linear ramp over |x_d| < ramp_m instead of a flip (window midpoint)
         f = min(max(0.5 * (x0 + x1) / ramp_m, -1.0), 1.0)

@@ -79,6 +79,16 @@ def at_period(p: CrossingParams | None, scale: float) -> CrossingParams | None:
                       dwell_s=p.dwell_s * scale)
 
 
+def at_command_delay(p: CrossingParams | None, shift_s: float) -> CrossingParams | None:
+    """The plan (None: no plan) for a command that acts ``shift_s`` (s) later than the delay it
+    was tuned at (negative: sooner): the rests that wait for a command in flight (``flip_s``,
+    ``dwell_s``) move by it; ``settle_s`` counts estimates and stays (docs/controller-tuning.md
+    section 22)."""
+    if p is None:
+        return None
+    return p._replace(flip_s=p.flip_s + shift_s, dwell_s=p.dwell_s + shift_s)
+
+
 def _smoothstep_integral(s: float) -> float:
     """∫₀ˢ of the quintic smoothstep 10u³ − 15u⁴ + 6u⁵ (:func:`~.profiles.smoothstep`)."""
     return s**4 * (2.5 - 3.0 * s + s * s)

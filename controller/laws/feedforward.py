@@ -67,7 +67,7 @@ def step(t_s: float, period_s: float, m: Meas, s: FFState,
     u_fb, integral = pid_with_model(t_s, period_s, m, s.integral, p.pid, p.model)
     rest = crossing.rest_bristle(t_s, gov, p.crossing) if p.crossing is not None else None
     f_f, z = lugre_ff(s.z if rest is None else rest, m.v_ahead, p.friction, p.v_eps, period_s)
-    pre, held = preload_sign(m, s.preload, p.lead_s, p.preload_delay_s, period_s,
+    pre, held = preload_sign(m, s.preload, p.preload_delay_s, period_s,
                              p.preload_margin_m, p.preload_ramp_m)
     pre, held, push = crossing.preload_and_press(t_s, period_s, gov, p.crossing, (pre, held))
     u = u_fb + p.model.F_mk0 * pre + f_f + push

@@ -1,8 +1,10 @@
 """One bench cycle of the simulated bench, as the CAN node and the offline bench share it.
 
-The simulated amplifier latches the newest command at the cycle boundary: the command that
-answers sample k drives the plant during period k+1 (one period of transport delay, the same in
-real-time, lock-step and offline runs, so that all three give the same numbers).
+The simulated amplifier latches the newest command at the cycle boundary: by default the
+command that answers sample k drives the plant during period k+1 (one period of transport
+delay). With a shorter ``delay_s`` (the bench config's ``command_latency_s``: an amplifier that
+applies a command on arrival) it drives the plant from t_k + delay_s to t_{k+1} + delay_s.
+Real-time, lock-step and offline runs share this, so that all three give the same numbers.
 """
 
 from __future__ import annotations
@@ -17,10 +19,15 @@ from .api import Plant
 
 class BenchCycle:
     """Plant + latched amplifier command + the bench's CAN frames, cycle by cycle; ``origin``
-    stamps the truth (a new one is set by the first truth: cycle 0 is now)."""
+    stamps the truth (a new one is set by the first truth: cycle 0 is now); ``delay_s``: from
+    a sample to its answer driving the plant (s), 0 < delay_s ≤ period_s (None: one period)."""
 
-    def __init__(self, plant: Plant, period_s: float, origin: BenchOrigin | None = None):
+    def __init__(self, plant: Plant, period_s: float, origin: BenchOrigin | None = None,
+                 delay_s: float | None = None):
         self.plant, self.period_s = plant, period_s
+        self.delay_s = period_s if delay_s is None else delay_s
+        if not 0.0 < self.delay_s <= period_s:
+            raise ValueError(f"command delay {self.delay_s!r} s is not within (0, {period_s}] s")
         self.origin = BenchOrigin() if origin is None else origin
         self.k = 0  # cycle number; the alive counter is k mod 256
         self._held = (0.0, False)  # (current A, enable) driving the plant this period
@@ -37,10 +44,13 @@ class BenchCycle:
         return self.answered == self.k & 0xFF
 
     def advance(self) -> None:
-        """Run the plant over one period with the held command, then latch the newest."""
+        """Run the plant over one period: the held command for ``delay_s``, then the newest
+        (which is held from then on)."""
         current, enable = self._held
-        self.plant.step(current, enable, self.period_s)
+        self.plant.step(current, enable, self.delay_s)
         self._held = self._latched
+        if self.delay_s < self.period_s:
+            self.plant.step(*self._held, self.period_s - self.delay_s)
         self.k += 1
 
     def frames(self) -> list[can.Message]:

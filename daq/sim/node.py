@@ -28,13 +28,13 @@ log = logging.getLogger(__name__)
 class SimBenchNode:
     """Runs a :class:`BenchCycle` on ``bus`` in its own thread; ``on_truth`` gets ground truth,
     stamped with ``origin`` (the daq's, which its samples are stamped with too: the first of
-    the two to stamp sets it)."""
+    the two to stamp sets it); ``delay_s``: :class:`BenchCycle`'s."""
 
     def __init__(self, bus: can.BusABC, plant: Plant, period_s: float, lockstep: bool = False,
                  on_truth: Callable[[SimTruth], None] | None = None,
-                 origin: BenchOrigin | None = None):
+                 origin: BenchOrigin | None = None, delay_s: float | None = None):
         self.bus, self.lockstep, self.on_truth = bus, lockstep, on_truth
-        self.cycle = BenchCycle(plant, period_s, origin)
+        self.cycle = BenchCycle(plant, period_s, origin, delay_s)
         self.overruns = 0  # real-time cycles late by more than one period (pacing re-based)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="sim-bench", daemon=True)

@@ -24,7 +24,7 @@ class OfflineBench:
 
     def __init__(self, plant: Plant, cfg: BenchConfig, origin_ns: int | None = None):
         self.origin = BenchOrigin(origin_ns)
-        self.cycle = BenchCycle(plant, cfg.period_s, self.origin)
+        self.cycle = BenchCycle(plant, cfg.period_s, self.origin, cfg.command_delay_s)
         self.gate = CommandGate(cfg.command, cfg.watchdog, cfg.period_s)
         self._assembler = frames.SampleAssembler(self.origin)
         self._counter = 0

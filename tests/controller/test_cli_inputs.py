@@ -35,6 +35,7 @@ RUN_CASES = {
     "negative duration": (["--duration", "-3"], "--duration -3"),
     "zero duration": (["--duration", "0"], "--duration 0"),
     "bad bench id": (["--bench-id", "a/b"], "bench id"),
+    "missing bench config": (["--bench-config", "no-such-bench.toml"], "no-such-bench.toml"),
 }
 
 
@@ -45,6 +46,20 @@ def test_run_refuses_bad_input_before_spawning_anything(valvebench, tmp_path: Pa
     assert code == 2
     assert len(err) == 1 and err[0].startswith("error: ") and named in err[0], err
     assert list(tmp_path.iterdir()) == []  # no run folder: nothing was started
+
+
+@pytest.mark.parametrize("text, named", [
+    ("command_latency_s = 0.002\n", "command_latency_s must be in [0, 0.001]"),
+    ("[sim]\nenabled = false\n", "a real bench is armed by its operator"),
+])
+def test_run_refuses_a_bad_or_real_bench_config(valvebench, tmp_path: Path, text, named):
+    """``valvebench run`` arms the bench itself: only a simulated one."""
+    (tmp_path / "bench.toml").write_text(text)
+    out = tmp_path / "runs"
+    code, err = valvebench("run", "--out", str(out), "--bench-config", str(tmp_path / "bench.toml"))
+    assert code == 2
+    assert len(err) == 1 and err[0].startswith("error: ") and named in err[0], err
+    assert not out.exists()
 
 
 @pytest.mark.parametrize("args, named", [
@@ -92,3 +107,20 @@ def test_remote_run_refuses_unknown_laws_before_connecting(valvebench):
     code, err = valvebench("run", "--connect", "tcp/127.0.0.1:9", "--laws", "pid,foo")
     assert code == 2
     assert len(err) == 1 and "'foo'" in err[0], err
+
+
+def test_run_gives_its_bench_config_to_every_service(tmp_path: Path):
+    """Each service's command line, as ``valvebench run --bench-config`` spawns it, parses
+    with that service's own parser to the same file."""
+    import argparse
+
+    from valvebench.analysis.pipeline import _commands
+    from valvebench.daq.wire import BenchKeys
+
+    args = argparse.Namespace(log_level="INFO", seed=0, profile="paper_sine", duration=1.0,
+                              mode="lockstep", bench_config="lab.toml")
+    cmds = _commands("pid", args, BenchKeys("b"), "tcp/127.0.0.1:9", tmp_path)
+    assert set(cmds) == {"daq", "recorder", "analysis", "controller"}
+    for argv in cmds.values():
+        parsed = cli.build_parser(cli.command_of(argv)).parse_args(argv)
+        assert parsed.bench_config == "lab.toml" and parsed.bench_id == "b"

@@ -13,7 +13,8 @@ from valvebench.controller.compare import Scenario, run_one, run_tables
 from valvebench.controller.laws import crossing
 from valvebench.controller.laws.common import Meas
 from valvebench.controller.laws.friction import PAPER
-from valvebench.controller.tuning import TuningError, at_loop_rate, load_tuning
+from valvebench.controller.tuning import (TuningError, at_command_latency, at_loop_rate,
+                                         load_tuning)
 
 T, LEAD = 1e-3, 1.5e-3
 P = crossing.CrossingParams()
@@ -189,6 +190,39 @@ def test_at_another_loop_rate_the_plan_counts_the_same_periods() -> None:
                                                               p.dwell_s / 2)
         assert fast._replace(flip_s=p.flip_s, settle_s=p.settle_s, dwell_s=p.dwell_s) == p
     assert at_loop_rate(load_tuning("stiff"), 2000.0).adaptive.crossing is None
+
+
+def test_at_a_shorter_command_latency_the_lead_and_the_ekf_follow() -> None:
+    """controller.tuning.at_command_latency: the reference lead stays the middle of the period
+    the command acts over (0.3 ms + T/2), the crossing's rests for a command in flight (flip,
+    dwell) are 0.7 ms shorter, the EKF is told when a command takes over; at 0 (the next cycle
+    boundary) or one period nothing changes."""
+    smooth = load_tuning("smooth")
+    assert at_command_latency(smooth, 0.0) is smooth
+    assert at_command_latency(smooth, smooth.period_s) is smooth
+    soon = at_command_latency(smooth, 0.3e-3)
+    for lead in (soon.lead_s, soon.adaptive.lead_s, soon.feedforward.lead_s):
+        assert lead == pytest.approx(0.3e-3 + smooth.period_s / 2, abs=1e-15)
+    assert soon.estimator == smooth.estimator._replace(command_delay_s=0.3e-3)
+    for law in ("adaptive", "feedforward"):
+        p, q = getattr(smooth, law), getattr(soon, law)
+        assert (q.crossing.flip_s, q.crossing.dwell_s) == pytest.approx(
+            (p.crossing.flip_s - 0.7e-3, p.crossing.dwell_s - 0.7e-3), abs=1e-15)
+        assert q._replace(lead_s=p.lead_s, crossing=q.crossing._replace(
+            flip_s=p.crossing.flip_s, dwell_s=p.crossing.dwell_s)) == p
+
+
+@pytest.mark.timeout(300)
+def test_an_amplifier_applying_on_arrival_keeps_the_crossing_smooth() -> None:
+    """The bench applies each command 0.3 ms after its sample (``command_latency_s``), the
+    adaptive law told so: the crossings of seeds 0, 1, 3 as in the test above (13.6, 16.5,
+    16.7 µm; 14.1, 17.4, 18.1 at the default one-period delay)."""
+    for seed in (0, 1, 3):
+        sc = Scenario(duration_s=8.0, tuning="smooth", command_latency_s=0.3e-3)
+        e, reverse, v = crossing_error("adaptive", seed, sc)
+        assert e <= 25e-6, (seed, e)
+        assert reverse <= 0.01, (seed, reverse)
+        assert v <= 1.5 * 2.356e-3, (seed, v)
 
 
 @pytest.mark.timeout(300)

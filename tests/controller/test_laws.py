@@ -99,15 +99,18 @@ def test_adaptive_stiffness_comes_from_its_pid_or_from_k_lambda() -> None:
 def test_preload_flips_after_the_crossing_never_before() -> None:
     v, lead, delay = -2e-3, 1.5e-3, 0.2e-3
 
-    def at(x_now: float) -> float:  # reference x_d(t_k) = x_now moving at v
+    def at(x_now: float, lead: float = lead) -> float:  # reference x_d(t_k) = x_now moving at v
         m = common.Meas(0, 0, 0, x_now, v, 0, x_now + v * lead, v, 0)
-        return common.preload_sign(m, 1.0, lead, delay, T)[0]
+        return common.preload_sign(m, 1.0, delay, T)[0]
     # the command acts over [t_k + T, t_k + 2T]; the delayed crossing at t_k + x/|v| + delay
     assert at(4e-6) == 1.0  # crossing + delay after the window
     assert at(-1e-6) == -1.0  # whole window after crossing + delay
     assert at(1.5e-6) == -1.0  # crossing + delay (0.95 ms) before the window starts
     mid = at(2.5e-6)  # crossing + delay (1.45 ms) inside the window: time-averaged sign
     assert mid == pytest.approx(-0.1)  # 0.45 ms of +1, 0.55 ms of -1
+    # an amplifier applying 0.3 ms after the sample (lead 0.8 ms): over [t_k + 0.3, t_k + 1.3] ms
+    assert at(2.5e-6, lead=0.8e-3) == 1.0  # crossing + delay (1.45 ms) after that window
+    assert at(1.5e-6, lead=0.8e-3) == pytest.approx(0.3)  # at 0.95 ms: 0.65 ms of +1, 0.35 of -1
 
 
 def test_adaptive_preload_step_through_inverse_lag_is_deadbeat() -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from valvebench.controller.linear import (StateWeights, augmented, open_loop_growth, plant_rows,
@@ -25,6 +26,45 @@ def test_the_command_in_flight_is_one_period_of_delay(rows):
     a, b = augmented(rows["positive"], 2.36e-3, 1e-3)
     assert a[4].tolist() == [0.0] * 5 and b[:, 0].tolist() == [0, 0, 0, 0, 1]
     assert a[3, 4] > 0  # w drives the amplifier force over the next period
+
+
+def test_a_shorter_command_delay_matches_an_independent_integration(rows):
+    """augmented(…, delay): the command in flight w drives the linear plant for ``delay``, the
+    new command u for the rest of the period; against scipy's solve_ivp on the same
+    continuous model with that piecewise input. ``delay`` = one period is the default."""
+    from scipy.integrate import solve_ivp
+
+    from valvebench.controller.linear import continuous
+
+    row, v0, t, delay = rows["positive"], 2.36e-3, 1e-3, 0.3e-3
+    assert all((x == y).all() for x, y in zip(augmented(row, v0, t, t), augmented(row, v0, t)))
+    a, b = augmented(row, v0, t, delay)
+    a_c, b_c = continuous(row, v0)
+    s0, w, u = np.array([1e-6, 1e-4, 2e-7, 5.0]), 3.0, -7.0  # m, m/s, m, N; N, N
+    piecewise = solve_ivp(lambda tau, s: a_c @ s + b_c[:, 0] * (w if tau < delay else u),
+                          (0.0, t), s0, method="DOP853", rtol=1e-12, atol=1e-18,
+                          t_eval=[t], first_step=1e-6, max_step=delay / 50)
+    predicted = a @ np.append(s0, w) + b[:, 0] * u
+    assert predicted[4] == u  # the new command is in flight next
+    assert predicted[:4] == pytest.approx(piecewise.y[:, -1], rel=1e-6, abs=1e-15)
+
+
+def test_less_command_delay_steadies_the_stiff_pid_but_not_on_the_slope(rows):
+    """The paper sine's PID (``[pid]``) at 2.36 mm/s: radius 1.43 at one period's delay, 1.09
+    at 0.3 ms, still unstable; the default law's soft PD keeps its radius at the sine's speeds
+    and stays unstable on the Stribeck slope (docs/controller-tuning.md section 22)."""
+    from valvebench.controller.linear import ekf_pid_radius, sliding_radius
+    from valvebench.controller.tuning import load_tuning
+
+    stiff, smooth = load_tuning("stiff"), load_tuning("smooth")
+    row = rows["negative"]
+    pid = [sliding_radius(row, 2.36e-3, stiff.pid, stiff.estimator, 1e-3, d)
+           for d in (None, 0.5e-3, 0.3e-3)]
+    assert pid[0] > pid[1] > pid[2] > 1.0
+    soft = smooth.adaptive.pid
+    for d in (None, 0.3e-3):
+        assert ekf_pid_radius(row, row, 2.36e-3, soft, smooth.estimator, 1e-3, d) < 1.0
+        assert ekf_pid_radius(row, row, 8e-3, soft, smooth.estimator, 1e-3, d) > 1.0
 
 
 def test_state_feedback_on_its_own_model_is_stable_over_the_slope(rows):

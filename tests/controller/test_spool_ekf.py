@@ -22,37 +22,54 @@ from valvebench.daq.wire import AmplifierCommand
 SMOOTH = load_tuning("smooth", overrides=["estimator.model=lugre"])
 
 
-def open_loop(duration_s: float = 6.0) -> np.ndarray:
-    """Rows (t, x, v, v̂ of the EKF, v̂ of the constant-velocity filter) with the bench driven
-    by a force of its own: a 0.5 Hz sine that breaks the spool away each half period, with a
-    7 Hz sine on top; stick-slip at up to ~0.1 m/s and stops at the centre."""
+def open_loop(duration_s: float = 6.0, latency_s: float = 0.0,
+              delays: tuple[float | None, ...] = (None,)) -> np.ndarray:
+    """Rows (t, x, v, v̂ of the constant-velocity filter, then v̂ of an EKF per ``delays``)
+    with the bench driven by a force of its own: a 0.5 Hz sine that breaks the spool away each
+    half period, with a 7 Hz sine on top; stick-slip at up to ~0.1 m/s and stops at the centre.
+    ``latency_s``: the bench config's ``command_latency_s``."""
     est, cur_map = SMOOTH.estimator, SMOOTH.main_stage_map
-    bench = OfflineBench(make_plant(load_params(), seed=3), load_bench_config())
-    ekf, kf = SpoolEKF(est.spool, est.q, est.r_m2, cur_map), VelocityKF(est.q, est.r_m2)
+    bench = OfflineBench(make_plant(load_params(), seed=3),
+                         load_bench_config(command_latency_s=latency_s))
+    ekfs = [SpoolEKF(est.spool, est.q, est.r_m2, cur_map, command_delay_s=d) for d in delays]
+    kf = VelocityKF(est.q, est.r_m2)
     rows = []
     for k in range(round(duration_s / 1e-3)):
         sample, truth, t = bench.sample, bench.truth(), k * 1e-3
-        a, b = ekf.step(t, sample.position_m), kf.step(t, sample.position_m)
+        v_hat = [kf.step(t, sample.position_m).v] + [e.step(t, sample.position_m).v for e in ekfs]
         force = 260.0 * math.sin(math.pi * t) + 40.0 * math.sin(14.0 * math.pi * t)
         current, _ = main_stage_current(force, 0.0, 1e-3, MapState(), cur_map)
-        ekf.commanded(current)
+        for ekf in ekfs:
+            ekf.commanded(current)
         bench.command(AmplifierCommand(k + 1, sample.seq, 0, current, True))
-        rows.append((t, truth.position_m, truth.velocity_m_s, a.v, b.v))
+        rows.append((t, truth.position_m, truth.velocity_m_s, *v_hat))
     return np.array(rows)
+
+
+def _rms(estimate: np.ndarray, v: np.ndarray, where: np.ndarray) -> float:
+    return float(np.sqrt(np.mean((estimate[where] - v[where]) ** 2)))
 
 
 def test_the_force_model_estimates_the_velocity_far_better_than_constant_velocity():
     """Away from the centre (|x| > 50 µm) the EKF's v̂ error is below 0.3× the
     constant-velocity filter's on the same samples (measured 0.52 against 3.19 mm/s RMS),
     and smaller overall, the preload's stops at the centre included (2.4 against 4.4)."""
-    r = open_loop()
-    t, x, v, ekf, kf = r.T
-    rms = lambda a, m: float(np.sqrt(np.mean((a[m] - v[m]) ** 2)))  # noqa: E731
+    t, x, v, kf, ekf = open_loop().T
     settled = t > 0.5
     far = settled & (np.abs(x) > 50e-6)
     assert far.mean() > 0.5 and np.abs(v[settled]).max() > 0.05  # it did slide, and slip
-    assert rms(ekf, far) < 0.3 * rms(kf, far)
-    assert rms(ekf, settled) < rms(kf, settled)
+    assert _rms(ekf, v, far) < 0.3 * _rms(kf, v, far)
+    assert _rms(ekf, v, settled) < _rms(kf, v, settled)
+
+
+def test_the_ekf_told_when_a_command_takes_over_estimates_the_velocity_better():
+    """A bench whose amplifier applies each command 0.3 ms after its sample: the EKF told so
+    (``command_delay_s``, from the bench config's ``command_latency_s``) against one that predicts the
+    default one-period delay. Away from the centre: 0.09 against 0.24 mm/s RMS."""
+    t, x, v, _, told, untold = open_loop(latency_s=0.3e-3, delays=(0.3e-3, None)).T
+    far = (t > 0.5) & (np.abs(x) > 50e-6)
+    assert far.mean() > 0.5
+    assert _rms(told, v, far) < 0.6 * _rms(untold, v, far)
 
 
 def test_a_repeated_stamp_or_a_nan_sample_leaves_the_estimate_unchanged():

@@ -61,6 +61,8 @@ def test_a_missing_file():
     ("command.slew_limit_a_s", 1e9, "command.slew_limit_a_s must be in [1, 20000]"),
     ("command.current_limit_a", 0.0, "command.current_limit_a must be in [0.001, 3.2767]"),
     ("command.per_sample", 0, "command.per_sample must be in [1, 100]"),
+    ("command_latency_s", -1e-4, "command_latency_s must be in [0, 0.001]"),
+    ("command_latency_s", 1.5e-3, "command_latency_s must be in [0, 0.001]"),
 ])
 def test_safety_relevant_values_out_of_their_bounds_are_refused_naming_key_and_bound(
         key, value, needle):
@@ -77,6 +79,15 @@ def test_the_periods_bound_follows_the_rate():
     with pytest.raises(ConfigError, match=re.escape("watchdog.periods must be in [1, 10]")):
         load_bench_config(None, rate_hz=10.0, **{"watchdog.periods": 11,
                                                 "watchdog.wall_timeout_s": 0.1})
+
+
+def test_the_command_latency_is_one_period_unless_set_and_at_most_one():
+    """0 (the default): the amplifier applies a command at the next cycle boundary."""
+    assert load_bench_config().command_delay_s == 1e-3
+    assert load_bench_config(command_latency_s=0.3e-3).command_delay_s == 0.3e-3
+    assert load_bench_config(rate_hz=500.0, command_latency_s=1.5e-3).command_delay_s == 1.5e-3
+    with pytest.raises(ConfigError, match=re.escape("command_latency_s must be in [0, 0.0005]")):
+        load_bench_config(rate_hz=2000.0, bus_load_limit=0.85, command_latency_s=0.6e-3)
 
 
 def test_a_rate_the_bus_cannot_carry_is_refused():

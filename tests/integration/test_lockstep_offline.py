@@ -5,14 +5,18 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from importlib import resources
+from pathlib import Path
 
 import pytest
 import zenoh
 
 from valvebench.analysis.run import run_metrics, run_tables_to_signals
+from valvebench.controller.choices import default_tuning
 from valvebench.controller.setup import load_named_profile, make_loop
+from valvebench.controller.tuning import at_command_latency, load_tuning
 from valvebench.controller.simulate import run_offline
-from valvebench.daq.config import load_bench_config
+from valvebench.daq.config import BenchConfig, load_bench_config
 from valvebench.daq.sim.plant import make_plant
 from valvebench.daq.wire import SAMPLE, STATE, TRUTH, BenchKeys
 from valvebench.analysis.pipeline import Liveliness
@@ -32,11 +36,13 @@ def _answered(log_lines: str) -> int:
     return json.loads(log_lines.strip().splitlines()[-1])["answered"]
 
 
-def collect_lockstep(law: str, channel: str) -> tuple:
-    """daq (lock-step sim) and controller as two processes; this test records and arms."""
+def collect_lockstep(law: str, channel: str, bench_config: Path | None = None) -> tuple:
+    """daq (lock-step sim) and controller as two processes, both on ``bench_config`` if given;
+    this test records and arms."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     keys = BenchKeys("lockstep-test")
-    common = ["--bench-id", keys.bench_id]
+    common = ["--bench-id", keys.bench_id,
+              *(["--bench-config", str(bench_config)] if bench_config else [])]
     daq = subprocess.Popen([sys.executable, "-m", "valvebench.daq.cli", "daq", *common, "--listen",
                             endpoint, "--channel", channel, "--sim-mode", "lockstep",
                             "--seed", str(SEED)], stderr=subprocess.PIPE, text=True)
@@ -72,20 +78,40 @@ def collect_lockstep(law: str, channel: str) -> tuple:
             p.wait(timeout=READY_S)
 
 
-@pytest.mark.parametrize("law", ["pid", "adaptive"])
-def test_lockstep_over_zenoh_equals_offline(law, channel):
+def latency_config(folder: Path, latency_s: float) -> Path:
+    """The packaged bench config with ``command_latency_s`` set."""
+    text = resources.files("valvebench.daq").joinpath("default_bench.toml").read_text()
+    path = folder / "bench.toml"
+    path.write_text(text.replace("command_latency_s = 0.0", f"command_latency_s = {latency_s!r}"))
+    assert load_bench_config(path).command_latency_s == latency_s
+    return path
+
+
+@pytest.mark.parametrize("law,latency_s", [("pid", 0.0), ("adaptive", 0.0), ("adaptive", 3e-4)])
+def test_lockstep_over_zenoh_equals_offline(law, latency_s, channel, tmp_path):
+    """Also with an amplifier that applies each command 0.3 ms after its sample: the daq's
+    simulated bench and the controller's EKF and lead take it from the same bench config."""
     import pandas as pd
 
-    samples, states, truths = collect_lockstep(law, channel)
+    config = latency_config(tmp_path, latency_s) if latency_s else None
+    samples, states, truths = collect_lockstep(law, channel, config)
     frame = lambda rows, codec: pd.DataFrame.from_records(rows, columns=list(codec.cls._fields))  # noqa
     live = run_tables_to_signals(frame(states, STATE), frame(samples, SAMPLE),
                                  frame(truths, TRUTH))
 
-    loop = make_loop(law, load_named_profile("paper_sine_random_phase", SEED, DURATION_S))
-    offline = run_offline(loop, make_plant(None, seed=SEED), load_bench_config())
-    off = run_tables_to_signals(offline.state, offline.sample, offline.truth)
-
+    off = offline_signals(law, load_bench_config(config))
     n = min(len(live), len(off))
     assert n >= DURATION_S * 1000 - 1
     pd.testing.assert_frame_equal(live.iloc[:n], off.iloc[:n], check_exact=True)
     assert run_metrics(live.iloc[:n]) == run_metrics(off.iloc[:n])
+    if latency_s:  # and the latency took effect
+        default = offline_signals(law, load_bench_config())
+        assert not default["x_true"].iloc[:n].equals(off["x_true"].iloc[:n])
+
+
+def offline_signals(law: str, bench: BenchConfig):
+    """The offline run of the same law, profile and seed on ``bench``, as analysis signals."""
+    tuning = at_command_latency(load_tuning(default_tuning("main_stage")), bench.command_latency_s)
+    loop = make_loop(law, load_named_profile("paper_sine_random_phase", SEED, DURATION_S), tuning)
+    offline = run_offline(loop, make_plant(None, seed=SEED), bench)
+    return run_tables_to_signals(offline.state, offline.sample, offline.truth)
