@@ -178,6 +178,7 @@ def run_law(law: str, args: argparse.Namespace, folder: Path,
             name: str | None = None) -> dict | None:
     """One controller's run through the whole pipeline, recorded into ``folder/NAME``
     (default: the law); returns the live run metrics."""
+    check_simulated(getattr(args, "bench_config", None))
     keys = BenchKeys(args.bench_id)
     endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
     name = name or law
@@ -261,6 +262,16 @@ def _run_metrics(metrics: queue.Queue, analysis: Child,
     return None
 
 
+def check_simulated(bench_config: str | None) -> None:
+    """:class:`ValueError` unless ``bench_config`` (None: the embedded one) runs the simulated
+    bench: the pipeline arms the bench itself, which on a real one is the operator's act."""
+    bench = load_bench_config(bench_config)
+    if not bench.sim.enabled or bench.replay.file:
+        raise ValueError(f"--bench-config {bench_config}: the pipeline arms and drives the "
+                         "simulated bench; a real bench is armed by its operator (valvebench "
+                         "daq, controller and bench arm: docs/design.md section 6)")
+
+
 def check_inputs(args: argparse.Namespace) -> tuple[str, ...]:
     """The laws of ``valvebench run``, after checking every input a service would refuse, so
     that a typo fails at once instead of after the services started (:class:`ValueError`)."""
@@ -270,11 +281,7 @@ def check_inputs(args: argparse.Namespace) -> tuple[str, ...]:
     check_duration(args.duration)
     check_count(args.seed, "--seed", lo=0)
     BenchKeys(args.bench_id)
-    bench = load_bench_config(args.bench_config)
-    if not bench.sim.enabled or bench.replay.file:
-        raise ValueError(f"--bench-config {args.bench_config}: valvebench run arms and drives "
-                         "the simulated bench; a real bench is armed by its operator "
-                         "(valvebench daq, controller and arm: docs/design.md section 6)")
+    check_simulated(args.bench_config)
     tuning_from(args)
     load_named_profile(args.profile, args.seed, args.duration)
     return laws

@@ -48,7 +48,8 @@ def add_subparser(subparsers) -> None:
     p.add_argument("--random-friction", type=int, metavar="SEED",
                    help="--offline: bench friction drawn within ±40 %% of the plant file's")
     p.add_argument("--bench-config", metavar="FILE.toml",
-                   help="bench configuration (its command current limit marks saturation)")
+                   help="the simulated bench's configuration, for every service of the "
+                        "pipeline (and its command current limit marks saturation)")
     p.add_argument("--tuning", metavar="FILE.toml",
                    help="controller tuning: the identify law's gains, and m_m, k_mk, F_mk0, "
                         "A_m of eq. (30)/(36)")
@@ -83,6 +84,10 @@ def run(args: argparse.Namespace) -> int:
                          "bench takes its parameters from --bench-config)")
     valve = valve_from(load_tuning(args.tuning),
                        load_bench_config(args.bench_config).command.current_limit_a)
+    if not args.offline and not args.paths:
+        from valvebench.analysis.pipeline import check_simulated
+
+        check_simulated(args.bench_config)
     folder = _folder(args.out)
     started = time.monotonic()
     paths = args.paths or _experiments(folder / "experiments", args)

@@ -52,14 +52,17 @@ def test_run_refuses_bad_input_before_spawning_anything(valvebench, tmp_path: Pa
     ("command_latency_s = 0.002\n", "command_latency_s must be in [0, 0.001]"),
     ("[sim]\nenabled = false\n", "a real bench is armed by its operator"),
 ])
-def test_run_refuses_a_bad_or_real_bench_config(valvebench, tmp_path: Path, text, named):
-    """``valvebench run`` arms the bench itself: only a simulated one."""
+@pytest.mark.parametrize("command", ["run", "identify"])
+def test_the_pipeline_refuses_a_bad_or_real_bench_config(valvebench, tmp_path: Path, text,
+                                                        named, command):
+    """``valvebench run`` and ``identify`` arm the bench themselves: only a simulated one."""
     (tmp_path / "bench.toml").write_text(text)
     out = tmp_path / "runs"
-    code, err = valvebench("run", "--out", str(out), "--bench-config", str(tmp_path / "bench.toml"))
+    code, err = valvebench(command, "--out", str(out), "--bench-config",
+                           str(tmp_path / "bench.toml"))
     assert code == 2
     assert len(err) == 1 and err[0].startswith("error: ") and named in err[0], err
-    assert not out.exists()
+    assert not out.exists()  # nothing was started
 
 
 @pytest.mark.parametrize("args, named", [
