@@ -178,7 +178,7 @@ def run_law(law: str, args: argparse.Namespace, folder: Path,
             name: str | None = None) -> dict | None:
     """One controller's run through the whole pipeline, recorded into ``folder/NAME``
     (default: the law); returns the live run metrics."""
-    check_simulated(getattr(args, "bench_config", None))
+    check_simulated(args.bench_config)
     keys = BenchKeys(args.bench_id)
     endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
     name = name or law
@@ -209,7 +209,7 @@ def _commands(law: str, args: argparse.Namespace, keys: BenchKeys, endpoint: str
               out: Path) -> dict[str, list[str]]:
     """The command line of each service of one run."""
     common = ["--log-level", args.log_level, "--log-format", "json"]
-    config = getattr(args, "bench_config", None)  # every service takes it
+    config = args.bench_config  # every service takes it
     bench = ["--bench-id", keys.bench_id, *(["--bench-config", str(config)] if config else [])]
     link = [*bench, "--connect", endpoint]
     law_args = ["--law", law, "--seed", str(args.seed), "--profile", args.profile]

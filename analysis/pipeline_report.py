@@ -29,7 +29,7 @@ def report(folder: Path, live: dict[str, dict | None], args: argparse.Namespace)
             per_law.setdefault(r.metrics["law"], []).append(r.metrics)
     scenario = ("Paper scenario (sine 7.5 mm, 20 s period)" if args.profile == DEFAULT_PROFILE
                 else f"Profile {args.profile}")
-    bench = f", bench config {args.bench_config}" if getattr(args, "bench_config", None) else ""
+    bench = f", bench config {args.bench_config}" if args.bench_config else ""
     lines = [f"{scenario}, tuning {args.tuning or DEFAULT_TUNING}{bench}, {args.mode}, seed "
              f"{args.seed}, {args.duration:.0f} s per controller; figures from the recorded "
              "archives:", ""]

@@ -166,11 +166,11 @@ def augmented(p: SlidingPlant, v0: float, t: float,
     it drives the plant until ``delay`` (s) after the sample (None: the whole period), the new
     command for the rest of the period."""
     a_c, b_c = continuous(p, v0)
-    ad, _ = discretise(a_c, b_c, t)
     held = t if delay is None else delay
+    a_held, b_held = discretise(a_c, b_c, held)
     a_rest, b_rest = discretise(a_c, b_c, t - held)
     a = np.zeros((5, 5))
-    a[:4, :4], a[:4, 4] = ad, (a_rest @ discretise(a_c, b_c, held)[1])[:, 0]
+    a[:4, :4], a[:4, 4] = a_rest @ a_held, (a_rest @ b_held)[:, 0]
     b = np.zeros((5, 1))
     b[:4], b[4, 0] = b_rest, 1.0
     return a, b
