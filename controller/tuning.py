@@ -134,7 +134,7 @@ def _crossing(tab: dict, src: str, law: str) -> crossing.CrossingParams | None:
     t = table(tab, "crossing", src)
     d = crossing.CrossingParams._field_defaults
     n = lambda k, lo: number(t, k, src, lo=lo, default=d[k])  # noqa: E731
-    limits = {"restart_s": 1e-6, "catch_up_s": 1e-6}
+    limits = {"restart_s": 1e-6, "catch_up_s": 1e-6, "advance_over_s": 1e-6}
     try:
         p = crossing.CrossingParams(**{k: n(k, limits.get(k, 0.0)) for k in d})
     except ConfigError as err:  # name the table: [adaptive] and [feedforward] both have one

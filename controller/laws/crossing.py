@@ -10,6 +10,9 @@ nothing.
 
 The governor makes that the plan. The law tracks a *governed* reference x_g(t) = x_d(t − Δ(t)):
 
+0. over ``advance_over_s`` before the rest, Δ goes smoothly to −``advance_s``: the reference
+   arrives early, so that the rest and the restart's lag (steps 2–3, ~9 ms) fall about
+   half before the profile's crossing and half after it, not all after (section 23);
 1. the reference comes to rest ``past_m`` beyond the centre (the spring stops the spool at
    x = 0, and the position feedback keeps it pressed there);
 2. ``flip_s`` into the rest, once the spool estimate has been at the centre for ``settle_s``,
@@ -21,7 +24,8 @@ The governor makes that the plan. The law tracks a *governed* reference x_g(t) =
    leaves the centre with the friction its model expects, its bristles relaxing as in sliding;
 4. the lag Δ it has built up then decays with time constant ``catch_up_s``, at a speed within
    Δ/catch_up_s of the reference's (a slow catch-up keeps the spool out of the steeper Stribeck
-   slope that a soft loop cannot hold; section 14).
+   slope that a soft loop cannot hold; section 14). A reference that turns back before the
+   centre hands its advance to the same decay.
 
 Errors, metrics and everything published are against the test profile's x_d: the lag is paid
 for in max |e|, as it should be. Between crossings Δ = 0 and x_g = x_d.
@@ -52,6 +56,8 @@ class CrossingParams(NamedTuple):
     dwell_s: float = 2e-3  # the reference rests this long after the flip (s)
     restart_s: float = 10e-3  # its speed ramps from 0 back to the profile's over this (s)
     catch_up_s: float = 0.1  # time constant of the lag's decay afterwards (s)
+    advance_s: float = 0.0  # the reference arrives at its rest this much early … (s)
+    advance_over_s: float = 0.1  # … gained over this long before the rest (s)
     min_speed_m_s: float = 0.2e-3  # crossings slower than this are not governed (m/s)
 
 
@@ -66,12 +72,14 @@ class CrossingState(NamedTuple):
     t_flip: float = math.inf  # when the flip acts, once decided (s)
     z_m: float = 0.0  # bristle state driven by the spool's estimated velocity v̂ (m)
     t_arrived: float = math.inf  # since when the spool estimate has been at the centre (s)
+    t_advance: float = math.nan  # when the reference began to gain ``advance_s`` (s)
 
 
 def at_period(p: CrossingParams | None, scale: float) -> CrossingParams | None:
     """The plan (None: no plan) for a loop period ``scale`` times the one it was tuned at: the
     times that count commands in flight and estimates (``flip_s``, ``settle_s``, ``dwell_s``)
-    scale with the period; those of the spool (``wait_s``, ``restart_s``, ``catch_up_s``) do not
+    scale with the period; those of the spool (``wait_s``, ``restart_s``, ``catch_up_s``, the
+    advance) do not
     (docs/controller-tuning.md section 18: at 2 kHz, halved, 11.1-12.7 µm instead of 14.6-16.4)."""
     if p is None:
         return None
@@ -100,9 +108,25 @@ def _catching_up(d0: float, dt: float, p: CrossingParams) -> tuple[float, float,
     return d, 1.0 + d / p.catch_up_s, -d / p.catch_up_s**2
 
 
+def _advancing(t: float, st: CrossingState, p: CrossingParams) -> tuple[float, float, float]:
+    """(Δ, r, dr/dt) at t while the reference gains ``advance_s`` before a crossing: the
+    catch-up's Δ_c blended into −advance_s by a quintic S over ``advance_over_s``."""
+    d_c, r_c, dr_c = _catching_up(st.lag_s, t - st.t_s, p)
+    s, ds, dds = smoothstep((t - st.t_advance) / p.advance_over_s)
+    h = p.advance_over_s
+    gap = d_c + p.advance_s  # Δ = Δ_c − S·gap
+    d_dot_c = 1.0 - r_c
+    d = d_c - s * gap
+    d_dot = d_dot_c - (ds / h) * gap - s * d_dot_c
+    d_ddot = -dr_c - (dds / h**2) * gap - 2.0 * (ds / h) * d_dot_c + s * dr_c
+    return d, 1.0 - d_dot, -d_ddot
+
+
 def lag(t: float, st: CrossingState, p: CrossingParams) -> tuple[float, float, float]:
     """(Δ (s), rate r = dτ/dt, dr/dt (1/s)) of the governed time τ = t − Δ at time t."""
     if math.isnan(st.t_stop) or t < st.t_stop:
+        if not math.isnan(st.t_advance):
+            return _advancing(t, st, p)
         return _catching_up(st.lag_s, t - st.t_s, p)
     t_restart = st.t_flip + p.dwell_s
     if t < t_restart:
@@ -135,7 +159,9 @@ def governed(t: float, x: float, v: float, a: float, st: CrossingState,
 def plan(t: float, period_s: float, lead_s: float, m: Meas, st: CrossingState,
          p: CrossingParams) -> CrossingState:
     """The state for this step: a finished crossing handed to the catch-up; the flip decided
-    once the spool is at the centre; a new crossing planned once the governed reference will
+    once the spool is at the centre; the advance begun early enough to be gained before the
+    rest is planned (a quarter of ``advance_over_s`` to spare), and undone if the reference
+    turns away; a new crossing planned once the governed reference will
     reach its rest within ``PLAN_PERIODS`` periods past the lead (before any rule of the
     law's own could see the crossing in a command's period)."""
     if not math.isnan(st.t_stop):
@@ -150,7 +176,13 @@ def plan(t: float, period_s: float, lead_s: float, m: Meas, st: CrossingState,
         return st
     direction = sign(v)
     to_go = (direction * p.past_m - x) / v  # time until the rest position (s)
-    if x * direction >= 0.0 or not 0.0 <= to_go <= lead_s + PLAN_PERIODS * period_s:
+    horizon = lead_s + PLAN_PERIODS * period_s
+    if x * direction >= 0.0 or to_go < 0.0:  # moving away from the centre: an advance undone
+        return st if math.isnan(st.t_advance) else CrossingState(lag(t, st, p)[0], t, z_m=st.z_m)
+    if (p.advance_s > 0.0 and math.isnan(st.t_advance)
+            and to_go <= horizon + p.advance_s + 1.25 * p.advance_over_s):  # a quarter to spare
+        return st._replace(t_advance=t)
+    if to_go > horizon:
         return st
     t_stop = t + to_go
     d_stop, _, _ = lag(t_stop, st, p)

@@ -65,6 +65,49 @@ def test_reference_rests_past_the_centre_then_restarts_and_catches_up() -> None:
     assert lag_m[-1] < 0.25 * lag_m.max()  # decaying: 0.2 s is ~1.8 catch-up time constants
 
 
+def test_an_advanced_reference_reaches_its_rest_early_and_leaves_less_lag() -> None:
+    """``advance_s``: over ``advance_over_s`` before the rest the governed reference gains 4 ms
+    on the profile, smoothly and at most 1.875·A/H faster (the quintic's peak slope); it rests as
+    long as without it, and leaves with 4 ms less lag to catch up."""
+    p = P._replace(advance_s=4e-3)
+    plain, early = drive(x0=500e-6, steps=500), drive(x0=500e-6, steps=500, p=p)
+    rest = [[r[0] for r in run if r[3] == 0.0] for run in (plain, early)]
+    assert rest[1][0] == pytest.approx(rest[0][0] - p.advance_s, abs=T)
+    assert rest[1][-1] - rest[1][0] == pytest.approx(rest[0][-1] - rest[0][0], abs=T)
+    t_adv = next(r[5].t_advance for r in early if not math.isnan(r[5].t_advance))
+    before = [r for r in early if r[0] < t_adv]
+    assert before and all(r[2] == r[1] and r[3] == V for r in before)  # untouched until then
+    lead = [r for r in early if t_adv + p.advance_over_s <= r[0] < rest[1][0]]
+    assert lead and all(r[2] - r[1] == pytest.approx(V * p.advance_s, rel=1e-6) for r in lead)
+    vg = np.array([r[3] for r in early if r[0] < rest[1][0]])
+    assert np.max(np.abs(vg)) <= abs(V) * (1 + 1.875 * p.advance_s / p.advance_over_s) * 1.001
+    assert np.max(np.abs(np.diff(vg))) < 0.01 * abs(V)  # no jump in speed
+    xg = np.array([r[2] for r in early])
+    assert np.max(np.abs(np.diff(xg))) <= abs(V) * T * 1.1 + 1e-12
+    lag_m = [np.array([r[2] - r[1] for r in run]) for run in (plain, early)]
+    assert lag_m[1].max() == pytest.approx(lag_m[0].max() - abs(V) * p.advance_s, rel=0.1)
+
+
+def test_an_advance_is_undone_when_the_reference_turns_back_before_the_centre() -> None:
+    """A reference that decelerates and turns back 20 µm short of the centre: the advance
+    begun on its approach decays again (``catch_up_s``), and no crossing is planned."""
+    p, st, gap = P._replace(advance_s=4e-3), crossing.CrossingState(), []
+    a = V * V / (2 * 480e-6)  # from 500 µm at V to rest at 20 µm
+    advanced = False
+    for k in range(1200):
+        t = k * T
+        x, v = 500e-6 + V * t + 0.5 * a * t * t, V + a * t
+        xa, va = x + v * LEAD + 0.5 * a * LEAD**2, v + a * LEAD
+        g, st = crossing.govern(t, T, LEAD, Meas(x, x, v, x, v, a, xa, va, a), st, p, PAPER)
+        advanced |= not math.isnan(st.t_advance)
+        assert math.isnan(st.t_stop)
+        gap.append(g.x_d - x)
+    assert advanced and math.isnan(st.t_advance)
+    assert max(abs(e) for e in gap) > 0.5 * abs(V) * p.advance_s * 0.5  # it had begun
+    assert abs(gap[-1]) < 0.01 * abs(V) * p.advance_s  # and is gone
+    assert np.max(np.abs(np.diff(gap))) < 0.1 * abs(V) * T  # smoothly
+
+
 def test_the_preload_flips_inside_the_rest_never_before() -> None:
     run = drive()
     rest_start = next(r[5].t_stop for r in run if r[3] == 0.0)  # between two samples
