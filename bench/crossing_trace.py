@@ -26,10 +26,14 @@ WINDOW_S = (-0.03, 0.12)  # around the reference's zero crossing (s)
 
 def without_plan(folder: Path) -> Path:
     """The smooth tuning file with its crossing tables cut out, written into ``folder`` (its
-    base stays the packaged default)."""
-    text = (resources.files("valvebench.controller") / "tuning_smooth.toml").read_text()
+    base stays the packaged default; the files it names, relative to it, point back into the
+    package)."""
+    package = resources.files("valvebench.controller")
+    text = (package / "tuning_smooth.toml").read_text()
+    text = re.sub(r'(_file\s*=\s*)"([^"/]+)"',
+                  lambda m: f'{m.group(1)}"{Path(str(package / m.group(2))).as_posix()}"', text)
     out = folder / "smooth_without_plan.toml"
-    out.write_text(re.sub(r"\n\[(adaptive|feedforward)\.crossing\][^\[]*", "\n", text))
+    out.write_text(re.sub(r"\[(adaptive|feedforward)\.crossing\][^\[]*", "", text))
     return out
 
 
@@ -62,7 +66,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         runs = {"without the plan (section 13)": crossing_window(
                     args.seed, args.duration, str(without_plan(Path(tmp)))),
-                "with the plan (section 14)": crossing_window(args.seed, args.duration, "smooth")}
+                "with the plan (sections 14, 23)": crossing_window(args.seed, args.duration, "smooth")}
     fig, ax = plt.subplots(4, 1, figsize=(8, 9), sharex=True)
     for (name, r), colour in zip(runs.items(), ("tab:red", "tab:blue")):
         ms = r["t"] * 1e3

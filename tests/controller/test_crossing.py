@@ -4,7 +4,9 @@ the preloaded centre without a slip."""
 
 from __future__ import annotations
 
+import importlib.util
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -188,6 +190,22 @@ def test_the_smooth_tuning_governs_both_model_based_laws() -> None:
     assert load_tuning("stiff").adaptive.crossing is None  # the stiff law keeps the paper's rule
 
 
+def test_the_figure_script_s_tuning_without_the_plan_is_the_smooth_one_less_its_plan(
+        tmp_path) -> None:
+    """bench/crossing_trace.py draws docs' crossing figure against the smooth tuning with its
+    crossing tables cut out, written elsewhere: it loads (its friction file found in the
+    package), has no plan, and keeps the rest of the smooth tuning."""
+    spec = importlib.util.spec_from_file_location(
+        "crossing_trace", Path(__file__).parents[2] / "bench" / "crossing_trace.py")
+    assert spec is not None and spec.loader is not None
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    cut, smooth = load_tuning(script.without_plan(tmp_path)), load_tuning("smooth")
+    assert cut.adaptive.crossing is None and cut.feedforward.crossing is None
+    assert cut.adaptive._replace(crossing=smooth.adaptive.crossing) == smooth.adaptive
+    assert cut.estimator == smooth.estimator
+
+
 def crossing_error(law: str, seed: int, scenario: Scenario) -> tuple[float, float, float]:
     """(max |e| (m) within 0.3 s after each zero crossing of the reference past the settling
     window, reverse-motion share, max |v| (m/s) there) on the bench's truth."""
@@ -212,11 +230,13 @@ def crossing_error(law: str, seed: int, scenario: Scenario) -> tuple[float, floa
 def test_the_spool_crosses_the_preloaded_centre_without_a_slip(law: str) -> None:
     """The nominal bench (F_mk0 = 50 N), seeds 0, 1, 3 (their random phases put a crossing
     after the settling window within 8 s): every crossing after the settling
-    window within 25 µm of the test profile's reference, no reverse motion, and the spool never
-    faster than 1.5× the reference (a slip runs to ~60 mm/s; docs/controller-tuning.md 14)."""
+    window within 20 µm of the test profile's reference (adaptive 8.0, 11.2, 9.9 µm,
+    feed-forward 11.2, 16.4, 13.1; 14.1-18.1 and 19.4-24.7 before the plan's advance), no
+    reverse motion, and the spool never faster than 1.5× the reference (a slip runs to
+    ~60 mm/s; docs/controller-tuning.md 14 and 23)."""
     for seed in (0, 1, 3):
         e, reverse, v = crossing_error(law, seed, Scenario(duration_s=8.0, tuning="smooth"))
-        assert e <= 25e-6, (law, seed, e)
+        assert e <= 20e-6, (law, seed, e)
         assert reverse <= 0.01, (law, seed, reverse)
         assert v <= 1.5 * 2.356e-3, (law, seed, v)
 
@@ -258,25 +278,26 @@ def test_at_a_shorter_command_latency_the_lead_and_the_ekf_follow() -> None:
 @pytest.mark.timeout(300)
 def test_an_amplifier_applying_on_arrival_keeps_the_crossing_smooth() -> None:
     """The bench applies each command 0.3 ms after its sample (``command_latency_s``), the
-    adaptive law told so: the crossings of seeds 0, 1, 3 as in the test above (13.6, 16.5,
-    16.7 µm; 14.1, 17.4, 18.1 at the default one-period delay)."""
+    adaptive law told so: the crossings of seeds 0, 1, 3 as in the test above, within 15 µm
+    (8.1, 10.5, 9.9 µm; 8.0, 11.2, 9.9 at the default one-period delay)."""
     for seed in (0, 1, 3):
         sc = Scenario(duration_s=8.0, tuning="smooth", command_latency_s=0.3e-3)
         e, reverse, v = crossing_error("adaptive", seed, sc)
-        assert e <= 25e-6, (seed, e)
+        assert e <= 15e-6, (seed, e)
         assert reverse <= 0.01, (seed, reverse)
         assert v <= 1.5 * 2.356e-3, (seed, v)
 
 
 @pytest.mark.timeout(300)
-def test_at_2_khz_the_shorter_rest_keeps_the_crossing_within_12_5_um() -> None:
+def test_at_2_khz_the_shorter_rest_keeps_the_crossing_within_8_um() -> None:
     """The smooth adaptive law at 2 kHz, seeds 0 and 3, 8 s: every crossing after the settling
-    window within 12.5 µm (10.1 and 11.4 µm; with the 1 kHz rest's 2 ms: 13.5 and 15.1),
-    reverse motion at most 1 % (docs/controller-tuning.md section 18)."""
+    window within 8 µm (4.8 and 5.7 µm; 10.1 and 11.4 before the plan's advance, 13.5 and 15.1
+    with the 1 kHz rest's 2 ms), reverse motion at most 1 % (docs/controller-tuning.md
+    sections 18 and 23)."""
     for seed in (0, 3):
         sc = Scenario(duration_s=8.0, tuning="smooth", loop_rate_hz=2000.0)
         e, reverse, _ = crossing_error("adaptive", seed, sc)
-        assert e <= 12.5e-6, (seed, e)
+        assert e <= 8e-6, (seed, e)
         assert reverse <= 0.01, (seed, reverse)
 
 

@@ -136,7 +136,7 @@ def test_adaptive_beats_feedforward_where_its_friction_is_off():
     """The drift (bench F_s, F_c +30 % over 10..15 s; the adaptive estimates start 30 % low)
     and the ±30 % benches, where the feed-forward keeps the nominal friction: on each, the
     adaptive law's worst max |e| over seeds 1-3 is at least 1.5× smaller than the
-    feed-forward's (20 seeds × 40 s: 10.5×, 4.8× and 3.8×, README Results)."""
+    feed-forward's (20 seeds × 40 s: 9.5×, 4.8× and 28.3×, README Results)."""
     jobs = [(bench, law, seed) for bench in MISMATCHED for law in ("feedforward", "adaptive")
             for seed in (1, 2, 3)]
     with ProcessPoolExecutor(2) as pool:
@@ -149,7 +149,7 @@ def test_adaptive_beats_feedforward_where_its_friction_is_off():
 
 
 @pytest.mark.slow
-@target_missed("the drift's own lag: 32-40 µm through it (docs/controller-tuning.md 17)")
+@target_missed("the drift's own lag: 36-44 µm through it (docs/controller-tuning.md 17, 23)")
 def test_adaptive_holds_the_nominal_bound_through_the_drift():
     """The nominal bench's 25 µm, through the drift (seeds 1-3 × 20 s): beyond issue #14's
     targets, which ask the drift for the ratio above and the friction estimate below."""
@@ -197,9 +197,9 @@ def settled_lags(job: tuple[str, int]) -> list[float]:
 
 @pytest.mark.slow
 @pytest.mark.timeout(600)
-@target_missed("the crossing plan's rest, and the adaptation resuming in the break-away: median "
-               "passage 6.2-6.3 ms against the feed-forward's 5.0 and the PID's 4.4-4.6 "
-               "(docs/controller-tuning.md 21)")
+@target_missed("the adaptation resuming in the break-away: median passage 3.8 ms against the "
+               "feed-forward's 2.5 (the same crossing plan) and the PID's 4.6 "
+               "(docs/controller-tuning.md 21, 23)")
 def test_adaptive_dead_zone_lag_no_longer_than_either_baseline():
     """Nominal bench, seeds 0-9 × 20 s, the passages after the settling window: the adaptive
     law's median dead-zone lag is no longer than the feed-forward's or the PID's."""
