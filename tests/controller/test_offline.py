@@ -197,9 +197,9 @@ def settled_lags(job: tuple[str, int]) -> list[float]:
 
 @pytest.mark.slow
 @pytest.mark.timeout(600)
-@target_missed("the adaptation resuming in the break-away: median passage 3.8 ms against the "
-               "feed-forward's 2.5 (the same crossing plan) and the PID's 4.6 "
-               "(docs/controller-tuning.md 21, 23)")
+@target_missed("the preload lead that keeps the drift's break-away off the Stribeck slope, "
+               "and the 10 µm freeze band: median passage 3.8 ms against the feed-forward's 2.5 "
+               "(the same crossing plan) and the PID's 4.6 (docs/controller-tuning.md 21, 23)")
 def test_adaptive_dead_zone_lag_no_longer_than_either_baseline():
     """Nominal bench, seeds 0-9 × 20 s, the passages after the settling window: the adaptive
     law's median dead-zone lag is no longer than the feed-forward's or the PID's."""
