@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -325,12 +325,8 @@ def at_loop_rate(tuning: Tuning, rate_hz: float) -> Tuning:
     at the same number of periods; gains unchanged (docs/controller-tuning.md)."""
     period = 1.0 / rate_hz
     scale = period / tuning.period_s
-    lead = tuning.lead_s * scale
-    ff, ad = tuning.feedforward, tuning.adaptive
-    return tuning._replace(
-        period_s=period, lead_s=lead,
-        feedforward=ff._replace(lead_s=lead, crossing=crossing.at_period(ff.crossing, scale)),
-        adaptive=ad._replace(lead_s=lead, crossing=crossing.at_period(ad.crossing, scale)))
+    return _model_laws(tuning._replace(period_s=period, lead_s=tuning.lead_s * scale),
+                       lambda lead: lead * scale, lambda p: crossing.at_period(p, scale))
 
 
 def at_command_latency(tuning: Tuning, latency_s: float) -> Tuning:
@@ -344,14 +340,21 @@ def at_command_latency(tuning: Tuning, latency_s: float) -> Tuning:
     shift = latency_s - tuning.period_s
     if latency_s == 0.0 or shift == 0.0:
         return tuning
+    estimator = tuning.estimator._replace(command_delay_s=latency_s)
+    moved = tuning._replace(lead_s=tuning.lead_s + shift, estimator=estimator)
+    return _model_laws(moved, lambda lead: lead + shift,
+                       lambda p: crossing.at_command_delay(p, shift))
+
+
+def _model_laws(tuning: Tuning, lead: Callable[[float], float],
+                plan: Callable[[crossing.CrossingParams | None], crossing.CrossingParams | None]
+                ) -> Tuning:
+    """``tuning`` with the feed-forward and adaptive laws' reference lead (s) and crossing plan
+    mapped by ``lead`` and ``plan``: the two laws that carry their own copies of both."""
     ff, ad = tuning.feedforward, tuning.adaptive
     return tuning._replace(
-        lead_s=tuning.lead_s + shift,
-        estimator=tuning.estimator._replace(command_delay_s=latency_s),
-        feedforward=ff._replace(lead_s=ff.lead_s + shift,
-                                crossing=crossing.at_command_delay(ff.crossing, shift)),
-        adaptive=ad._replace(lead_s=ad.lead_s + shift,
-                             crossing=crossing.at_command_delay(ad.crossing, shift)))
+        feedforward=ff._replace(lead_s=lead(ff.lead_s), crossing=plan(ff.crossing)),
+        adaptive=ad._replace(lead_s=lead(ad.lead_s), crossing=plan(ad.crossing)))
 
 
 def make_law(name: str, tuning: Tuning) -> Law:
