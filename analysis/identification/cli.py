@@ -56,7 +56,8 @@ def add_subparser(subparsers) -> None:
     p.add_argument("--passes", type=int, choices=(1, 2), default=2,
                    help="sweep passes: 2 sweeps again where pass 1 left a gap between steady "
                         "speeds, at the tuning's [identification] pass2_k_p and with pass 1's "
-                        "provisional friction fed forward (1: pass 1 only)")
+                        "provisional friction fed forward, after a soft sweep of pass 1's "
+                        "unsteady speeds if pass 1 gives no such model (1: pass 1 only)")
     p.add_argument("--out", default="runs", help="parent folder of the identification folder")
     p.add_argument("--json", action="store_true", help="print the fitted values as JSON")
     p.add_argument("--compare", action="store_true",

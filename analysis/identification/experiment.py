@@ -7,7 +7,8 @@ MCAP run like any other, either through the whole pipeline (:func:`run_pipeline`
 recorder, analysis and controller processes over zenoh) or in-process (:func:`run_offline`).
 With ``passes=2`` (the default) both then run the sweep's second pass (:mod:`.two_pass`): the
 same law at ``[identification] pass2_k_p`` with pass 1's provisional friction fed forward, at
-speeds inside pass 1's gaps.
+speeds inside pass 1's gaps; when pass 1 gives no provisional model, a soft sweep of its
+unsteady speeds (the same k_p, no feed-forward) comes first.
 """
 
 from __future__ import annotations
@@ -15,14 +16,14 @@ from __future__ import annotations
 import argparse
 import logging
 from pathlib import Path
-from typing import TYPE_CHECKING, Iterable
+from typing import TYPE_CHECKING, Callable, Iterable
 
 from valvebench.analysis.archive import ArchiveError
 from valvebench.analysis.batch import find_archives, group_runs, read_parts
 
 from .errors import IdentificationError
-from .fit import RunData
-from .two_pass import PASS2, PROFILE, Pass2, plan
+from .fit import RunData, gather
+from .two_pass import PROFILE, Pass2, plan
 from .valve import valve_from
 
 if TYPE_CHECKING:
@@ -57,9 +58,9 @@ def run_offline(folder: Path, seed: int = 0, bench_params: str | None = None,
 
     folder.mkdir(parents=True, exist_ok=True)
     paths = [one(p, p) for p in PROFILES]
-    second = _plan(paths, folder, tuning, bench_config) if passes == 2 else None
-    if second is not None:
-        paths.append(one(str(second.profile_file), PASS2, second.overrides(feedforward)))
+    if passes == 2:
+        _second_pass(paths, folder, tuning, bench_config, lambda second: one(
+            str(second.profile_file), second.name, second.overrides(feedforward)))
     return paths
 
 
@@ -87,19 +88,34 @@ def run_pipeline(folder: Path, args: argparse.Namespace, passes: int = 2) -> lis
         run_law(LAW, argparse.Namespace(**{**vars(args), "profile": profile, "duration": None}),
                 folder, name=profile)
     paths = [folder / p for p in PROFILES]
-    second = _plan(paths, folder, args.tuning, args.bench_config) if passes == 2 else None
-    if second is not None:
+
+    def one(second: Pass2) -> Path:
         run_law(LAW, argparse.Namespace(**{
             **vars(args), "profile": str(second.profile_file), "duration": None,
-            "set": [*(getattr(args, "set", None) or ()), *second.overrides()]}), folder, name=PASS2)
-        paths.append(folder / PASS2)
+            "set": [*(getattr(args, "set", None) or ()), *second.overrides()]}), folder,
+            name=second.name)
+        return folder / second.name
+
+    if passes == 2:
+        _second_pass(paths, folder, args.tuning, args.bench_config, one)
     return paths
+
+
+def _second_pass(paths: list[Path], folder: Path, tuning: str | None, bench_config: str | None,
+                 run: Callable[[Pass2], Path]) -> None:
+    """Pass 2 after pass 1's ``paths``, each of its runs by ``run`` (which returns where it was
+    recorded, appended to ``paths``): the soft sweep first if pass 1 gives no provisional
+    model, then the gap sweep (:func:`.two_pass.plan`)."""
+    while (second := _plan(paths, folder, tuning, bench_config)) is not None:
+        paths.append(run(second))
+        if second.friction_file is not None:
+            return
 
 
 def _plan(paths: list[Path], folder: Path, tuning: str | None,
           bench_config: str | None) -> Pass2 | None:
-    """Pass 2 for pass 1's recorded ``paths`` (:func:`.two_pass.plan`), or None (logged) when
-    pass 1 leaves no gap or gives no provisional model."""
+    """Pass 2's next run after the recorded ``paths`` (:func:`.two_pass.plan`), or None (logged)
+    when there is no gap to sweep again or no provisional model."""
     from valvebench.controller.setup import profile_path
     from valvebench.controller.tuning import load_tuning
     from valvebench.daq.config import load_bench_config
@@ -108,7 +124,8 @@ def _plan(paths: list[Path], folder: Path, tuning: str | None,
     valve = valve_from(tun, load_bench_config(bench_config).command.current_limit_a)
     runs, _ = read_runs(paths)
     try:
-        return plan(runs, valve, folder, profile_path(PROFILE), tun.identify.pass2_k_p)
+        return plan(gather(runs, valve), valve, folder, profile_path(PROFILE),
+                    tun.identify.pass2_k_p)
     except IdentificationError as err:
         log.warning("no second pass of the sweep: %s", err)
         return None

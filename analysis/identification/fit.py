@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Iterable, NamedTuple
+from typing import Iterable, NamedTuple, Sequence
 
 import pandas as pd
 
@@ -129,21 +129,25 @@ def identify(runs: Iterable[RunData], valve: Valve,
     return Identification(fits, pre, s1, s1_ci, valve, names, sliding, rests, skipped, step)
 
 
-def provisional(runs: Iterable[RunData], valve: Valve,
-                opts: SegmentOptions = SegmentOptions()) -> tuple[Friction, Gathered]:
-    """A PROVISIONAL LuGre model from the runs, and what they gave: the least-squares Stribeck
-    fit of each direction WITHOUT the checks of :func:`identify`
-    (:func:`.stribeck.provisional_fit`), σ0 from the presliding steps and σ1 from eq. (36).
-    The two-pass sweep's second pass feeds it forward (docs/identification.md); it is never a
-    result. IdentificationError when even that cannot be fitted."""
-    got = gather(runs, valve, opts)
-    fits = {d: provisional_fit([p for p in got.sliding if (p.v > 0) == (d == "positive")], d)
+def provisional_fits(sliding: Sequence[Sliding]) -> dict[str, StribeckFit]:
+    """The least-squares Stribeck fit of each direction's steady segments WITHOUT the checks
+    of :func:`identify` (:func:`.stribeck.provisional_fit`); IdentificationError when a
+    direction has fewer segments than parameters."""
+    return {d: provisional_fit([p for p in sliding if (p.v > 0) == (d == "positive")], d)
             for d in ("positive", "negative")}
-    sigma0 = fit_sigma0(got.holds, fits, opts).sigma0
+
+
+def provisional(fits: dict[str, StribeckFit], holds: Sequence[Hold], valve: Valve,
+                opts: SegmentOptions = SegmentOptions()) -> Friction:
+    """A PROVISIONAL LuGre model: the :func:`provisional_fits`, σ0 from the presliding steps
+    between the ``holds`` and σ1 from eq. (36). The two-pass sweep's second pass feeds it
+    forward (docs/identification.md); it is never a result. IdentificationError when σ0
+    cannot be fitted."""
+    sigma0 = fit_sigma0(holds, fits, opts).sigma0
     rows = {d: Direction(f.F_s, f.F_c, f.v_s, sigma0,
                          max(sigma1_eq36(sigma0, f.sigma2, valve), 0.0), f.sigma2)
             for d, f in fits.items()}
-    return Friction(rows["positive"], rows["negative"]), got
+    return Friction(rows["positive"], rows["negative"])
 
 
 def _no_steady(error: str, sliding: list[Sliding], unsteady: list[Unsteady]) -> str:

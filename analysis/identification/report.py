@@ -99,7 +99,8 @@ def write_report(ident: Identification, out_dir: str | os.PathLike,
             step_response_note(ident), "",
             f"Steady segments used: {len(ident.sliding)}; presliding steps used: "
             f"{len(ident.presliding.steps)}.", "",
-            "Steady speeds by sweep pass (pass 2: pass 1's provisional friction fed forward):",
+            ("Steady speeds by sweep pass (pass 2: pass 1's provisional friction fed forward, "
+             "or its soft sweep):"),
             "", *(f"- {line}" for line in pass_note(ident.sliding).splitlines()), "",
             "![positive](stribeck_positive.png)", "", "![negative](stribeck_negative.png)", "",
             "![presliding](presliding.png)", ""]

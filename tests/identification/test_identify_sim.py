@@ -13,8 +13,10 @@ from valvebench.analysis.identification.errors import IdentificationError
 from valvebench.analysis.identification.experiment import offline_run, read_runs, run_offline
 from valvebench.analysis.identification.fit import identify
 from valvebench.analysis.identification.step_response import StepResponse
+from valvebench.analysis.identification.two_pass import PASS2, SOFT
 from valvebench.analysis.identification.valve import valve_from
 from valvebench.controller.compare import Scenario
+from valvebench.controller.laws.friction import load_friction
 from valvebench.controller.tuning import load_tuning
 from valvebench.daq.config import load_bench_config
 from valvebench.daq.sim.params import DEFAULT_FILE, load_params, random_friction
@@ -112,6 +114,33 @@ def test_parameters_are_recovered_or_refused(identified, case, direction: str) -
 def test_most_random_benches_are_identified(identified) -> None:
     refused = [c for c in RANDOM if isinstance(identified(c)[0], IdentificationError)]
     assert len(refused) <= 1, {c: str(identified(c)[0]) for c in refused}
+
+
+@pytest.mark.slow
+def test_a_bench_too_unsteady_for_a_model_is_swept_softly_before_the_gap_sweep(tmp_path) -> None:
+    """Random bench 15: pass 1 slides steadily only at 0.5-1 mm/s positive and 0.5-0.65 mm/s
+    negative, too few segments for a provisional model. Pass 2 sweeps pass 1's unsteady
+    speeds softly first; the model fitted then is near the bench's, the gap sweep feeds it
+    forward, and the identification is within tolerance or refused naming what is missing
+    (measured: refused, nothing steady in 3.2-23.9 mm/s positive: docs/identification.md)."""
+    paths = run_offline(tmp_path, seed=15, random_friction=15)
+    assert [p.name for p in paths[2:]] == [f"{SOFT}_seed15.mcap", f"{PASS2}_seed15.mcap"]
+    model = load_friction(tmp_path / "pass2_friction.toml")
+    for direction in ("positive", "negative"):
+        true, got = truth(15, direction), getattr(model, direction)
+        errors = {k: getattr(got, k) / true[k] - 1.0 for k in ("F_s", "F_c", "v_s", "sigma2")}
+        assert all(abs(e) <= 0.05 for e in errors.values()), (direction, errors)
+    runs, notes = read_runs(paths)
+    assert notes == []
+    try:
+        ident = identify(runs, VALVE)
+    except IdentificationError as err:
+        assert re.search(r"not determined .* steady speeds is [\d.]+\.\.[\d.]+ mm/s", str(err))
+        return
+    for direction in ("positive", "negative"):
+        true, fit = truth(15, direction), ident.stribeck[direction]
+        assert all(abs(getattr(fit, k) / true[k] - 1.0) <= TOLERANCE[k]
+                   for k in ("F_s", "F_c", "v_s", "sigma2")), (direction, fit)
 
 
 @pytest.mark.parametrize("case", STEP_CASES)

@@ -7,8 +7,10 @@ import pytest
 
 from valvebench.analysis.identification.errors import IdentificationError
 from valvebench.analysis.identification.stribeck import fit_direction, provisional_fit
-from valvebench.analysis.identification.two_pass import (GAP_RATIO, PASS2, STEP_RATIO, pass_of,
-                                                         pass2_speeds, speeds_by_pass,
+from valvebench.analysis.identification.fit import Gathered
+from valvebench.analysis.identification.two_pass import (GAP_RATIO, PASS2, SOFT, STEP_RATIO,
+                                                         pass2_speeds, pass_of, plan,
+                                                         speeds_by_pass, unsteady_speeds,
                                                          write_pass2)
 from valvebench.controller.laws.friction import PAPER, load_friction
 from valvebench.controller.profiles import load_profile
@@ -63,6 +65,29 @@ def test_pass_two_files_load_as_the_controller_reads_them(tmp_path) -> None:
     plain = load_tuning().identify.law
     assert law._replace(friction=None, pid=law.pid._replace(k_p=plain.pid.k_p)) == plain
     assert load_tuning(overrides=soft.overrides(feedforward=False)).identify.law.friction is None
+
+
+def test_without_a_provisional_model_pass_two_first_sweeps_the_unsteady_speeds_softly(
+        tmp_path) -> None:
+    """Like random bench 15's pass 1: steady only at 0.5-1 mm/s (positive) and 0.5-0.65 mm/s
+    (negative; 3 segments, too few for even a provisional fit of that direction)."""
+    from valvebench.analysis.identification.valve import valve_from
+    from valvebench.daq.config import load_bench_config
+
+    sliding = points(POS, SWEEP[:4]) + points(POS, SWEEP[:2], sign=-1.0)[1:4]
+    assert unsteady_speeds(sliding, SWEEP) == SWEEP[2:]  # 0.8, 1 mm/s: steady one way only
+    assert unsteady_speeds(points(POS, SWEEP) + points(POS, SWEEP, sign=-1.0), SWEEP) == []
+    valve = valve_from(load_tuning(), load_bench_config().command.current_limit_a)
+    got = Gathered(sliding, [], [], [], ["exp/identify_sweep_seed15.mcap"], [])
+    soft = plan(got, valve, tmp_path, profile_path("identify_sweep"), k_p=1e5)
+    assert (soft.name, soft.speeds, soft.friction_file) == (SOFT, SWEEP[2:], None)
+    assert pass_of(f"exp/{SOFT}_seed15.mcap") == 2
+    assert soft.overrides() == ("identification.pid.k_p=100000.0",)  # no feed-forward
+    assert load_profile(soft.profile_file).name == SOFT
+    assert load_tuning(overrides=soft.overrides()).identify.law.friction is None
+    after = got._replace(names=[*got.names, f"exp/{SOFT}_seed15.mcap"])
+    with pytest.raises(IdentificationError, match="needs 4"):  # once only: then refused
+        plan(after, valve, tmp_path, profile_path("identify_sweep"), k_p=1e5)
 
 
 def test_steady_speeds_are_told_apart_by_pass() -> None:
