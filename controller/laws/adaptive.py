@@ -58,7 +58,6 @@ class AdaptiveParams(NamedTuple):
     preload_delay_s: float = 0.0  # F_mk0 flip delay after the zero crossing (s)
     v_eps: float = 0.0  # smoothing of |v| in h (m/s)
     preload_margin_m: float = 4e-6  # flip only once s·x̂ >= −margin (m); inf: no check
-    preload_ramp_m: float = 0.0  # > 0: ramp F_mk0 over |x_d| < ramp instead of flipping (m)
     preload_lag_s: float = 0.0  # > 0: F_mk0 term through the inverse of this actuator lag (s)
     inject_v_ref: float = 0.0  # > 0: γ0 × max(1, |v_r|/this) above this speed (m/s)
     pid: PIDParams | None = None  # set: PID(e) + m_m·ẍ_d + k_mk·x_d instead of the k·ε terms
@@ -149,8 +148,7 @@ def step(t_s: float, period_s: float, m: Meas, st: AdaptiveState,
     z1 = observer_step(st.z1, vr + p.gamma1 * h * inj, h, period_s)
     s0, s1, s = (_adapt(st, eps, h, vr, period_s, p) if active and tracking(de, p)
                  else (st.s0, st.s1, st.s))
-    pre, held = preload_sign(m, st.preload, p.preload_delay_s, period_s,
-                             p.preload_margin_m, p.preload_ramp_m)
+    pre, held = preload_sign(m, st.preload, p.preload_delay_s, period_s, p.preload_margin_m)
     pre, held, push = crossing.preload_and_press(t_s, period_s, gov, p.crossing, (pre, held))
     cmd = pre + preload_lead(pre, st.pre_f, p.preload_lag_s, period_s)
     mod, integral = p.model, st.integral

@@ -70,7 +70,7 @@ def sign(x: float) -> float:
 
 
 def preload_sign(m: Meas, held: float, delay_s: float, period_s: float,
-                 margin_m: float = math.inf, ramp_m: float = 0.0) -> tuple[float, float]:
+                 margin_m: float = math.inf) -> tuple[float, float]:
     """(factor in [−1, 1] for F_mk0, new held sign): sign(x_d(t − delay)) over the command's period.
 
     The command computed at t_k acts over the period centred on where ``x_ahead`` was taken,
@@ -86,9 +86,6 @@ def preload_sign(m: Meas, held: float, delay_s: float, period_s: float,
     """
     x0 = m.x_ahead - m.v_ahead * (delay_s + 0.5 * period_s)
     x1 = x0 + m.v_ahead * period_s
-    if ramp_m > 0.0:  # linear ramp over |x_d| < ramp_m instead of a flip (window midpoint)
-        f = min(max(0.5 * (x0 + x1) / ramp_m, -1.0), 1.0)
-        return f, (sign(f) if abs(f) == 1.0 else held)
     s0, s1 = sign(x0), sign(x1)
     if s1 == 0.0 or s1 == held:
         return held, held

@@ -26,7 +26,6 @@ class FFParams(NamedTuple):
     preload_delay_s: float = 0.0  # F_mk0 flips this long after x_d crosses zero (s)
     v_eps: float = 0.0  # smoothing of |v| in h (m/s)
     preload_margin_m: float = 4e-6  # flip only once s·x̂ >= −margin (m); inf: no check
-    preload_ramp_m: float = 0.0  # > 0: ramp F_mk0 over |x_d| < ramp instead of flipping (m)
     crossing: crossing.CrossingParams | None = None  # set: the centre crossing governed
 
 
@@ -67,8 +66,7 @@ def step(t_s: float, period_s: float, m: Meas, s: FFState,
     u_fb, integral = pid_with_model(t_s, period_s, m, s.integral, p.pid, p.model)
     rest = crossing.rest_bristle(t_s, gov, p.crossing) if p.crossing is not None else None
     f_f, z = lugre_ff(s.z if rest is None else rest, m.v_ahead, p.friction, p.v_eps, period_s)
-    pre, held = preload_sign(m, s.preload, p.preload_delay_s, period_s,
-                             p.preload_margin_m, p.preload_ramp_m)
+    pre, held = preload_sign(m, s.preload, p.preload_delay_s, period_s, p.preload_margin_m)
     pre, held, push = crossing.preload_and_press(t_s, period_s, gov, p.crossing, (pre, held))
     u = u_fb + p.model.F_mk0 * pre + f_f + push
     return u, FFState(integral, z, held, u, f_f, gov)
