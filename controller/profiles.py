@@ -20,23 +20,13 @@ import random
 from pathlib import Path
 from typing import Any, Callable, NamedTuple
 
-from valvebench.controller.laws.common import ConfigError, number, read_toml, table
+from valvebench.controller.laws.common import ConfigError, number, read_toml, smoothstep, table
 
 Shape = Callable[[float], tuple[float, float, float]]
 
 
 class ProfileError(ConfigError):
     """Invalid test profile; the message names the file and the key."""
-
-
-def smoothstep(s: float) -> tuple[float, float, float]:
-    """Quintic 0→1 on s ∈ [0, 1] and its first two derivatives in s."""
-    if s <= 0.0:
-        return 0.0, 0.0, 0.0
-    if s >= 1.0:
-        return 1.0, 0.0, 0.0
-    return (s**3 * (10 - 15 * s + 6 * s * s), 30 * s * s * (1 - s) ** 2,
-            60 * s * (1 - s) * (1 - 2 * s))
 
 
 class Profile(NamedTuple):

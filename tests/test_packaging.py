@@ -61,3 +61,32 @@ def test_the_installed_names_import_and_the_folder_names_do_not(tmp_path):
     assert out.returncode == 0, out.stderr
     version, *absent = out.stdout.split()
     assert version != "0+unknown" and absent == ["True"] * 3, out.stdout
+
+
+#: every module imported first, each in a fresh set of valvebench modules (third-party ones
+#: stay loaded, so this costs one interpreter): an import cycle between two of our modules
+#: works from one side only, e.g. controller.profiles ↔ controller.laws.crossing (session 25)
+FIRST_IMPORTS = """
+import importlib, pkgutil, sys
+import valvebench.daq, valvebench.controller, valvebench.analysis
+names = sorted(m.name for pkg in ("daq", "controller", "analysis")
+               for m in pkgutil.walk_packages(sys.modules["valvebench." + pkg].__path__,
+                                              "valvebench." + pkg + "."))
+failed = []
+for name in names:
+    for k in [k for k in sys.modules if k.startswith("valvebench.")]:
+        del sys.modules[k]
+    try:
+        importlib.import_module(name)
+    except Exception as err:
+        failed.append(f"{name}: {type(err).__name__}: {err}")
+print(len(names))
+for line in failed:
+    print(line)
+"""
+
+
+def test_every_module_imports_first():
+    out = subprocess.run([sys.executable, "-c", FIRST_IMPORTS], capture_output=True, text=True,
+                         timeout=300, check=True).stdout.splitlines()
+    assert int(out[0]) > 100 and out[1:] == [], out[1:]

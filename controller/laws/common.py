@@ -97,6 +97,16 @@ def preload_sign(m: Meas, held: float, delay_s: float, period_s: float,
     return held * (1.0 - f) + s1 * f, held
 
 
+def smoothstep(s: float) -> tuple[float, float, float]:
+    """Quintic 0→1 on s ∈ [0, 1] and its first two derivatives in s."""
+    if s <= 0.0:
+        return 0.0, 0.0, 0.0
+    if s >= 1.0:
+        return 1.0, 0.0, 0.0
+    return (s**3 * (10 - 15 * s + 6 * s * s), 30 * s * s * (1 - s) ** 2,
+            60 * s * (1 - s) * (1 - 2 * s))
+
+
 def smooth_abs(v: float, eps: float) -> float:
     """|v| smoothed near zero: √(v² + ε²) − ε (m/s); ε = 0 gives |v|."""
     return math.sqrt(v * v + eps * eps) - eps if eps > 0.0 else abs(v)

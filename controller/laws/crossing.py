@@ -36,9 +36,8 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from valvebench.controller.laws.common import Meas, observer_step, sign
+from valvebench.controller.laws.common import Meas, observer_step, sign, smoothstep
 from valvebench.controller.laws.friction import Friction, g
-from valvebench.controller.profiles import smoothstep
 
 
 PLAN_PERIODS = 4  # a crossing is planned this many periods past the lead before the rest
@@ -98,7 +97,7 @@ def at_command_delay(p: CrossingParams | None, shift_s: float) -> CrossingParams
 
 
 def _smoothstep_integral(s: float) -> float:
-    """∫₀ˢ of the quintic smoothstep 10u³ − 15u⁴ + 6u⁵ (:func:`~.profiles.smoothstep`)."""
+    """∫₀ˢ of the quintic smoothstep 10u³ − 15u⁴ + 6u⁵ (:func:`~.common.smoothstep`)."""
     return s**4 * (2.5 - 3.0 * s + s * s)
 
 
