@@ -14,7 +14,7 @@ of both passes. The feed-forward is an input from the reference: the friction th
 comes from the pressures (eq. 30), so it only changes which speeds are steady, not what a
 steady segment measures.
 
-When pass 1 is too unsteady for even a provisional model (fewer than 4 steady speeds in a
+When pass 1 is too unsteady for even a provisional model (fewer than 4 steady segments in a
 direction: random bench 15's loop stick-slips and limit-cycles from 1.3 mm/s up at pass 1's
 k_p), pass 2 starts with a SOFT sweep (:data:`SOFT`): pass 1's speeds that are unsteady in
 either direction again, at ``pass2_k_p`` without a feed-forward. The model is then fitted on
