@@ -4,7 +4,8 @@ controller's friction file.
 Without ``--from`` it runs the experiments first — the ``identify`` law on the profiles
 ``identify_sweep`` (constant-velocity runs at 17 speeds, each direction) and
 ``identify_steps`` (sharp kicks, then slow presliding steps), then the sweep's second pass
-where the first left gaps between steady speeds (pass 1's provisional friction fed forward;
+where the first left gaps between steady speeds (pass 1's provisional friction fed forward,
+after a soft sweep of pass 1's unsteady speeds when pass 1 is too unsteady for that model;
 ``--passes 1``: none) — through the whole pipeline (simulated bench on the
 embedded default; ``--offline``: in this process, no zenoh), recording each as MCAP. It then
 fits, writes ``friction.toml`` (the controller's ``--friction``), ``identification.json`` and
