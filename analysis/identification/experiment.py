@@ -106,15 +106,17 @@ def _second_pass(paths: list[Path], folder: Path, tuning: str | None, bench_conf
     """Pass 2 after pass 1's ``paths``, each of its runs by ``run`` (which returns where it was
     recorded, appended to ``paths``): the soft sweep first if pass 1 gives no provisional
     model, then the gap sweep (:func:`.two_pass.plan`)."""
-    while (second := _plan(paths, folder, tuning, bench_config)) is not None:
+    runs, _ = read_runs(paths)
+    while (second := _plan(runs, folder, tuning, bench_config)) is not None:
         paths.append(run(second))
         if second.friction_file is not None:
             return
+        runs += read_runs(paths[-1:])[0]  # the soft sweep's, beside those already read
 
 
-def _plan(paths: list[Path], folder: Path, tuning: str | None,
+def _plan(runs: list[RunData], folder: Path, tuning: str | None,
           bench_config: str | None) -> Pass2 | None:
-    """Pass 2's next run after the recorded ``paths`` (:func:`.two_pass.plan`), or None (logged)
+    """Pass 2's next run after the recorded ``runs`` (:func:`.two_pass.plan`), or None (logged)
     when there is no gap to sweep again or no provisional model."""
     from valvebench.controller.setup import profile_path
     from valvebench.controller.tuning import load_tuning
@@ -122,7 +124,6 @@ def _plan(paths: list[Path], folder: Path, tuning: str | None,
 
     tun = load_tuning(tuning)
     valve = valve_from(tun, load_bench_config(bench_config).command.current_limit_a)
-    runs, _ = read_runs(paths)
     try:
         return plan(gather(runs, valve), valve, folder, profile_path(PROFILE),
                     tun.identify.pass2_k_p)

@@ -118,7 +118,7 @@ def write_pass2(folder: Path, friction: Friction, speeds: Sequence[float],
     """The files pass 2 runs with, in ``folder``: the provisional ``friction`` (the controller's
     friction file format, labelled provisional) and the sweep ``profile_path`` with ``speeds``
     (m/s)."""
-    folder.mkdir(parents=True, exist_ok=True)
+    second = write_profile(folder, PASS2, speeds, profile_path)
     fr_file = folder / "pass2_friction.toml"
     rows = ["# PROVISIONAL LuGre model from the steady segments so far (pass 1 and any soft sweep;",
             "# least squares without the identification's checks:",
@@ -128,7 +128,7 @@ def write_pass2(folder: Path, friction: Friction, speeds: Sequence[float],
         d = getattr(friction, name)
         rows += [f"[{name}]"] + [f"{k} = {toml_value(getattr(d, k))}" for k in d._fields]
     fr_file.write_text("\n".join(rows) + "\n")
-    return write_profile(folder, PASS2, speeds, profile_path)._replace(friction_file=fr_file)
+    return second._replace(friction_file=fr_file)
 
 
 def write_profile(folder: Path, name: str, speeds: Sequence[float], profile_path: Path) -> Pass2:
