@@ -29,6 +29,7 @@ from typing import Sequence
 import zenoh
 
 from .logs import setup_logging
+from .shutdown import Terminated, unwind_on_sigterm
 from .zconf import zenoh_message
 
 GROUP = "valvebench.commands"
@@ -127,8 +128,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser(command_of(argv)).parse_args(argv)
     setup_logging("DEBUG" if args.debug else args.log_level, args.log_format)
+    unwind_on_sigterm()
     try:
         return int(args.func(args) or 0)
+    except Terminated:
+        print("stopped by SIGTERM", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         return 130
     except (ValueError, OSError) as err:

@@ -1,9 +1,16 @@
-"""Clean shutdown on SIGINT/SIGTERM for the services."""
+"""Clean shutdown on SIGINT/SIGTERM: services set an event, commands unwind."""
 
 from __future__ import annotations
 
+import logging
 import signal
 import threading
+
+log = logging.getLogger("shutdown")
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in a command's main thread by :func:`unwind_on_sigterm`."""
 
 
 def stop_on_signals() -> threading.Event:
@@ -16,3 +23,20 @@ def stop_on_signals() -> threading.Event:
     signal.signal(signal.SIGINT, handler)
     signal.signal(signal.SIGTERM, handler)
     return stop
+
+
+def unwind_on_sigterm() -> None:
+    """Make SIGTERM raise :class:`Terminated` in the main thread, as Ctrl-C raises
+    KeyboardInterrupt, so that a command's ``finally`` blocks run: ``valvebench run`` and
+    ``identify`` stop the services they started instead of leaving them running. A second
+    SIGTERM while unwinding is logged and ignored, so that it cannot cut that cleanup short.
+    A service replaces this with :func:`stop_on_signals`."""
+
+    def unwinding(signum, frame) -> None:
+        log.warning("SIGTERM again: already stopping")
+
+    def handler(signum, frame) -> None:
+        signal.signal(signal.SIGTERM, unwinding)
+        raise Terminated("SIGTERM")
+
+    signal.signal(signal.SIGTERM, handler)
