@@ -7,6 +7,8 @@ File format (SI)::
     duration_s = 40.0      # after it the reference holds its last position at rest
                            # (optional for sweep: default its natural length)
     ramp_in_s = 1.0        # smooth start: the shape is multiplied by a quintic 0→1 window
+    ramp_in_max_speed_m_s = 2.5e-3  # optional: the window lasts longer than ramp_in_s where
+                           # the windowed reference would move faster than this (m/s)
     # kind-specific keys, see the ``_build_*`` functions
 
 Errors are :class:`ProfileError` (a ValueError) naming the file and the key.
@@ -301,11 +303,50 @@ def load_profile(path: str | Path, seed: int | None = None) -> Profile:
                                                                     None)
         dur = number(tab, "duration_s", src, lo=0.0, default=natural)
         ramp = number(tab, "ramp_in_s", src, lo=0.0, default=0.0)
+        if "ramp_in_max_speed_m_s" in tab:
+            ramp = ramp_in_within(shape, ramp, number(tab, "ramp_in_max_speed_m_s", src, lo=0.0),
+                                  dur, src)
     except ProfileError:
         raise
     except ConfigError as err:
         raise ProfileError(str(err).replace("key '", "key 'profile.")) from err
     return Profile(shape, dur, ramp, tab.get("name", Path(src).stem))
+
+
+RAMP_IN_STEP_S = 0.1  # the ramp-in is lengthened in steps of this (s)
+RAMP_IN_SAMPLES = 500  # its speed is checked at this many points of the window
+
+
+def ramp_in_speed(shape: Shape, ramp_in_s: float) -> float:
+    """The windowed reference's largest speed |w·v + (dw/dt)·x| (m/s) over a ramp-in of
+    ``ramp_in_s`` (s), at :data:`RAMP_IN_SAMPLES` points."""
+    worst = 0.0
+    for i in range(RAMP_IN_SAMPLES + 1):
+        t = ramp_in_s * i / RAMP_IN_SAMPLES
+        x, v, _ = shape(t)
+        w, dw, _ = smoothstep(i / RAMP_IN_SAMPLES)
+        worst = max(worst, abs(w * v + dw / ramp_in_s * x))
+    return worst
+
+
+def ramp_in_within(shape: Shape, ramp_in_s: float, max_speed_m_s: float,
+                   duration_s: float, src: str) -> float:
+    """The shortest ramp-in (s) of at least ``ramp_in_s``, lengthened by :data:`RAMP_IN_STEP_S`,
+    whose reference moves no faster than ``max_speed_m_s`` (m/s).
+
+    A shape that starts away from the centre adds (dw/dt)·x to the window's speed: the paper
+    sine started near its peak asks up to 14 mm/s over a 1 s window, six times its own peak and
+    beyond the speeds the soft loops hold (docs/controller-tuning.md sections 24 and 25)."""
+    longest = max(ramp_in_s, duration_s)
+    t = shortest = max(ramp_in_s, RAMP_IN_STEP_S)
+    steps = 0
+    while ramp_in_speed(shape, t) > max_speed_m_s:
+        steps += 1
+        t = round(shortest + steps * RAMP_IN_STEP_S, 9)  # no drift from adding 0.1 s
+        if t > longest:
+            raise ProfileError(f"{src}: key profile.ramp_in_max_speed_m_s = {max_speed_m_s:g} m/s "
+                               f"is not reached by a ramp-in within the profile's {longest:g} s")
+    return t
 
 
 def paper_sine(duration_s: float = 40.0, phase_rad: float = 0.0, ramp_in_s: float = 1.0) -> Profile:

@@ -91,3 +91,35 @@ def test_sweep_profile_errors(tmp_path) -> None:
                     'high_m = 7e-3\naccel_m_s2 = 0.5\ncruise_s = 1.0\n')
     with pytest.raises(ProfileError, match="speeds_m_s"):
         load_profile(path)
+
+
+SINE = '[profile]\nkind = "sine"\namplitude_m = 7.5e-3\nperiod_s = 20.0\nduration_s = 40.0\n' \
+       'ramp_in_s = 1.0\n'
+
+
+@pytest.mark.parametrize("phase_rad, lengthened", [(2.9, False), (0.0, True), (1.5, True), (4.0, True)])
+def test_a_ramp_in_within_a_speed_lasts_until_the_reference_keeps_to_it(
+        tmp_path: Path, phase_rad: float, lengthened: bool) -> None:
+    """``ramp_in_max_speed_m_s``: the windowed sine moves no faster than 2.5 mm/s over the whole
+    ramp-in, checked by differencing the reference at 1 ms, not by the rule's own sampling. Near
+    its peak (1.5 rad) the 1 s window asks ~14 mm/s, from the centre outwards (0 rad) 4.1 mm/s;
+    a sine that starts heading for the centre (2.9 rad) keeps its 1 s."""
+    plain, within = tmp_path / "plain.toml", tmp_path / "within.toml"
+    plain.write_text(SINE + f"phase_rad = {phase_rad}\n")
+    within.write_text(SINE + f"phase_rad = {phase_rad}\nramp_in_max_speed_m_s = 2.5e-3\n")
+    before, after = load_profile(plain), load_profile(within)
+    speeds = [abs(after.sample((i + 1) * 1e-3)[0] - after.sample(i * 1e-3)[0]) / 1e-3
+              for i in range(int(after.ramp_in_s * 1e3))]
+    assert max(speeds) <= 2.5e-3 * (1 + 1e-3)
+    assert (after.ramp_in_s > 1.0) is lengthened and after.ramp_in_s >= before.ramp_in_s
+    later = after.ramp_in_s + 0.5  # after the ramp-in both are the same sine
+    assert after.sample(later) == before.sample(later)
+    if lengthened:
+        assert max(abs(before.sample(i * 1e-3)[1]) for i in range(1000)) > 2.5e-3
+
+
+def test_a_ramp_in_speed_below_the_shapes_own_is_refused(tmp_path: Path) -> None:
+    path = tmp_path / "slow.toml"
+    path.write_text(SINE + "ramp_in_max_speed_m_s = 1e-3\n")  # the sine itself peaks at 2.36
+    with pytest.raises(ProfileError, match=r"slow\.toml.*profile\.ramp_in_max_speed_m_s"):
+        load_profile(path)
