@@ -31,6 +31,7 @@ from valvebench.controller.cli import (add_tuning_arguments, check_count, check_
                                        parse_laws, tuning_from)
 from valvebench.daq.bench_cli import NoReply, lost_run, query
 from valvebench.daq.config import load_bench_config
+from valvebench.daq.shutdown import child_env
 from valvebench.daq.wire import BenchKeys
 from valvebench.daq.zconf import free_loopback_port, loopback_peer
 
@@ -88,12 +89,13 @@ class Child:
 @contextmanager
 def service(name: str, args: list[str], logs: Path) -> Iterator[Child]:
     """A ``valvebench`` subcommand as a child process, logging to ``logs/NAME.log``; SIGTERM
-    and wait on exit (SIGKILL after 10 s)."""
+    and wait on exit (SIGKILL after 10 s). It also gets SIGTERM if this process is killed
+    outright (daq.shutdown.follow_parent)."""
     path = logs / f"{name}.log"
     with path.open("w") as log_file:
-        proc = subprocess.Popen([sys.executable, "-m", "valvebench.daq.cli",
-                                 *args], stdout=log_file,
-                                stderr=subprocess.STDOUT)
+        proc = subprocess.Popen([sys.executable, "-m", "valvebench.daq.cli", *args],
+                                stdout=log_file, stderr=subprocess.STDOUT,
+                                env=child_env())
     try:
         yield Child(name, proc, path)
     finally:

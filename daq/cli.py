@@ -29,7 +29,7 @@ from typing import Sequence
 import zenoh
 
 from .logs import setup_logging
-from .shutdown import Terminated, unwind_on_sigterm
+from .shutdown import Terminated, follow_parent, unwind_on_sigterm
 from .zconf import zenoh_message
 
 GROUP = "valvebench.commands"
@@ -130,6 +130,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     setup_logging("DEBUG" if args.debug else args.log_level, args.log_format)
     unwind_on_sigterm()
     try:
+        follow_parent()
         return int(args.func(args) or 0)
     except Terminated:
         print("stopped by SIGTERM", file=sys.stderr)

@@ -1,9 +1,12 @@
-"""Clean shutdown on SIGINT/SIGTERM: services set an event, commands unwind."""
+"""Clean shutdown on SIGINT/SIGTERM: services set an event, commands unwind, and a service that
+``valvebench run`` or ``identify`` started stops when that process dies."""
 
 from __future__ import annotations
 
 import logging
+import os
 import signal
+import sys
 import threading
 
 log = logging.getLogger("shutdown")
@@ -40,3 +43,35 @@ def unwind_on_sigterm() -> None:
         raise Terminated("SIGTERM")
 
     signal.signal(signal.SIGTERM, handler)
+
+
+PARENT_ENV = "VALVEBENCH_PARENT_PID"  # set for a service that must not outlive the process
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def child_env() -> dict[str, str]:
+    """The environment for a child service that gets SIGTERM when this process dies, even by
+    SIGKILL (:func:`follow_parent`, in the child). Start it from the main thread: Linux sends
+    the signal when the *thread* that started the child ends."""
+    return {**os.environ, PARENT_ENV: str(os.getpid())}
+
+
+def follow_parent() -> None:
+    """In a child started with :func:`child_env`: have Linux send SIGTERM to this
+    process when its parent dies (``prctl(PR_SET_PDEATHSIG)``), and send it now if the parent is
+    already gone. The usual SIGTERM handling then stops the service cleanly (the recorder
+    closes its archive, the daq disarms). Elsewhere than on Linux only the check at start-up."""
+    parent = os.environ.pop(PARENT_ENV, None)
+    if parent is None:
+        return
+    if not parent.isdigit():
+        raise ValueError(f"environment variable {PARENT_ENV}={parent!r} is not a process id")
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0) != 0:
+            log.warning("prctl(PR_SET_PDEATHSIG) failed: %s", os.strerror(ctypes.get_errno()))
+    if os.getppid() != int(parent):
+        log.warning("the process that started this service (pid %s) is gone: stopping", parent)
+        os.kill(os.getpid(), signal.SIGTERM)

@@ -1,6 +1,7 @@
 """SIGTERM to ``valvebench run`` stops the four services it started (it used to leave them
-running: the default SIGTERM ended the parent without unwinding), and what was recorded stays
-readable by the official mcap reader."""
+running: the default SIGTERM ended the parent without unwinding); SIGKILL, which no process
+can handle, stops them too (Linux's parent-death signal); and what was recorded stays readable
+by the official mcap reader."""
 
 from __future__ import annotations
 
@@ -75,25 +76,43 @@ def wait_until_sampling(proc: subprocess.Popen) -> dict[int, int]:
     return kids
 
 
+def assert_archive_closed(folder: Path) -> None:
+    """The run's one archive has its summary (the recorder closed it) and samples."""
+    (path,) = folder.glob("*/pid/*.mcap")
+    with path.open("rb") as f:
+        reader = make_reader(f)
+        assert reader.get_summary() is not None
+        samples = sum(1 for _ in reader.iter_messages(topics=[BenchKeys().sample]))
+    assert samples > 0
+
+
+def wait_gone(kids: dict[int, int]) -> None:
+    """Poll until none of ``kids`` runs (a cap for a busy machine, not a guess)."""
+    deadline = time.monotonic() + 120.0
+    while alive(kids):
+        assert time.monotonic() < deadline, f"still running: {alive(kids)}"
+        time.sleep(0.05)
+
+
 @pytest.mark.timeout(900)
-def test_sigterm_to_run_stops_its_services_and_keeps_the_archive(tmp_path):
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGKILL], ids=["SIGTERM", "SIGKILL"])
+def test_a_killed_run_stops_its_services_and_keeps_the_archive(tmp_path, signum):
     proc = subprocess.Popen([sys.executable, "-m", "valvebench.daq.cli", "run", "--laws", "pid",
                              "--duration", "3600", "--out", str(tmp_path)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     kids: dict[int, int] = {}
     try:
         kids = wait_until_sampling(proc)
-        proc.send_signal(signal.SIGTERM)
+        proc.send_signal(signum)
         _, stderr = proc.communicate(timeout=120)
-        assert proc.returncode == 143, stderr[-2000:]
-        assert "stopped by SIGTERM" in stderr
-        assert alive(kids) == []
-        (path,) = tmp_path.glob("*/pid/*.mcap")
-        with path.open("rb") as f:
-            reader = make_reader(f)
-            assert reader.get_summary() is not None  # the recorder closed it with its index
-            samples = sum(1 for _ in reader.iter_messages(topics=[BenchKeys().sample]))
-        assert samples > 0
+        if signum == signal.SIGTERM:  # the parent stops its services before it exits
+            assert proc.returncode == 143, stderr[-2000:]
+            assert "stopped by SIGTERM" in stderr
+            assert alive(kids) == []
+        else:  # the parent is gone at once; its services follow it
+            assert proc.returncode == -signal.SIGKILL
+            wait_gone(kids)
+        assert_archive_closed(tmp_path)
     finally:
         for pid in alive(kids):
             os.kill(pid, signal.SIGKILL)
