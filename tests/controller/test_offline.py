@@ -149,7 +149,8 @@ def test_adaptive_beats_feedforward_where_its_friction_is_off():
 
 
 @pytest.mark.slow
-@target_missed("the drift's own lag: 36-44 µm through it (docs/controller-tuning.md 17, 23)")
+@target_missed("36-44 µm at the sine's turning points after the drift: the law's bristle length "
+               "scale and the EKF's friction stay the file's (docs/controller-tuning.md 25)")
 def test_adaptive_holds_the_nominal_bound_through_the_drift():
     """The nominal bench's 25 µm, through the drift (seeds 1-3 × 20 s): beyond issue #14's
     targets, which ask the drift for the ratio above and the friction estimate below."""
