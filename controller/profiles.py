@@ -336,7 +336,7 @@ def ramp_in_within(shape: Shape, ramp_in_s: float, max_speed_m_s: float,
 
     A shape that starts away from the centre adds (dw/dt)·x to the window's speed: the paper
     sine started near its peak asks up to 14 mm/s over a 1 s window, six times its own peak and
-    beyond the speeds the soft loops hold (docs/controller-tuning.md sections 24 and 25)."""
+    beyond the speeds the soft loops hold (docs/controller-tuning.md sections 13 and 24)."""
     longest = max(ramp_in_s, duration_s)
     t = shortest = max(ramp_in_s, RAMP_IN_STEP_S)
     steps = 0
