@@ -318,15 +318,11 @@ RAMP_IN_SAMPLES = 500  # its speed is checked at this many points of the window
 
 
 def ramp_in_speed(shape: Shape, ramp_in_s: float) -> float:
-    """The windowed reference's largest speed |w·v + (dw/dt)·x| (m/s) over a ramp-in of
-    ``ramp_in_s`` (s), at :data:`RAMP_IN_SAMPLES` points."""
-    worst = 0.0
-    for i in range(RAMP_IN_SAMPLES + 1):
-        t = ramp_in_s * i / RAMP_IN_SAMPLES
-        x, v, _ = shape(t)
-        w, dw, _ = smoothstep(i / RAMP_IN_SAMPLES)
-        worst = max(worst, abs(w * v + dw / ramp_in_s * x))
-    return worst
+    """The windowed reference's largest speed (m/s) over a ramp-in of ``ramp_in_s`` (s), at
+    :data:`RAMP_IN_SAMPLES` points."""
+    windowed = Profile(shape, math.inf, ramp_in_s)
+    return max(abs(windowed.sample_raw(ramp_in_s * i / RAMP_IN_SAMPLES)[1])
+               for i in range(RAMP_IN_SAMPLES + 1))
 
 
 def ramp_in_within(shape: Shape, ramp_in_s: float, max_speed_m_s: float,
