@@ -5,7 +5,8 @@ On the bench PC beside the daq, recorder and analysis services, it answers
 
 * ``start`` ``{"law": …, "profile": NAME, "seed": N, "duration_s": S, "fidelity": …}`` spawns
   ``valvebench controller`` (like ``valvebench run``) with the controller's own zenoh config,
-  waits for its liveliness token and arms the daq; ``stop`` ends it and disarms the daq.
+  waits for its liveliness token and arms the daq; ``stop`` ends it and disarms the daq. A
+  supervisor that dies, even by SIGKILL, takes its controller with it (SIGTERM).
   The router lets only the ``operator`` role query these two (deploy/zenoh/router.json5).
 * ``runs`` lists the archived runs of the recorder's folder; ``summary`` ``{"run": NAME}``
   analyses one with :func:`valvebench.analysis.batch.analyse_run` (the batch figures).
@@ -23,6 +24,7 @@ import subprocess
 import sys
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import zenoh
@@ -30,7 +32,7 @@ import zenoh
 from valvebench.controller.choices import DEFAULT_PROFILE, FIDELITIES, LAWS
 from valvebench.daq.bench_cli import query
 from valvebench.daq.service_cli import add_bench_arguments
-from valvebench.daq.shutdown import stop_on_signals
+from valvebench.daq.shutdown import child_env, stop_on_signals
 from valvebench.daq.wire import BenchKeys
 
 from valvebench.analysis.pipeline import stop_process
@@ -79,6 +81,10 @@ class Supervisor:
         self.controller_zenoh, self.log_dir = controller_zenoh, log_dir
         self._lock = threading.Lock()
         self._proc: subprocess.Popen | None = None
+        # one long-lived thread starts every controller: Linux's parent-death signal
+        # (daq.shutdown.follow_parent) fires when the thread that started the child ends, and a
+        # request's worker thread ends with the request
+        self._spawner = ThreadPoolExecutor(1, thread_name_prefix="supervisor-spawn")
         self._run: dict = {}
         self._last: dict = {}
         k = keys
@@ -127,8 +133,9 @@ class Supervisor:
         self.log_dir.mkdir(parents=True, exist_ok=True)
         stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
         out = (self.log_dir / f"controller-{stamp}.log").open("w")
-        self._proc = subprocess.Popen(args, stdout=out, stderr=subprocess.STDOUT)
-        out.close()
+        with out:
+            self._proc = self._spawner.submit(subprocess.Popen, args, stdout=out,
+                                              stderr=subprocess.STDOUT, env=child_env()).result()
         self._run = {**run, "by": by, "started": stamp, "pid": self._proc.pid}
 
     def _wait_controller(self, timeout_s: float = 30.0) -> None:
@@ -193,6 +200,7 @@ class Supervisor:
     def close(self) -> None:
         with self._lock:
             self._terminate()
+        self._spawner.shutdown()
         for e in reversed(self._entities):
             e.undeclare()
 

@@ -51,8 +51,9 @@ PR_SET_PDEATHSIG = 1  # linux/prctl.h
 
 def child_env() -> dict[str, str]:
     """The environment for a child service that gets SIGTERM when this process dies, even by
-    SIGKILL (:func:`follow_parent`, in the child). Start it from the main thread: Linux sends
-    the signal when the *thread* that started the child ends."""
+    SIGKILL (:func:`follow_parent`, in the child). Start it from the main thread or another
+    that lives as long as the process: Linux sends the signal when the *thread* that started
+    the child ends."""
     return {**os.environ, PARENT_ENV: str(os.getpid())}
 
 
