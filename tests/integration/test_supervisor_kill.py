@@ -54,7 +54,9 @@ def test_a_killed_supervisor_takes_its_controller_with_it(tmp_path):
     keys = BenchKeys()
     controller: dict[int, int] = {}
     with (tmp_path / "services.log").open("w") as logs:
-        procs = [valvebench("daq", "--listen", endpoint, "--sim-mode", "realtime", logs=logs)]
+        # lock-step: a realtime daq's 3-period watchdog may trip at the arm on a busy machine
+        # (the controller's first answer late), which is the realtime promise, not this test's
+        procs = [valvebench("daq", "--listen", endpoint, "--sim-mode", "lockstep", logs=logs)]
         procs.append(valvebench("supervisor", "--connect", endpoint, "--archive",
                                 str(tmp_path / "archive"), "--logs", str(tmp_path / "logs"),
                                 logs=logs))
