@@ -132,8 +132,7 @@ class Supervisor:
             args += ["--duration", str(run["duration_s"])]
         self.log_dir.mkdir(parents=True, exist_ok=True)
         stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
-        out = (self.log_dir / f"controller-{stamp}.log").open("w")
-        with out:
+        with (self.log_dir / f"controller-{stamp}.log").open("w") as out:
             self._proc = self._spawner.submit(subprocess.Popen, args, stdout=out,
                                               stderr=subprocess.STDOUT, env=child_env()).result()
         self._run = {**run, "by": by, "started": stamp, "pid": self._proc.pid}

@@ -14,6 +14,7 @@ import time
 import pytest
 import zenoh
 
+from valvebench.analysis.pipeline import Liveliness
 from valvebench.daq.bench_cli import query
 from valvebench.daq.wire import BenchKeys
 from valvebench.daq.zconf import free_loopback_port, loopback_peer
@@ -26,13 +27,17 @@ def valvebench(*args: str, logs) -> subprocess.Popen:
                             stdout=logs, stderr=subprocess.STDOUT)
 
 
-def wait_token(session: zenoh.Session, key: str, procs: list[subprocess.Popen]) -> None:
-    """Poll until ``key``'s liveliness token is up (a cap for a busy machine, not a guess)."""
-    deadline = time.monotonic() + READY_CAP_S
-    while not any(r.ok is not None for r in session.liveliness().get(key, timeout=1.0)):
-        assert all(p.poll() is None for p in procs), "a service ended at start"
-        assert time.monotonic() < deadline, f"no {key} after {READY_CAP_S:g} s"
-        time.sleep(0.05)
+def wait_token(session: zenoh.Session, name: str, procs: list[subprocess.Popen]) -> None:
+    """Until service ``name``'s liveliness token is up (a cap for a busy machine, not a guess)."""
+    tokens = Liveliness(session, BenchKeys())
+    try:
+        deadline = time.monotonic() + READY_CAP_S
+        while name not in tokens.up:
+            assert all(p.poll() is None for p in procs), "a service ended at start"
+            assert time.monotonic() < deadline, f"no {name} token after {READY_CAP_S:g} s"
+            tokens.wait_change(0.5)
+    finally:
+        tokens.close()
 
 
 def wait_state(session: zenoh.Session, keys: BenchKeys, procs: list[subprocess.Popen],
@@ -62,7 +67,7 @@ def test_a_killed_supervisor_takes_its_controller_with_it(tmp_path):
                                 logs=logs))
         try:
             with zenoh.open(loopback_peer(connect=endpoint)) as session:
-                wait_token(session, keys.alive("supervisor"), procs)
+                wait_token(session, "supervisor", procs)
                 answer = query(session, keys.run_start, {"law": "pid", "duration_s": 3600},
                                timeout_s=READY_CAP_S)
                 assert answer["state"] == "running", answer
